@@ -1,0 +1,63 @@
+"""The ``rtcompare`` command line.
+
+One argparse parser; each concept contributes its sub-commands from its own
+``cli`` module (``register(subparsers)``), so this file only wires them up and
+owns the error policy: an :class:`~rtcompare.errors.RtcompareError` (bad input)
+is printed as one line and exits with status 2; ``--debug`` shows the traceback
+instead. Command modules import heavy packages (Mitsuba, moderngl, pxr) inside
+their handlers, so ``rtcompare --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from . import __version__
+from .errors import RtcompareError
+
+# Modules that define ``register(subparsers)``; the order is the order of --help.
+COMMAND_MODULES = (
+    # "rtcompare.scene.cli",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rtcompare",
+        description=(
+            "Score real-time OpenGL effects (Blinn-Phong shading, shadow maps, SSAO) "
+            "against Mitsuba 3 path-traced references on USD scenes."
+        ),
+        epilog="Run 'rtcompare COMMAND --help' for the options of a command.",
+    )
+    parser.add_argument("--version", action="version", version=f"rtcompare {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show a traceback for errors caused by bad input")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        result = args.func(args)
+    except RtcompareError as exc:
+        if args.debug:
+            raise
+        print(f"rtcompare: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rtcompare: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    return int(result or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

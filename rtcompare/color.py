@@ -1,0 +1,61 @@
+"""Colour transfer functions (pure numpy).
+
+The display transform both renderers share is: linear radiance × 2^exposure,
+then the sRGB encoding (IEC 61966-2-1, the piecewise curve) or, as a documented
+option, a plain power-law gamma, then clipping to [0, 1]. Colour metrics run on
+these display values.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# IEC 61966-2-1 constants of the piecewise sRGB curve.
+SRGB_LINEAR_THRESHOLD = 0.0031308
+SRGB_ENCODED_THRESHOLD = 0.04045
+
+
+def srgb_encode(linear: np.ndarray) -> np.ndarray:
+    """Linear [0, 1] → sRGB-encoded [0, 1] (values are clipped to [0, 1] first)."""
+    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= SRGB_LINEAR_THRESHOLD, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+
+
+def srgb_decode(encoded: np.ndarray) -> np.ndarray:
+    """sRGB-encoded [0, 1] → linear [0, 1]."""
+    x = np.clip(np.asarray(encoded, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= SRGB_ENCODED_THRESHOLD, x / 12.92, np.power((x + 0.055) / 1.055, 2.4))
+
+
+def to_display(linear: np.ndarray, exposure: float = 0.0, transfer: str = "srgb", gamma: float = 2.2) -> np.ndarray:
+    """Linear radiance → display values in [0, 1].
+
+    Parameters
+    ----------
+    linear : (..., C) float
+        Linear RGB radiance.
+    exposure : float
+        Stops; the image is scaled by 2**exposure before encoding.
+    transfer : {"srgb", "gamma"}
+        The sRGB curve, or a plain ``x ** (1 / gamma)``.
+    gamma : float
+        Exponent of the ``"gamma"`` transfer.
+
+    Returns
+    -------
+    (..., C) float32 in [0, 1]
+    """
+    x = np.asarray(linear, dtype=np.float64) * (2.0 ** float(exposure))
+    if transfer == "srgb":
+        out = srgb_encode(x)
+    elif transfer == "gamma":
+        out = np.power(np.clip(x, 0.0, 1.0), 1.0 / gamma)
+    else:
+        raise ValueError(f"unknown transfer {transfer!r} (expected 'srgb' or 'gamma')")
+    return out.astype(np.float32)
+
+
+def luminance(rgb: np.ndarray) -> np.ndarray:
+    """Rec. 709 relative luminance of linear RGB, shape (..., 3) → (...)."""
+    rgb = np.asarray(rgb, dtype=np.float64)
+    return rgb[..., 0] * 0.2126 + rgb[..., 1] * 0.7152 + rgb[..., 2] * 0.0722

@@ -1,0 +1,144 @@
+"""Pure geometry helpers shared by the USD loader, the built-in scenes and the tests.
+
+No USD and no GL here: numpy in, numpy out, so that every rule (winding,
+normal transforms, tangent frames) can be tested on its own.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def fan_triangulate(face_vertex_counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fan-triangulate polygons given by their vertex counts.
+
+    Parameters
+    ----------
+    face_vertex_counts : (F,) int
+        Number of corners of each polygon; polygons with fewer than 3 corners
+        produce no triangles.
+
+    Returns
+    -------
+    corners : (T, 3) int64
+        For each triangle, the indices of its three *face-vertex corners* (into
+        the flattened ``faceVertexIndices``), ``(c0, c_k, c_{k+1})`` per fan.
+    faces : (T,) int64
+        The polygon each triangle came from (for ``uniform`` primvars).
+    """
+    counts = np.asarray(face_vertex_counts, dtype=np.int64).reshape(-1)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]) if counts.size else np.zeros(0, np.int64)
+    ntri = np.maximum(counts - 2, 0)
+    faces = np.repeat(np.arange(counts.size), ntri)
+    if faces.size == 0:
+        return np.zeros((0, 3), np.int64), faces
+    # k runs 1..n-2 within each polygon.
+    first_tri = np.concatenate([[0], np.cumsum(ntri)[:-1]])
+    k = np.arange(faces.size) - np.repeat(first_tri, ntri) + 1
+    base = starts[faces]
+    corners = np.stack([base, base + k, base + k + 1], axis=1)
+    return corners, faces
+
+
+def transform_points(m: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Apply a (4, 4) column-vector transform to (N, 3) points."""
+    p = np.asarray(p, dtype=np.float64)
+    return p @ m[:3, :3].T + m[:3, 3]
+
+
+def transform_normals(m: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Transform (N, 3) normals by the inverse transpose of ``m``'s linear part and renormalise."""
+    lin = np.asarray(m, dtype=np.float64)[:3, :3]
+    out = np.asarray(n, dtype=np.float64) @ np.linalg.inv(lin)  # == (inv(lin).T @ n.T).T
+    return normalize(out)
+
+
+def normalize(v: np.ndarray, eps: float = 1e-20) -> np.ndarray:
+    """Unit vectors along the last axis; zero vectors stay zero."""
+    v = np.asarray(v, dtype=np.float64)
+    length = np.sqrt((v * v).sum(axis=-1, keepdims=True))
+    return np.where(length > eps, v / np.maximum(length, eps), 0.0)
+
+
+def face_normals(positions: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """(T, 3) unnormalised geometric normals ``cross(p1 - p0, p2 - p0)`` (length = 2·area)."""
+    p = np.asarray(positions, dtype=np.float64)
+    i = np.asarray(indices, dtype=np.int64)
+    return np.cross(p[i[:, 1]] - p[i[:, 0]], p[i[:, 2]] - p[i[:, 0]])
+
+
+def vertex_normals(positions: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """(N, 3) area-weighted smooth vertex normals."""
+    fn = face_normals(positions, indices)
+    out = np.zeros((len(positions), 3))
+    for c in range(3):
+        np.add.at(out, np.asarray(indices)[:, c], fn)
+    return normalize(out)
+
+
+def tangents(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """Per-vertex tangent frames from texture coordinates.
+
+    The tangent points along +u on the surface; per-triangle tangents and
+    bitangents are accumulated (area-weighted, via the unnormalised uv
+    derivatives), Gram-Schmidt-orthogonalised against the normal, and the
+    handedness stored in w so that ``bitangent = w * cross(n, t)`` points along +v.
+
+    Parameters
+    ----------
+    positions : (N, 3) float
+    normals : (N, 3) float, unit
+    uvs : (N, 2) float
+    indices : (T, 3) int
+
+    Returns
+    -------
+    (N, 4) float32
+        Where the uv mapping is degenerate, an arbitrary unit tangent
+        perpendicular to the normal with w = +1.
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    n = np.asarray(normals, dtype=np.float64)
+    uv = np.asarray(uvs, dtype=np.float64)
+    i = np.asarray(indices, dtype=np.int64)
+    e1 = p[i[:, 1]] - p[i[:, 0]]
+    e2 = p[i[:, 2]] - p[i[:, 0]]
+    d1 = uv[i[:, 1]] - uv[i[:, 0]]
+    d2 = uv[i[:, 2]] - uv[i[:, 0]]
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    # Multiplying by sign(det)·|cross| instead of dividing by det weights each
+    # triangle by its area and keeps degenerate uv triangles from blowing up.
+    area = np.linalg.norm(np.cross(e1, e2), axis=1)
+    safe = np.where(np.abs(det) > 1e-20, det, 1.0)
+    scale = np.where(np.abs(det) > 1e-20, area / np.abs(safe), 0.0) * np.sign(safe)
+    t_tri = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * scale[:, None]
+    b_tri = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * scale[:, None]
+    t_acc = np.zeros_like(p)
+    b_acc = np.zeros_like(p)
+    for c in range(3):
+        np.add.at(t_acc, i[:, c], t_tri)
+        np.add.at(b_acc, i[:, c], b_tri)
+    t = t_acc - n * (n * t_acc).sum(axis=1, keepdims=True)
+    t = normalize(t)
+    bad = (t * t).sum(axis=1) < 0.5
+    if bad.any():
+        t[bad] = any_perpendicular(n[bad])
+    w = np.where((np.cross(n, t) * b_acc).sum(axis=1) < 0.0, -1.0, 1.0)
+    return np.concatenate([t, w[:, None]], axis=1).astype(np.float32)
+
+
+def any_perpendicular(n: np.ndarray) -> np.ndarray:
+    """(N, 3) unit vectors perpendicular to the (N, 3) unit vectors ``n``."""
+    n = np.asarray(n, dtype=np.float64)
+    helper = np.where(np.abs(n[:, 0:1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    return normalize(np.cross(n, helper))
+
+
+def unweld(indices: np.ndarray, *attributes: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Expand indexed per-vertex attributes to one vertex per triangle corner.
+
+    Returns ``(new_indices, attr0_per_corner, attr1_per_corner, ...)``.
+    """
+    idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+    out = [a[idx] for a in attributes]
+    return (np.arange(idx.size, dtype=np.uint32).reshape(-1, 3), *out)

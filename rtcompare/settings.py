@@ -1,0 +1,392 @@
+"""Render settings: one frozen dataclass per technique, grouped in :class:`RenderSettings`.
+
+Tests, the report, the tuner and the references all speak these names. A
+profile is a TOML file with one table per group, e.g.::
+
+    [shadows]
+    technique = "pcss"
+
+    [pcss]
+    filter_taps = 48
+
+    [ao]
+    technique = "ssao_blur"
+    radius = 0.5
+
+Only the keys given are changed from the defaults; an unknown table or key, a
+value of the wrong type or out of range is a :class:`~rtcompare.errors.SettingsError`
+that names the key (``ao.radius``) and the file.
+
+Settings the references depend on are listed by :meth:`RenderSettings.reference_key`:
+only the AO radius today (a reference's AO is measured within that radius);
+everything else is a property of the real-time technique being judged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from .errors import SettingsError
+from .fsutil import write_text
+
+SHADOW_TECHNIQUES = ("none", "hard", "pcf", "pcss")
+AO_TECHNIQUES = ("none", "ssao", "ssao_blur")
+SPHERE_SHADOW_MAPS = ("cube", "perspective")
+KERNELS = ("poisson", "rotated_disk")
+TRANSFERS = ("srgb", "gamma")
+AMBIENT_SOURCES = ("dome", "constant")
+
+
+def _check(cond: bool, key: str, message: str) -> None:
+    if not cond:
+        raise SettingsError(f"{key}: {message}")
+
+
+@dataclass(frozen=True)
+class ShadowSettings:
+    """Shadow mapping common to every technique.
+
+    Attributes
+    ----------
+    technique : {"none", "hard", "pcf", "pcss"}
+    resolution : int
+        Shadow-map size in texels (per cube face for sphere lights).
+    sphere_map : {"cube", "perspective"}
+        Omnidirectional cube map, or one perspective map aimed at the scene's
+        centre with ``perspective_fov``.
+    perspective_fov : float, degrees
+    depth_bias : float
+        Constant bias, in shadow-map texels of depth (scaled to world units by
+        the texel footprint at the receiver).
+    slope_bias : float
+        Extra bias × tan(angle between normal and light), in texels.
+    normal_offset : float
+        Receiver offset along the normal, in texels.
+    kernel : {"poisson", "rotated_disk"}
+        Tap pattern of PCF and PCSS (rotated per pixel).
+    """
+
+    technique: str = "pcss"
+    resolution: int = 2048
+    sphere_map: str = "cube"
+    perspective_fov: float = 120.0
+    depth_bias: float = 1.0
+    slope_bias: float = 2.0
+    normal_offset: float = 1.0
+    kernel: str = "poisson"
+
+    def validate(self, prefix: str = "shadows") -> None:
+        _check(self.technique in SHADOW_TECHNIQUES, f"{prefix}.technique", f"must be one of {', '.join(SHADOW_TECHNIQUES)} (got {self.technique!r})")
+        _check(16 <= self.resolution <= 16384, f"{prefix}.resolution", f"must be in [16, 16384] (got {self.resolution})")
+        _check(self.sphere_map in SPHERE_SHADOW_MAPS, f"{prefix}.sphere_map", f"must be one of {', '.join(SPHERE_SHADOW_MAPS)}")
+        _check(0.0 < self.perspective_fov < 179.0, f"{prefix}.perspective_fov", "must be in (0, 179) degrees")
+        for k in ("depth_bias", "slope_bias", "normal_offset"):
+            _check(getattr(self, k) >= 0.0, f"{prefix}.{k}", f"must be >= 0 (got {getattr(self, k)})")
+        _check(self.kernel in KERNELS, f"{prefix}.kernel", f"must be one of {', '.join(KERNELS)}")
+
+
+@dataclass(frozen=True)
+class PCFSettings:
+    """Percentage-closer filtering with a fixed disk kernel.
+
+    Attributes
+    ----------
+    radius : float, texels
+    taps : int
+    """
+
+    radius: float = 2.0
+    taps: int = 16
+
+    def validate(self, prefix: str = "pcf") -> None:
+        _check(self.radius > 0.0, f"{prefix}.radius", f"must be > 0 texels (got {self.radius})")
+        _check(1 <= self.taps <= 256, f"{prefix}.taps", f"must be in [1, 256] (got {self.taps})")
+
+
+@dataclass(frozen=True)
+class PCSSSettings:
+    """Percentage-closer soft shadows (Fernando 2005).
+
+    The penumbra width is w = (d_receiver − d_blocker) · W_light / d_blocker with
+    W_light the light's real diameter (sphere: 2r; distant light: its angular
+    diameter) times ``light_size_scale``.
+
+    Attributes
+    ----------
+    blocker_taps : int
+        Taps of the blocker search.
+    filter_taps : int
+        Taps of the PCF filter over the estimated penumbra.
+    light_size_scale : float
+        Multiplier on the light's physical size (1 = physically sized; a tuning knob).
+    max_radius : float, texels
+        Cap on the filter radius (keeps far receivers from sampling the whole map).
+    min_radius : float, texels
+        Smallest filter radius (hides shadow-map aliasing at contact points).
+    """
+
+    blocker_taps: int = 16
+    filter_taps: int = 32
+    light_size_scale: float = 1.0
+    max_radius: float = 64.0
+    min_radius: float = 1.0
+
+    def validate(self, prefix: str = "pcss") -> None:
+        _check(1 <= self.blocker_taps <= 256, f"{prefix}.blocker_taps", f"must be in [1, 256] (got {self.blocker_taps})")
+        _check(1 <= self.filter_taps <= 256, f"{prefix}.filter_taps", f"must be in [1, 256] (got {self.filter_taps})")
+        _check(self.light_size_scale > 0.0, f"{prefix}.light_size_scale", f"must be > 0 (got {self.light_size_scale})")
+        _check(self.min_radius >= 0.0, f"{prefix}.min_radius", f"must be >= 0 (got {self.min_radius})")
+        _check(self.max_radius > self.min_radius, f"{prefix}.max_radius", "must be > pcss.min_radius")
+
+
+@dataclass(frozen=True)
+class AOSettings:
+    """Screen-space ambient occlusion.
+
+    Attributes
+    ----------
+    technique : {"none", "ssao", "ssao_blur"}
+    samples : int
+        Hemisphere kernel size.
+    radius : float, metres
+        World-space sampling radius; the reference AO uses the same radius as
+        the length of its occlusion rays.
+    bias : float, metres
+        Depth bias against self-occlusion.
+    blur_radius : int, pixels
+        Half-width of the depth-aware blur (``ssao_blur``).
+    blur_depth_sigma : float
+        Relative depth difference at which the bilateral weight falls to e^-½.
+    noise_size : int, pixels
+        Side of the tiled per-pixel rotation pattern.
+    """
+
+    technique: str = "ssao_blur"
+    samples: int = 32
+    radius: float = 0.5
+    bias: float = 0.01
+    blur_radius: int = 4
+    blur_depth_sigma: float = 0.05
+    noise_size: int = 4
+
+    def validate(self, prefix: str = "ao") -> None:
+        _check(self.technique in AO_TECHNIQUES, f"{prefix}.technique", f"must be one of {', '.join(AO_TECHNIQUES)} (got {self.technique!r})")
+        _check(1 <= self.samples <= 512, f"{prefix}.samples", f"must be in [1, 512] (got {self.samples})")
+        _check(self.radius > 0.0 and math.isfinite(self.radius), f"{prefix}.radius", f"must be a positive number of metres (got {self.radius})")
+        _check(self.bias >= 0.0, f"{prefix}.bias", f"must be >= 0 (got {self.bias})")
+        _check(0 <= self.blur_radius <= 32, f"{prefix}.blur_radius", f"must be in [0, 32] (got {self.blur_radius})")
+        _check(self.blur_depth_sigma > 0.0, f"{prefix}.blur_depth_sigma", f"must be > 0 (got {self.blur_depth_sigma})")
+        _check(1 <= self.noise_size <= 64, f"{prefix}.noise_size", f"must be in [1, 64] (got {self.noise_size})")
+
+
+@dataclass(frozen=True)
+class ShadingSettings:
+    """Blinn-Phong shading, ambient term and display transform.
+
+    The Blinn-Phong exponent comes from roughness through α = roughness², then
+    n = 2/α² − 2 (Walter et al. 2007's Beckmann-to-Phong mapping), clamped to
+    [exponent_min, exponent_max].
+
+    Attributes
+    ----------
+    exponent_min, exponent_max : float
+    roughness_floor : float
+        Roughness below this is raised to it (a perfect mirror has no finite exponent).
+    ambient : {"dome", "constant"}
+        The ambient radiance is the scene's DomeLight average, or ``ambient_color``.
+    ambient_color : (3,) float, W m⁻² sr⁻¹
+    exposure : float, stops
+        Added to the scene camera's exposure for display.
+    transfer : {"srgb", "gamma"}
+    gamma : float
+    """
+
+    exponent_min: float = 1.0
+    exponent_max: float = 16384.0
+    roughness_floor: float = 0.02
+    ambient: str = "dome"
+    ambient_color: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    exposure: float = 0.0
+    transfer: str = "srgb"
+    gamma: float = 2.2
+
+    def validate(self, prefix: str = "shading") -> None:
+        _check(0.0 < self.exponent_min < self.exponent_max, f"{prefix}.exponent_min", "must satisfy 0 < exponent_min < exponent_max")
+        _check(0.0 <= self.roughness_floor < 1.0, f"{prefix}.roughness_floor", "must be in [0, 1)")
+        _check(self.ambient in AMBIENT_SOURCES, f"{prefix}.ambient", f"must be one of {', '.join(AMBIENT_SOURCES)}")
+        _check(len(self.ambient_color) == 3 and all(c >= 0 for c in self.ambient_color), f"{prefix}.ambient_color", "must be three non-negative numbers")
+        _check(math.isfinite(self.exposure), f"{prefix}.exposure", "must be finite")
+        _check(self.transfer in TRANSFERS, f"{prefix}.transfer", f"must be one of {', '.join(TRANSFERS)}")
+        _check(self.gamma > 0.0, f"{prefix}.gamma", "must be > 0")
+
+
+_GROUPS = {
+    "shadows": ShadowSettings,
+    "pcf": PCFSettings,
+    "pcss": PCSSSettings,
+    "ao": AOSettings,
+    "shading": ShadingSettings,
+}
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """Every setting of the real-time renderer.
+
+    Attributes
+    ----------
+    shadows, pcf, pcss, ao, shading
+        One group per technique (see their classes).
+    supersample : int
+        K×K samples per pixel (1 = one sample at the pixel centre, like the references).
+    """
+
+    shadows: ShadowSettings = field(default_factory=ShadowSettings)
+    pcf: PCFSettings = field(default_factory=PCFSettings)
+    pcss: PCSSSettings = field(default_factory=PCSSSettings)
+    ao: AOSettings = field(default_factory=AOSettings)
+    shading: ShadingSettings = field(default_factory=ShadingSettings)
+    supersample: int = 1
+
+    def __post_init__(self) -> None:
+        for name in _GROUPS:
+            getattr(self, name).validate(name)
+        _check(isinstance(self.supersample, int) and 1 <= self.supersample <= 8, "supersample", f"must be an integer in [1, 8] (got {self.supersample})")
+
+    # ------------------------------------------------------------------ editing
+
+    def replace(self, **changes: Any) -> "RenderSettings":
+        """Return a copy with dotted keys changed: ``s.replace(**{"ao.radius": 0.3})``.
+
+        Plain keyword names work for groups and top-level fields
+        (``s.replace(supersample=2)``).
+        """
+        groups: dict[str, dict[str, Any]] = {}
+        top: dict[str, Any] = {}
+        for key, value in changes.items():
+            group, _, name = key.partition(".")
+            if name:
+                groups.setdefault(group, {})[name] = value
+            else:
+                top[group] = value
+        return _apply(self, groups, top, origin="")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Nested plain-Python dict (TOML-ready)."""
+        out: dict[str, Any] = {}
+        for name in _GROUPS:
+            out[name] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(getattr(self, name)).items()}
+        out["supersample"] = self.supersample
+        return out
+
+    def to_toml(self) -> str:
+        import tomli_w
+
+        d = self.to_dict()
+        top = {"supersample": d.pop("supersample")}
+        return tomli_w.dumps(top) + "\n" + tomli_w.dumps(d)
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the full settings as a TOML profile (atomically)."""
+        write_text(path, self.to_toml())
+
+    def digest(self) -> str:
+        """Short stable hash of every setting (the report's settings hash)."""
+        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()[:12]
+
+    def reference_key(self) -> dict[str, Any]:
+        """The settings the reference images depend on (recorded in their manifests)."""
+        return {"ao.radius": self.ao.radius}
+
+    # ------------------------------------------------------------------ loading
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], origin: str = "") -> "RenderSettings":
+        """Defaults overridden by a nested dict as read from TOML; ``origin`` names the source in errors."""
+        groups: dict[str, dict[str, Any]] = {}
+        top: dict[str, Any] = {}
+        for key, value in data.items():
+            if key in _GROUPS:
+                if not isinstance(value, dict):
+                    raise SettingsError(f"{origin}{key}: expected a table")
+                groups[key] = value
+            else:
+                top[key] = value
+        return _apply(cls(), groups, top, origin)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "RenderSettings":
+        """Read a TOML profile; missing keys keep their defaults."""
+        path = Path(path)
+        if not path.is_file():
+            raise SettingsError(f"{path}: no such settings file")
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError as exc:
+            raise SettingsError(f"{path}: not valid TOML ({exc})") from None
+        except UnicodeDecodeError:
+            raise SettingsError(f"{path}: not a text file") from None
+        return cls.from_dict(data, origin=f"{path}: ")
+
+
+def _coerce(value: Any, default: Any, key: str) -> Any:
+    """Convert a TOML/keyword value to the type of the field's default, or raise naming ``key``."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise SettingsError(f"{key}: expected true or false (got {value!r})")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not (isinstance(value, int) or (isinstance(value, float) and value.is_integer())):
+            raise SettingsError(f"{key}: expected an integer (got {value!r})")
+        return int(value)
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SettingsError(f"{key}: expected a number (got {value!r})")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise SettingsError(f"{key}: expected a string (got {value!r})")
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)) or len(value) != len(default):
+            raise SettingsError(f"{key}: expected {len(default)} numbers (got {value!r})")
+        return tuple(_coerce(v, d, key) for v, d in zip(value, default))
+    raise TypeError(f"unsupported setting type for {key}")
+
+
+def _apply(base: RenderSettings, groups: dict[str, dict[str, Any]], top: dict[str, Any], origin: str) -> RenderSettings:
+    new_groups = {}
+    for gname, values in groups.items():
+        if gname not in _GROUPS:
+            raise SettingsError(f"{origin}{gname}: unknown settings group (expected one of {', '.join(_GROUPS)})")
+        current = getattr(base, gname)
+        valid = {f.name: f for f in fields(current)}
+        kw = {}
+        for k, v in values.items():
+            if k not in valid:
+                raise SettingsError(f"{origin}{gname}.{k}: unknown setting (expected one of {', '.join(valid)})")
+            kw[k] = _coerce(v, getattr(current, k), f"{origin}{gname}.{k}")
+        new_groups[gname] = dataclasses.replace(current, **kw)
+    kw_top = {}
+    for k, v in top.items():
+        if k in _GROUPS:
+            if not isinstance(v, _GROUPS[k]):
+                raise SettingsError(f"{origin}{k}: expected a {_GROUPS[k].__name__}")
+            new_groups[k] = v
+        elif k == "supersample":
+            kw_top[k] = _coerce(v, base.supersample, f"{origin}supersample")
+        else:
+            raise SettingsError(f"{origin}{k}: unknown setting")
+    try:
+        return dataclasses.replace(base, **new_groups, **kw_top)
+    except SettingsError as exc:
+        raise SettingsError(f"{origin}{exc}") from None
