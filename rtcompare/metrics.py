@@ -1,0 +1,239 @@
+"""Image metrics over a mask: SSIM (Wang et al.), PSNR, error maps.
+
+Pure numpy / scikit-image functions, no GL and no Mitsuba, so that they can be
+tested on synthetic arrays. Images follow the project's convention: float
+arrays ``(H, W, C)`` (or ``(H, W)``), row 0 at the top. Masks are boolean (or
+0/1) ``(H, W)`` or ``(H, W, 1)``.
+
+``data_range`` and ``channel_axis`` are explicit keyword-only arguments on
+purpose: scikit-image guesses ``data_range`` from the dtype (2.0 for float
+images in [-1, 1]), and a silently wrong range shifts SSIM's stabilising
+constants and every PSNR.
+
+Notes
+-----
+SSIM follows Wang, Bovik, Sheikh and Simoncelli, "Image quality assessment:
+from error visibility to structural similarity", IEEE TIP 13(4), 2004: an
+11×11 circular-symmetric Gaussian window with σ = 1.5, population (not sample)
+covariances, K1 = 0.01, K2 = 0.03, L = ``data_range``. It is computed by
+:func:`skimage.metrics.structural_similarity` with ``gaussian_weights=True,
+sigma=1.5, use_sample_covariance=False, full=True``; the per-pixel SSIM map of
+a multi-channel image is the mean of the per-channel maps (as scikit-image
+averages channels), and the score is the mean of that map over the mask
+pixels. Windows near the mask's edge still see the pixels just outside it:
+callers that want those pixels not to count fill them with equal values in
+both images first (:mod:`rtcompare.scoring` does).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import RtcompareError
+
+#: Wang et al. (2004) settings, shared by every SSIM in rtcompare.
+SSIM_SIGMA = 1.5
+SSIM_K1 = 0.01
+SSIM_K2 = 0.03
+
+
+class MetricError(RtcompareError):
+    """Images and mask do not fit together (shape mismatch, empty mask)."""
+
+
+def _as_hwc(image: np.ndarray, name: str) -> np.ndarray:
+    arr = np.asarray(image, dtype=np.float64)
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    if arr.ndim != 3:
+        raise MetricError(f"{name}: expected an (H, W) or (H, W, C) image, got shape {arr.shape}")
+    return arr
+
+
+def _as_mask(mask: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
+    if mask is None:
+        return np.ones(shape, dtype=bool)
+    m = np.asarray(mask)
+    if m.ndim == 3 and m.shape[2] == 1:
+        m = m[:, :, 0]
+    if m.shape != shape:
+        raise MetricError(f"mask: expected shape {shape} (or {shape + (1,)}), got {np.asarray(mask).shape}")
+    m = m > 0.5 if m.dtype != bool else m
+    if not m.any():
+        raise MetricError("mask: no pixel is selected, so the score is undefined (empty mask)")
+    return m
+
+
+def _check_pair(a: np.ndarray, b: np.ndarray, channel_axis: int | None) -> tuple[np.ndarray, np.ndarray]:
+    if channel_axis not in (None, -1, 2):
+        raise MetricError(f"channel_axis must be None (single-channel) or -1/2 (last axis), got {channel_axis!r}")
+    a = _as_hwc(a, "image")
+    b = _as_hwc(b, "reference")
+    if a.shape != b.shape:
+        raise MetricError(f"image and reference differ in shape: {a.shape} vs {b.shape}")
+    if channel_axis is None and a.shape[2] != 1:
+        raise MetricError(f"channel_axis=None needs a single-channel image, got {a.shape[2]} channels")
+    return a, b
+
+
+def ssim_map(image: np.ndarray, reference: np.ndarray, *, data_range: float, channel_axis: int | None) -> np.ndarray:
+    """Per-pixel SSIM map (Wang et al. 2004).
+
+    Parameters
+    ----------
+    image, reference : (H, W) or (H, W, C) float
+        H and W at least 11 (the Gaussian window).
+    data_range : float
+        Dynamic range of the values (1 for display values and for visibility/AO).
+    channel_axis : {None, -1}
+        -1 for colour images (the channel maps are averaged); None for a
+        single-channel image.
+
+    Returns
+    -------
+    (H, W) float64
+        Local SSIM in [-1, 1]; 1 where the two images agree.
+
+    Notes
+    -----
+    See the module docstring: Gaussian window σ = 1.5, population covariance,
+    K1 = 0.01, K2 = 0.03, computed by scikit-image.
+    """
+    from skimage.metrics import structural_similarity
+
+    a, b = _check_pair(image, reference, channel_axis)
+    if min(a.shape[:2]) < 11:
+        raise MetricError(f"SSIM needs images of at least 11×11 pixels (the Gaussian window), got {a.shape[1]}×{a.shape[0]}")
+    _, full = structural_similarity(
+        a,
+        b,
+        data_range=float(data_range),
+        channel_axis=2,
+        gaussian_weights=True,
+        sigma=SSIM_SIGMA,
+        use_sample_covariance=False,
+        K1=SSIM_K1,
+        K2=SSIM_K2,
+        full=True,
+    )
+    return np.asarray(full, dtype=np.float64).mean(axis=2)
+
+
+def masked_ssim(
+    image: np.ndarray,
+    reference: np.ndarray,
+    mask: np.ndarray | None = None,
+    *,
+    data_range: float,
+    channel_axis: int | None,
+    full: bool = False,
+) -> float | tuple[float, np.ndarray]:
+    """SSIM averaged over the pixels of a mask.
+
+    Parameters
+    ----------
+    image, reference : (H, W) or (H, W, C) float
+    mask : (H, W) or (H, W, 1) bool, optional
+        Pixels that count; all pixels when omitted.
+    data_range : float
+    channel_axis : {None, -1}
+    full : bool
+        Also return the SSIM map.
+
+    Returns
+    -------
+    ssim : float
+        Mean of the SSIM map over the mask; exactly 1.0 for identical images.
+    map : (H, W) float64
+        Only when ``full`` is true.
+
+    Raises
+    ------
+    MetricError
+        Shapes disagree, or the mask selects no pixel.
+
+    Notes
+    -----
+    Wang et al. (2004) SSIM as in the module docstring.
+    """
+    smap = ssim_map(image, reference, data_range=data_range, channel_axis=channel_axis)
+    m = _as_mask(mask, smap.shape)
+    value = float(smap[m].mean())
+    return (value, smap) if full else value
+
+
+def masked_mse(image: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None, *, channel_axis: int | None) -> float:
+    """Mean squared error over the mask pixels and all channels.
+
+    Parameters
+    ----------
+    image, reference : (H, W) or (H, W, C) float
+    mask : (H, W) or (H, W, 1) bool, optional
+    channel_axis : {None, -1}
+
+    Returns
+    -------
+    float
+        In squared units of the images.
+    """
+    a, b = _check_pair(image, reference, channel_axis)
+    m = _as_mask(mask, a.shape[:2])
+    d = a[m] - b[m]
+    return float(np.mean(d * d))
+
+
+def masked_psnr(image: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None, *, data_range: float, channel_axis: int | None) -> float:
+    """Peak signal-to-noise ratio over the mask, in dB.
+
+    Parameters
+    ----------
+    image, reference : (H, W) or (H, W, C) float
+    mask : (H, W) or (H, W, 1) bool, optional
+    data_range : float
+        The peak value (1 for display values and for visibility/AO).
+    channel_axis : {None, -1}
+
+    Returns
+    -------
+    float
+        ``10·log10(data_range² / MSE)``; ``math.inf`` when the masked pixels
+        are identical (MSE = 0), never an error.
+
+    Raises
+    ------
+    MetricError
+        Shapes disagree, or the mask selects no pixel.
+
+    Notes
+    -----
+    MSE is the mean over mask pixels and channels (one number for a colour
+    image, as scikit-image's ``peak_signal_noise_ratio`` does for a whole image).
+    """
+    mse = masked_mse(image, reference, mask, channel_axis=channel_axis)
+    return psnr_from_mse(mse, data_range=data_range)
+
+
+def psnr_from_mse(mse: float, *, data_range: float) -> float:
+    """``10·log10(data_range² / mse)`` dB; ``inf`` for ``mse == 0``."""
+    if mse <= 0.0:
+        return math.inf
+    return 10.0 * math.log10(float(data_range) ** 2 / mse)
+
+
+def abs_error_map(image: np.ndarray, reference: np.ndarray, *, channel_axis: int | None) -> np.ndarray:
+    """Per-pixel absolute error, averaged over channels.
+
+    Parameters
+    ----------
+    image, reference : (H, W) or (H, W, C) float
+    channel_axis : {None, -1}
+
+    Returns
+    -------
+    (H, W) float64
+        ``mean_c |image - reference|``, in the units of the images.
+    """
+    a, b = _check_pair(image, reference, channel_axis)
+    return np.abs(a - b).mean(axis=2)

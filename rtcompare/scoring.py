@@ -1,0 +1,635 @@
+"""Scoring: GL AOVs against stored references, effect by effect.
+
+The layers, from pure to wired-up:
+
+- :func:`comparison_images` turns a GL result and a reference into the two
+  images and the mask an effect compares (:mod:`rtcompare.effects` says which
+  AOVs, mask and space);
+- :func:`score_images` scores those with :mod:`rtcompare.metrics` and returns a
+  :class:`Score` (no GL, no Mitsuba: usable on any arrays, e.g. a user's own
+  renderer's output);
+- :class:`SceneScorer` scores many (effect, technique) pairs of one scene,
+  rendering each distinct settings once through one ``rtcompare.gl.Renderer``
+  and loading each reference AOV once — the report and the tuner use it;
+- :func:`score_scene` / :func:`score` are the one-call forms.
+
+Pixels outside the mask are copied from the reference into the GL image before
+SSIM, so that a difference the effect does not judge (the background, the
+unlit side of an object for ``shadows``) cannot lower the SSIM of the masked
+pixels next to it through the 11×11 window. The maps kept for the report are
+the images before that fill.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Protocol, Sequence
+
+import numpy as np
+
+from . import metrics
+from .color import to_display
+from .effects import EFFECTS, MASK_ALL, MASK_GEOMETRY_LIT, SPACE_DISPLAY, Effect, Technique, get_effect
+from .errors import ReferenceStoreError, RtcompareError
+from .settings import RenderSettings
+
+#: Noise floor under which the report flags a reference (DESIGN.md: 45 dB by default).
+FLOOR_TARGET_PSNR = 45.0
+
+
+class ScoringError(RtcompareError):
+    """GL result and reference do not fit together (missing AOV, size mismatch)."""
+
+
+class ReferenceLike(Protocol):
+    """What scoring reads from a stored reference (``rtcompare.reference.store.StoredReference``)."""
+
+    image: np.ndarray
+    mask: np.ndarray
+    lit: np.ndarray
+    floor_psnr: float | None
+    floor_ssim: float | None
+    manifest: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class DisplayParams:
+    """The display transform both sides of a colour effect go through.
+
+    Attributes
+    ----------
+    exposure : float, stops
+        Scene camera exposure + ``settings.shading.exposure``.
+    transfer : {"srgb", "gamma"}
+    gamma : float
+    """
+
+    exposure: float = 0.0
+    transfer: str = "srgb"
+    gamma: float = 2.2
+
+    @classmethod
+    def for_scene(cls, scene: Any, settings: RenderSettings) -> "DisplayParams":
+        """The parameters DEVELOPERS.md prescribes: camera exposure + profile exposure, profile transfer."""
+        return cls(
+            exposure=float(scene.camera.exposure) + float(settings.shading.exposure),
+            transfer=settings.shading.transfer,
+            gamma=float(settings.shading.gamma),
+        )
+
+    def apply(self, linear: np.ndarray) -> np.ndarray:
+        """Linear RGB ``(H, W, 3)`` → display values in [0, 1], float32."""
+        return to_display(linear, exposure=self.exposure, transfer=self.transfer, gamma=self.gamma)
+
+
+@dataclass(frozen=True, eq=False)
+class ScoreMaps:
+    """The arrays behind a score, for the report and for failure output.
+
+    Attributes
+    ----------
+    image : (H, W, C) float32
+        The GL side in the comparison space (display values or the linear scalar).
+    reference : (H, W, C) float32
+        The reference side, same space.
+    mask : (H, W) bool
+        Pixels that count.
+    ssim : (H, W) float32
+        Local SSIM (after the outside-mask fill).
+    abs_error : (H, W) float32
+        ``mean_c |image − reference|``.
+    """
+
+    image: np.ndarray
+    reference: np.ndarray
+    mask: np.ndarray
+    ssim: np.ndarray
+    abs_error: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Score:
+    """One (scene, effect, technique) score.
+
+    Attributes
+    ----------
+    scene, effect, technique : str
+    ssim : float
+        Mean SSIM over the mask (Wang et al.), 1 for identical images.
+    psnr : float, dB
+        ``math.inf`` for identical masked pixels.
+    floor_ssim, floor_psnr : float or None
+        The reference's own noise floor (SSIM / PSNR of the reference against
+        the truth, estimated from two independent halves), as stored.
+    settings_digest : str
+        :meth:`RenderSettings.digest` of the settings the GL image was rendered with.
+    mask_fraction : float
+        Share of the image's pixels that were scored.
+    gl_timings : dict of str to float, ms
+        GL per-pass timings of the render (``total`` included).
+    reference_cost : dict
+        What the reference cost to make (from its manifest: seconds, spp).
+    score_ms : float
+        Time spent computing the metrics.
+    warnings : tuple of str
+    maps : ScoreMaps or None
+        Kept when asked for (``keep_maps``).
+    """
+
+    scene: str
+    effect: str
+    technique: str
+    ssim: float
+    psnr: float
+    floor_ssim: float | None = None
+    floor_psnr: float | None = None
+    settings_digest: str = ""
+    mask_fraction: float = 1.0
+    gl_timings: Mapping[str, float] = field(default_factory=dict)
+    reference_cost: Mapping[str, Any] = field(default_factory=dict)
+    score_ms: float = 0.0
+    warnings: tuple[str, ...] = ()
+    maps: ScoreMaps | None = None
+
+    @property
+    def key(self) -> str:
+        """``scene/effect/technique`` (the thresholds' key)."""
+        return f"{self.scene}/{self.effect}/{self.technique}"
+
+    @property
+    def identical(self) -> bool:
+        return math.isinf(self.psnr)
+
+    def without_maps(self) -> "Score":
+        return dataclasses.replace(self, maps=None)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict; an infinite PSNR is written as the string ``"inf"``."""
+        return {
+            "scene": self.scene,
+            "effect": self.effect,
+            "technique": self.technique,
+            "ssim": _json_float(self.ssim),
+            "psnr": _json_float(self.psnr),
+            "floor_ssim": _json_float(self.floor_ssim),
+            "floor_psnr": _json_float(self.floor_psnr),
+            "settings_digest": self.settings_digest,
+            "mask_fraction": self.mask_fraction,
+            "gl_timings_ms": dict(self.gl_timings),
+            "reference_cost": dict(self.reference_cost),
+            "score_ms": round(self.score_ms, 3),
+            "warnings": list(self.warnings),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "Score":
+        """Inverse of :meth:`to_dict` (maps are not stored)."""
+        return cls(
+            scene=d["scene"],
+            effect=d["effect"],
+            technique=d["technique"],
+            ssim=_from_json_float(d["ssim"]),
+            psnr=_from_json_float(d["psnr"]),
+            floor_ssim=_from_json_float(d.get("floor_ssim")),
+            floor_psnr=_from_json_float(d.get("floor_psnr")),
+            settings_digest=d.get("settings_digest", ""),
+            mask_fraction=float(d.get("mask_fraction", 1.0)),
+            gl_timings=dict(d.get("gl_timings_ms", {})),
+            reference_cost=dict(d.get("reference_cost", {})),
+            score_ms=float(d.get("score_ms", 0.0)),
+            warnings=tuple(d.get("warnings", ())),
+        )
+
+
+def _json_float(x: float | None) -> float | str | None:
+    if x is None:
+        return None
+    x = float(x)
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    if math.isnan(x):
+        return None
+    return x
+
+
+def _from_json_float(x: Any) -> float | None:
+    if x is None:
+        return None
+    return float(x)  # float("inf") parses the string form
+
+
+def _mask2d(arr: np.ndarray, name: str, shape: tuple[int, int]) -> np.ndarray:
+    m = np.asarray(arr)
+    if m.ndim == 3:
+        m = m[:, :, 0]
+    if m.shape != shape:
+        raise ScoringError(f"{name}: expected a {shape[1]}×{shape[0]} mask, got shape {np.asarray(arr).shape}")
+    return m > 0.5
+
+
+def comparison_images(
+    gl_aovs: Mapping[str, np.ndarray], reference: ReferenceLike, effect: Effect, display: DisplayParams
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The GL image, the reference image and the mask that ``effect`` compares.
+
+    Parameters
+    ----------
+    gl_aovs : dict of str to ndarray
+        GL AOVs (``GLResult.aovs``); needs ``effect.gl_aov`` and, unless the
+        effect scores all pixels, ``mask``.
+    reference : StoredReference-like
+        The reference of ``effect.ref_aov`` (``image``, ``mask``, ``lit``).
+    effect : Effect
+    display : DisplayParams
+
+    Returns
+    -------
+    image, reference : (H, W, C) float32
+        In the effect's space (display values, or the scalar AOV as is).
+    mask : (H, W) bool
+
+    Raises
+    ------
+    ScoringError
+        An AOV is missing or the sizes differ.
+    """
+    if effect.gl_aov not in gl_aovs:
+        raise ScoringError(f"GL result has no {effect.gl_aov!r} AOV (needed by effect {effect.name!r}; has {', '.join(sorted(gl_aovs))})")
+    gl = np.asarray(gl_aovs[effect.gl_aov], dtype=np.float32)
+    ref = np.asarray(reference.image, dtype=np.float32)
+    if gl.ndim == 2:
+        gl = gl[:, :, None]
+    if ref.ndim == 2:
+        ref = ref[:, :, None]
+    if gl.shape[:2] != ref.shape[:2]:
+        raise ScoringError(
+            f"effect {effect.name!r}: GL image is {gl.shape[1]}×{gl.shape[0]} but the reference is {ref.shape[1]}×{ref.shape[0]}"
+        )
+    c = effect.channels
+    if gl.shape[2] < c or ref.shape[2] < c:
+        raise ScoringError(f"effect {effect.name!r}: needs {c} channel(s), GL has {gl.shape[2]}, reference has {ref.shape[2]}")
+    gl, ref = gl[:, :, :c], ref[:, :, :c]
+    if effect.space == SPACE_DISPLAY:
+        a = gl if effect.gl_is_display else display.apply(gl)
+        b = display.apply(ref)
+    else:
+        a, b = gl, ref
+    shape = gl.shape[:2]
+    if effect.mask == MASK_ALL:
+        mask = np.ones(shape, dtype=bool)
+    else:
+        if "mask" not in gl_aovs:
+            raise ScoringError(f"GL result has no 'mask' AOV (needed by effect {effect.name!r})")
+        mask = _mask2d(reference.mask, "reference mask", shape) & _mask2d(gl_aovs["mask"], "GL mask", shape)
+        if effect.mask == MASK_GEOMETRY_LIT:
+            mask &= _mask2d(reference.lit, "reference lit mask", shape)
+    return np.ascontiguousarray(a, dtype=np.float32), np.ascontiguousarray(b, dtype=np.float32), mask
+
+
+def score_images(
+    gl_aovs: Mapping[str, np.ndarray],
+    reference: ReferenceLike,
+    effect: Effect | str,
+    display_params: DisplayParams,
+    *,
+    scene: str = "",
+    technique: str = "",
+    settings_digest: str = "",
+    gl_timings: Mapping[str, float] | None = None,
+    keep_maps: bool = False,
+) -> Score:
+    """Score GL AOVs against a reference for one effect.
+
+    Parameters
+    ----------
+    gl_aovs : dict of str to ndarray
+        ``GLResult.aovs`` or any dict with the effect's GL AOV and ``mask``.
+    reference : StoredReference-like
+        ``image``, ``mask``, ``lit``, ``floor_psnr``, ``floor_ssim``, ``manifest``.
+    effect : Effect or str
+    display_params : DisplayParams
+    scene, technique, settings_digest : str
+        Recorded in the score.
+    gl_timings : dict, optional
+    keep_maps : bool
+        Keep the images, mask, SSIM map and error map in :attr:`Score.maps`.
+
+    Returns
+    -------
+    Score
+
+    Raises
+    ------
+    ScoringError, rtcompare.metrics.MetricError
+        Missing AOV, size mismatch, empty mask.
+    """
+    eff = get_effect(effect) if isinstance(effect, str) else effect
+    t0 = time.perf_counter()
+    a, b, mask = comparison_images(gl_aovs, reference, eff, display_params)
+    if not mask.any():
+        raise metrics.MetricError(f"{scene or 'scene'}: effect {eff.name!r} has no pixel to score (its mask is empty)")
+    filled = a if eff.mask == MASK_ALL else np.where(mask[:, :, None], a, b)
+    ssim, smap = metrics.masked_ssim(filled, b, mask, data_range=eff.data_range, channel_axis=eff.channel_axis, full=True)
+    psnr = metrics.masked_psnr(a, b, mask, data_range=eff.data_range, channel_axis=eff.channel_axis)
+    maps = None
+    if keep_maps:
+        maps = ScoreMaps(
+            image=a,
+            reference=b,
+            mask=mask,
+            ssim=smap.astype(np.float32),
+            abs_error=metrics.abs_error_map(a, b, channel_axis=eff.channel_axis).astype(np.float32),
+        )
+    floor_psnr = _opt_float(getattr(reference, "floor_psnr", None))
+    floor_ssim = _opt_float(getattr(reference, "floor_ssim", None))
+    warnings = []
+    if floor_psnr is not None and floor_psnr < FLOOR_TARGET_PSNR:
+        warnings.append(f"{scene}: reference {eff.ref_aov} noise floor {floor_psnr:.1f} dB is under the {FLOOR_TARGET_PSNR:.0f} dB target")
+    return Score(
+        scene=scene,
+        effect=eff.name,
+        technique=technique,
+        ssim=ssim,
+        psnr=psnr,
+        floor_ssim=floor_ssim,
+        floor_psnr=floor_psnr,
+        settings_digest=settings_digest,
+        mask_fraction=float(mask.mean()),
+        gl_timings=dict(gl_timings or {}),
+        reference_cost=reference_cost(reference),
+        score_ms=(time.perf_counter() - t0) * 1e3,
+        warnings=tuple(warnings),
+        maps=maps,
+    )
+
+
+def _opt_float(x: Any) -> float | None:
+    if x is None:
+        return None
+    x = float(x)
+    return None if math.isnan(x) else x
+
+
+_COST_KEYS = ("render_time_s", "render_time", "time_s", "seconds", "spp", "samples_per_pixel", "sampler", "integrator", "variant")
+
+
+def reference_cost(reference: ReferenceLike) -> dict[str, Any]:
+    """What a reference cost to render, from its manifest (render time, spp, sampler).
+
+    The manifest may keep these per AOV (``manifest["aovs"][aov]``) or at the
+    top level; both are read, the per-AOV entry winning.
+    """
+    manifest = getattr(reference, "manifest", None) or {}
+    out: dict[str, Any] = {}
+    sources: list[Mapping[str, Any]] = [manifest]
+    aov = getattr(reference, "aov", None)
+    per_aov = manifest.get("aovs") if isinstance(manifest, Mapping) else None
+    if isinstance(per_aov, Mapping) and aov in per_aov and isinstance(per_aov[aov], Mapping):
+        sources.append(per_aov[aov])
+    for src in sources:
+        for k in _COST_KEYS:
+            v = src.get(k)
+            if isinstance(v, (int, float, str)) and not isinstance(v, bool):
+                out[k] = v
+    return out
+
+
+# --------------------------------------------------------------------------- planning
+
+
+@dataclass(frozen=True)
+class RenderJob:
+    """One GL render and the (effect, technique) pairs it serves.
+
+    Attributes
+    ----------
+    settings : RenderSettings
+    digest : str
+    pairs : tuple of (Effect, Technique)
+    """
+
+    settings: RenderSettings
+    digest: str
+    pairs: tuple[tuple[Effect, Technique], ...]
+
+
+def select(effect: str | None = None, technique: str | None = None, effects: Sequence[Effect] = EFFECTS) -> list[tuple[Effect, Technique]]:
+    """The (effect, technique) pairs to score; ``None`` means all.
+
+    A technique without an effect selects every effect that has it.
+
+    Raises
+    ------
+    rtcompare.effects.EffectError
+        Unknown effect, or no effect has the technique.
+    """
+    chosen = [get_effect(effect)] if effect else list(effects)
+    pairs = []
+    for e in chosen:
+        if technique is None:
+            pairs.extend((e, t) for t in e.techniques)
+        elif technique in e.technique_names or effect:
+            pairs.append((e, e.technique(technique)))
+    if not pairs:
+        from .effects import EffectError
+
+        names = sorted({t.name for e in chosen for t in e.techniques})
+        raise EffectError(f"no effect has technique {technique!r} (techniques: {', '.join(names)})")
+    return pairs
+
+
+def plan(pairs: Iterable[tuple[Effect, Technique]], profile: RenderSettings) -> list[RenderJob]:
+    """Group (effect, technique) pairs by the settings they render with, so each is rendered once.
+
+    The pcss render serves ``shadows/pcss``, ``direct/pcss``, ``full/pcss`` and,
+    when the profile's shadow technique is pcss, every ``default`` technique too.
+    """
+    jobs: dict[str, tuple[RenderSettings, list]] = {}
+    for eff, tech in pairs:
+        s = tech.apply(profile)
+        d = s.digest()
+        jobs.setdefault(d, (s, []))[1].append((eff, tech))
+    return [RenderJob(s, d, tuple(p)) for d, (s, p) in jobs.items()]
+
+
+# --------------------------------------------------------------------------- wired up
+
+
+def default_store() -> Any:
+    from .reference.store import ReferenceStore
+
+    return ReferenceStore()
+
+
+def rebuild_command(scene_name: str, aov: str) -> str:
+    return f"rtcompare references build {scene_name} --aov {aov}"
+
+
+def check_reference(store: Any, scene: Any, settings: RenderSettings, aov: str) -> None:
+    """Raise :class:`ReferenceStoreError` (with the path and the rebuild command) unless the reference is up to date."""
+    status = store.status(scene, settings, aov=aov)
+    if status == "ok":
+        return
+    root = Path(getattr(store, "root", "references"))
+    path = root / scene.name / f"{aov}.exr"
+    what = "is stale (its scene or settings changed since it was rendered)" if status == "stale" else "is missing"
+    raise ReferenceStoreError(f"{path}: reference {what}; rebuild it with: {rebuild_command(scene.name, aov)}")
+
+
+class SceneScorer:
+    """Scores one scene for many (effect, technique) pairs.
+
+    Each distinct settings is rendered once (:func:`plan`), each reference AOV
+    is loaded once, and the GL renderer is the caller's (one ``Renderer`` per
+    scene, many settings).
+
+    Parameters
+    ----------
+    scene : rtcompare.scene.Scene
+    renderer : object with ``render(settings, width, height) -> GLResult``
+    store : ReferenceStore-like (``load(scene_name, aov)``, ``status(scene, settings, aov=)``)
+    """
+
+    def __init__(self, scene: Any, renderer: Any, store: Any) -> None:
+        self.scene = scene
+        self.renderer = renderer
+        self.store = store
+        self._refs: dict[str, Any] = {}
+        self.gl_warnings: list[str] = []
+
+    def reference(self, aov: str, settings: RenderSettings) -> Any:
+        """The stored reference of ``aov`` (checked for staleness against ``settings``; cached)."""
+        key = f"{aov}|{sorted(settings.reference_key().items())}"
+        if key not in self._refs:
+            check_reference(self.store, self.scene, settings, aov)
+            self._refs[key] = self.store.load(self.scene.name, aov)
+        return self._refs[key]
+
+    def resolution(self, aov: str, settings: RenderSettings) -> tuple[int, int]:
+        """(width, height) of the stored reference: GL renders at the reference's size."""
+        img = self.reference(aov, settings).image
+        return int(img.shape[1]), int(img.shape[0])
+
+    def render(self, job: RenderJob, width: int, height: int) -> Any:
+        result = self.renderer.render(job.settings, width, height)
+        for w in getattr(result, "warnings", ()):
+            if w not in self.gl_warnings:
+                self.gl_warnings.append(w)
+        return result
+
+    def score_job(self, job: RenderJob, *, keep_maps: bool = False, result: Any = None) -> tuple[list[Score], Any]:
+        """Render ``job`` (unless ``result`` is given) and score every pair it serves."""
+        refs = {eff.ref_aov: self.reference(eff.ref_aov, job.settings) for eff, _ in job.pairs}
+        if result is None:
+            first = next(iter(refs.values()))
+            result = self.render(job, int(first.image.shape[1]), int(first.image.shape[0]))
+        display = DisplayParams.for_scene(self.scene, job.settings)
+        scores = [
+            score_images(
+                result.aovs,
+                refs[eff.ref_aov],
+                eff,
+                display,
+                scene=self.scene.name,
+                technique=tech.name,
+                settings_digest=job.digest,
+                gl_timings=getattr(result, "timings", {}),
+                keep_maps=keep_maps,
+            )
+            for eff, tech in job.pairs
+        ]
+        return scores, result
+
+    def score_pairs(self, pairs: Iterable[tuple[Effect, Technique]], profile: RenderSettings, *, keep_maps: bool = False, on_render: Callable[[RenderJob], None] | None = None) -> list[Score]:
+        """Score every pair (in the given order), rendering each distinct settings once."""
+        pairs = list(pairs)
+        out: dict[tuple[str, str], Score] = {}
+        for job in plan(pairs, profile):
+            scores, _ = self.score_job(job, keep_maps=keep_maps)
+            for s in scores:
+                out[(s.effect, s.technique)] = s
+            if on_render is not None:
+                on_render(job)
+        return [out[(e.name, t.name)] for e, t in pairs]
+
+
+def _load(scene: Any) -> Any:
+    if isinstance(scene, (str, Path)):
+        from .scene import load_scene
+
+        return load_scene(scene)
+    return scene
+
+
+def score_scene(
+    scene: Any,
+    effect: Effect | str,
+    technique: Technique | str,
+    settings: RenderSettings | None = None,
+    *,
+    store: Any = None,
+    renderer: Any = None,
+    keep_maps: bool = False,
+) -> Score:
+    """Render ``scene`` with ``technique`` and score ``effect`` against its committed reference.
+
+    Parameters
+    ----------
+    scene : Scene, or a built-in name or USD path
+    effect : Effect or str
+    technique : Technique or str
+    settings : RenderSettings, optional
+        The profile the technique is applied on (defaults).
+    store : ReferenceStore, optional
+        ``ReferenceStore()`` (``references/``) by default.
+    renderer : rtcompare.gl.Renderer, optional
+        An open renderer for this scene; one is opened (and released) otherwise.
+    keep_maps : bool
+
+    Returns
+    -------
+    Score
+
+    Raises
+    ------
+    ReferenceStoreError
+        The reference is missing or stale (the message names the rebuild command).
+    """
+    scene = _load(scene)
+    eff = get_effect(effect) if isinstance(effect, str) else effect
+    tech = eff.technique(technique) if isinstance(technique, str) else technique
+    profile = settings if settings is not None else RenderSettings()
+    store = store if store is not None else default_store()
+    job = plan([(eff, tech)], profile)[0]
+    if renderer is not None:
+        return SceneScorer(scene, renderer, store).score_job(job, keep_maps=keep_maps)[0][0]
+    scorer = SceneScorer(scene, None, store)
+    scorer.reference(eff.ref_aov, job.settings)  # fail on a stale reference before opening a GL context
+    from .gl import Renderer
+
+    with Renderer(scene) as r:
+        scorer.renderer = r
+        return scorer.score_job(job, keep_maps=keep_maps)[0][0]
+
+
+def score(
+    scene: Any,
+    effect: str = "full",
+    technique: str = "default",
+    settings: RenderSettings | str | Path | None = None,
+    *,
+    store: Any = None,
+    keep_maps: bool = False,
+) -> Score:
+    """Public one-call API: ``rtcompare.score("box_on_plane", "shadows", "pcss")``.
+
+    ``settings`` may be a :class:`RenderSettings` or the path of a TOML profile.
+    See :func:`score_scene`.
+    """
+    if isinstance(settings, (str, Path)):
+        settings = RenderSettings.load(settings)
+    return score_scene(scene, effect, technique, settings, store=store, keep_maps=keep_maps)

@@ -1,0 +1,63 @@
+"""The effects table and how techniques map to settings."""
+
+import pytest
+
+from rtcompare import effects
+from rtcompare.effects import EFFECTS, EffectError, get_effect
+from rtcompare.settings import RenderSettings
+
+
+def test_table_matches_design():
+    rows = {e.name: (e.gl_aov, e.ref_aov, e.mask, e.space, e.channels) for e in EFFECTS}
+    assert rows == {
+        "shading": ("shading", "shading", "geometry", "display", 3),
+        "shadows": ("visibility", "visibility", "geometry_lit", "linear", 1),
+        "direct": ("direct", "direct", "geometry", "display", 3),
+        "ao": ("ao", "ao", "geometry", "linear", 1),
+        "full": ("display", "color", "all", "display", 3),
+    }
+    assert [e.name for e in EFFECTS] == ["shading", "shadows", "direct", "ao", "full"]
+    assert get_effect("full").gl_is_display and not get_effect("direct").gl_is_display
+
+
+def test_techniques_per_effect():
+    names = {e.name: e.technique_names for e in EFFECTS}
+    assert names["shadows"] == ("none", "hard", "pcf", "pcss")
+    assert names["ao"] == ("none", "ssao", "ssao_blur")
+    assert names["direct"] == ("default", "none", "hard", "pcf", "pcss")
+    assert names["full"] == ("default", "none", "hard", "pcf", "pcss")
+    assert names["shading"] == ("default",)
+
+
+def test_technique_settings_change_only_their_key():
+    profile = RenderSettings().replace(**{"shadows.technique": "hard", "ao.technique": "ssao", "pcss.filter_taps": 8})
+    for t in ("none", "hard", "pcf", "pcss"):
+        s = get_effect("shadows").settings_for(t, profile)
+        assert s.shadows.technique == t
+        assert s.ao.technique == "ssao"  # the profile's AO stays
+        assert s.pcss.filter_taps == 8
+    for t in ("none", "ssao", "ssao_blur"):
+        s = get_effect("ao").settings_for(t, profile)
+        assert s.ao.technique == t
+        assert s.shadows.technique == "hard"  # shadows at the profile's setting
+    assert get_effect("direct").settings_for("default", profile) is profile
+    assert get_effect("full").settings_for("pcf", profile).shadows.technique == "pcf"
+
+
+def test_unknown_names_list_the_valid_ones():
+    with pytest.raises(EffectError, match="shading, shadows, direct, ao, full"):
+        get_effect("sss")
+    with pytest.raises(EffectError, match="none, hard, pcf, pcss"):
+        get_effect("shadows").technique("vsm")
+
+
+def test_aov_lists():
+    assert effects.reference_aovs() == ("shading", "visibility", "direct", "ao", "color")
+    assert set(effects.gl_aovs()) == {"shading", "visibility", "direct", "ao", "display", "mask"}
+
+
+def test_effects_are_frozen():
+    e = get_effect("ao")
+    with pytest.raises(AttributeError):
+        e.mask = "all"  # type: ignore[misc]
+    assert hash(e) == hash(get_effect("ao"))
