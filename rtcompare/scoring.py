@@ -459,10 +459,28 @@ def plan(pairs: Iterable[tuple[Effect, Technique]], profile: RenderSettings) -> 
 # --------------------------------------------------------------------------- wired up
 
 
+# The three seams to the other parts, looked up at call time (tests replace them).
+
+
 def default_store() -> Any:
+    """``rtcompare.reference.store.ReferenceStore()`` (the committed ``references/``)."""
     from .reference.store import ReferenceStore
 
     return ReferenceStore()
+
+
+def default_renderer_factory() -> Callable[[Any], Any]:
+    """``rtcompare.gl.Renderer``: ``Renderer(scene)`` is a context manager with ``render(settings, w, h)``."""
+    from .gl import Renderer
+
+    return Renderer
+
+
+def default_scene_loader() -> Callable[[Any], Any]:
+    """``rtcompare.scene.load_scene`` (a built-in name or a USD path)."""
+    from .scene import load_scene
+
+    return load_scene
 
 
 def rebuild_command(scene_name: str, aov: str) -> str:
@@ -559,9 +577,7 @@ class SceneScorer:
 
 def _load(scene: Any) -> Any:
     if isinstance(scene, (str, Path)):
-        from .scene import load_scene
-
-        return load_scene(scene)
+        return default_scene_loader()(scene)
     return scene
 
 
@@ -609,9 +625,7 @@ def score_scene(
         return SceneScorer(scene, renderer, store).score_job(job, keep_maps=keep_maps)[0][0]
     scorer = SceneScorer(scene, None, store)
     scorer.reference(eff.ref_aov, job.settings)  # fail on a stale reference before opening a GL context
-    from .gl import Renderer
-
-    with Renderer(scene) as r:
+    with default_renderer_factory()(scene) as r:
         scorer.renderer = r
         return scorer.score_job(job, keep_maps=keep_maps)[0][0]
 

@@ -1,0 +1,71 @@
+"""The HTML quality report: every scene × effect × technique, with images, heatmaps and plots.
+
+:func:`build_report` runs the scoring (:mod:`.pipeline`) and writes the folder
+(:mod:`.html`): ``index.html`` (summary tables and bar charts), one page per
+scene under ``scenes/`` (GL image, reference, error heatmap and SSIM map per
+technique, GL timings, reference cost, warnings), ``report.json`` and
+``summary.md``. The folder is self-contained (relative links, no network).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from ..effects import EFFECTS, Effect
+from ..settings import RenderSettings
+from .pipeline import ReportData, SceneSpec, run_pipeline
+
+__all__ = ["ReportData", "SceneSpec", "build_report", "default_scene_specs"]
+
+
+def default_scene_specs() -> list[SceneSpec]:
+    """Every built-in scene, then the third-party scenes found under ../shared (skipped if they have no references)."""
+    from ..scene.builtin import BUILTIN_SCENES, shared_scene_paths
+
+    specs = [SceneSpec(name) for name in BUILTIN_SCENES]
+    specs += [SceneSpec(path, optional=True) for _, path in sorted(shared_scene_paths().items())]
+    return specs
+
+
+def build_report(
+    scenes: Sequence[SceneSpec | str | Path] | None = None,
+    out: str | Path = "reports/latest",
+    profile: RenderSettings | None = None,
+    *,
+    profile_source: str = "defaults",
+    store: Any = None,
+    load_scene: Callable[[Any], Any] | None = None,
+    renderer_factory: Callable[[Any], Any] | None = None,
+    effects: Sequence[Effect] = EFFECTS,
+    progress: bool = True,
+) -> ReportData:
+    """Score and write a report folder; returns what it showed.
+
+    Parameters
+    ----------
+    scenes : sequence of SceneSpec, built-in names or USD paths, optional
+        All built-in scenes (+ McUsd when ../shared is there) by default.
+    out : path
+        The report folder (created; files in it are replaced atomically).
+    profile : RenderSettings, optional
+    store, load_scene, renderer_factory
+        The reference store, scene loader and GL renderer (``ReferenceStore()``,
+        ``rtcompare.scene.load_scene``, ``rtcompare.gl.Renderer`` by default);
+        tests pass fakes.
+    """
+    from .html import write_report
+
+    specs = default_scene_specs() if scenes is None else [s if isinstance(s, SceneSpec) else SceneSpec(s) for s in scenes]
+    from .. import scoring
+
+    store = store if store is not None else scoring.default_store()
+    load_scene = load_scene or scoring.default_scene_loader()
+    renderer_factory = renderer_factory or scoring.default_renderer_factory()
+    out = Path(out)
+    data = run_pipeline(
+        specs, out, profile or RenderSettings(), store=store, load_scene=load_scene, renderer_factory=renderer_factory,
+        profile_source=profile_source, effects=effects, progress=progress,
+    )
+    write_report(data, out)
+    return data

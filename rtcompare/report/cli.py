@@ -1,0 +1,58 @@
+"""``rtcompare report``: score every scene × effect × technique and write the HTML report."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "report",
+        help="write the HTML quality report",
+        description=(
+            "Render every scene (default: all built-in scenes, plus McUsd when ../shared/scenes is there) with "
+            "every technique of every effect, score each against the committed references and write "
+            "DIR/index.html (a self-contained folder that opens offline), DIR/report.json and DIR/summary.md."
+        ),
+    )
+    p.add_argument("scenes", nargs="*", metavar="SCENE", help="built-in scene names or USD files (default: all)")
+    p.add_argument("--out", default="reports/latest", metavar="DIR", help="report folder (default: reports/latest)")
+    p.add_argument("--profile", metavar="P", help="settings profile (TOML) the techniques are applied on")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--check-browser", action="store_true", help="afterwards, open every page in headless Chromium and fail if an image or script did not load")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ..settings import RenderSettings
+    from . import build_report
+
+    t0 = time.perf_counter()
+    profile = RenderSettings.load(args.profile) if args.profile else RenderSettings()
+    out = Path(args.out)
+    data = build_report(args.scenes or None, out, profile, profile_source=args.profile or "defaults", progress=not args.no_progress)
+    n_scored = sum(1 for s in data.scenes if not s.skipped)
+    print(f"rtcompare: wrote {out / 'index.html'} ({len(data.scores)} scores, {n_scored} scene(s)) in {time.perf_counter() - t0:.1f} s")
+    for sc in data.scenes:
+        if sc.skipped:
+            print(f"rtcompare: {sc.name} not scored: {sc.skipped}", file=sys.stderr)
+    if args.check_browser:
+        from .browser import check_page
+
+        pages = [out / "index.html"] + sorted((out / "scenes").glob("*.html"))
+        bad = 0
+        for page in pages:
+            r = check_page(page, screenshot=out / "screenshots" / f"{page.stem}.png")
+            status = "ok" if r.ok else "FAILED"
+            print(f"browser: {page.relative_to(out)}: {len(r.images)} images, {status}")
+            for src in r.broken_images:
+                print(f"  image did not load: {src}")
+            for e in r.console_errors:
+                print(f"  {e}")
+            bad += not r.ok
+        return 1 if bad else 0
+    return 0

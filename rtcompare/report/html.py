@@ -1,0 +1,176 @@
+"""Write the report folder: index.html, one page per scene, report.json, summary.md.
+
+The HTML comes from Jinja2 templates shipped in ``rtcompare/report/templates``
+with autoescaping on for every template, so scene names, prim paths and
+warnings from a USD file cannot inject markup. Everything is linked relatively
+and nothing is loaded from the network: the folder opens offline and can be
+moved or zipped as a whole.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+from pathlib import Path
+from typing import Any
+
+from .. import __version__
+from ..fsutil import write_text
+from . import images, plots
+from .pipeline import IMG_DIR, ReportData, SceneReport
+
+CHART_DIR = "charts"
+
+
+def fmt_ssim(x: float | None) -> str:
+    return "–" if x is None else f"{x:.4f}"
+
+
+def fmt_psnr(x: float | None) -> str:
+    if x is None:
+        return "–"
+    if math.isinf(x):
+        return "∞" if x > 0 else "−∞"
+    return f"{x:.2f}"
+
+
+def fmt_ms(x: Any) -> str:
+    try:
+        return f"{float(x):.1f}"
+    except (TypeError, ValueError):
+        return "–"
+
+
+def _env():
+    from jinja2 import Environment, PackageLoader, StrictUndefined
+
+    env = Environment(loader=PackageLoader("rtcompare.report", "templates"), autoescape=True, undefined=StrictUndefined, trim_blocks=True, lstrip_blocks=True)
+    env.filters.update(ssim=fmt_ssim, psnr=fmt_psnr, ms=fmt_ms)
+    return env
+
+
+def write_report(data: ReportData, out: Path) -> dict[str, Path]:
+    """Write every file of the report into ``out``; returns the main paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    env = _env()
+    scene_names = [s.name for s in data.scenes if not s.skipped]
+    scores = data.scores
+
+    charts = []
+    for eff in data.effects:
+        rel = f"{CHART_DIR}/ssim_{eff.name}.png"
+        if plots.ssim_bar_chart(eff, scene_names, scores, out / rel):
+            charts.append({"effect": eff, "png": rel})
+
+    for cmap in (images.ERROR_CMAP, images.SSIM_CMAP):
+        images.write_png_fast(out / IMG_DIR / f"colorbar_{cmap}.png", images.colorbar_strip(cmap))
+
+    summary = summary_tables(data)
+    common = dict(data=data, version=__version__, error_cmap=images.ERROR_CMAP, ssim_cmap=images.SSIM_CMAP, ssim_min=images.SSIM_MIN)
+    index = env.get_template("index.html.j2").render(charts=charts, summary=summary, root="", **common)
+    write_text(out / "index.html", index)
+    for sc in data.scenes:
+        if sc.skipped:
+            continue
+        page = env.get_template("scene.html.j2").render(scene=sc, timing_columns=timing_columns(sc), root="../", **common)
+        write_text(out / "scenes" / f"{sc.slug}.html", page)
+    write_text(out / "report.json", json.dumps(report_json(data), indent=1, allow_nan=False) + "\n")
+    write_text(out / "summary.md", summary_markdown(data))
+    return {"index": out / "index.html", "json": out / "report.json", "summary": out / "summary.md"}
+
+
+def timing_columns(sc: SceneReport) -> list[str]:
+    """GL pass names in first-seen order, ``total`` last."""
+    cols: list[str] = []
+    for r in sc.renders:
+        for k in r.timings:
+            if k != "total" and k not in cols:
+                cols.append(k)
+    if any("total" in r.timings for r in sc.renders):
+        cols.append("total")
+    return cols
+
+
+def summary_tables(data: ReportData) -> list[dict[str, Any]]:
+    """Per effect: rows of (scene, cells per technique, best technique, floor)."""
+    out = []
+    for eff in data.effects:
+        rows = []
+        for sc in data.scenes:
+            sec = next((s for s in sc.effects if s.effect.name == eff.name), None)
+            if sec is None:
+                continue
+            cells = {r.technique: r for r in sec.rows}
+            rows.append({"scene": sc, "cells": cells, "floor_ssim": sec.floor_ssim, "floor_psnr": sec.floor_psnr})
+        if rows:
+            out.append({"effect": eff, "techniques": eff.techniques, "rows": rows})
+    return out
+
+
+def report_json(data: ReportData) -> dict[str, Any]:
+    """Every score with scene, effect, technique, settings hash, reference floor and GL timings."""
+    from ..scoring import _json_float
+
+    return {
+        "format": "rtcompare-report/1",
+        "rtcompare_version": __version__,
+        "created": data.created,
+        "wall_s": round(data.wall_s, 3),
+        "python": platform.python_version(),
+        "profile": {"source": data.profile_source, "digest": data.profile.digest(), "settings": data.profile.to_dict()},
+        "scenes": [
+            {
+                "name": sc.name,
+                "source": sc.source,
+                "skipped": sc.skipped or None,
+                "resolution": list(sc.resolution),
+                "warnings": sc.warnings,
+                "gl_warnings": sc.gl_warnings,
+                "reference_warnings": sc.reference_warnings,
+                "renders": [{"settings_digest": r.digest, "serves": r.serves, "gl_timings_ms": r.timings, "wall_ms": round(r.wall_ms, 3)} for r in sc.renders],
+                "references": [
+                    {"aov": ri.aov, "floor_psnr": _json_float(ri.floor_psnr), "floor_ssim": _json_float(ri.floor_ssim), "cost": ri.cost, "resolution": list(ri.shape)}
+                    for ri in sc.references
+                ],
+                "unscored": [{"effect": sec.effect.name, "technique": r.technique, "error": r.error} for sec in sc.effects for r in sec.rows if r.score is None],
+                "load_s": round(sc.load_s, 3),
+                "score_s": round(sc.score_s, 3),
+            }
+            for sc in data.scenes
+        ],
+        "scores": [s.to_dict() for s in data.scores],
+    }
+
+
+def summary_markdown(data: ReportData) -> str:
+    """One Markdown table per effect: scene × technique SSIM / PSNR, best in bold, noise floor last."""
+    lines = [f"# rtcompare report — {data.created}", "", f"Profile: {data.profile_source} (settings {data.profile.digest()}), wall time {data.wall_s:.1f} s.", ""]
+    for table in summary_tables(data):
+        eff = table["effect"]
+        techs = [t.name for t in table["techniques"]]
+        lines += [f"## {eff.name}", "", eff.description, "", "| scene | " + " | ".join(techs) + " | reference floor |", "|---" * (len(techs) + 2) + "|"]
+        for row in table["rows"]:
+            cells = []
+            for t in techs:
+                r = row["cells"].get(t)
+                if r is None or r.score is None:
+                    cells.append("–")
+                    continue
+                txt = f"{fmt_ssim(r.score.ssim)} / {fmt_psnr(r.score.psnr)} dB"
+                cells.append(f"**{txt}**" if r.best else txt)
+            floor = f"{fmt_ssim(row['floor_ssim'])} / {fmt_psnr(row['floor_psnr'])} dB"
+            lines.append(f"| {_md(row['scene'].name)} | " + " | ".join(cells) + f" | {floor} |")
+        lines.append("")
+    lines += ["SSIM / PSNR over each effect's mask; **bold**: best SSIM of the row.", ""]
+    skipped = [sc for sc in data.scenes if sc.skipped]
+    if skipped:
+        lines += ["## Not scored", ""] + [f"- {_md(sc.name)}: {_md(sc.skipped)}" for sc in skipped] + [""]
+    warns = [(sc.name, kind, w) for sc in data.scenes for kind, w in sc.all_warnings]
+    if warns:
+        lines += ["## Warnings", ""] + [f"- {_md(n)} ({k}): {_md(w)}" for n, k, w in warns] + [""]
+    return "\n".join(lines)
+
+
+def _md(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
