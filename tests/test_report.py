@@ -1,0 +1,191 @@
+"""The report folder (rtcompare.report) built from a synthetic renderer and store, and the two CLIs."""
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+from PIL import Image
+
+import scoring_fakes as F
+from rtcompare import cli, scoring
+from rtcompare.errors import ReferenceStoreError
+from rtcompare.report import SceneSpec, build_report
+
+SIZE = 40
+EVIL = "<script>alert('x')</script>"
+
+
+def _loader(scenes):
+    def load(name):
+        if name not in scenes:
+            from rtcompare.errors import SceneError
+
+            raise SceneError(f"{name}: not a built-in scene or a file")
+        return scenes[name]
+
+    return load
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    scenes = {
+        "alpha": F.make_scene("alpha", warnings=(f"/World/Thing {EVIL}: unsupported prim type",)),
+        "b&<c>": F.make_scene("b&<c>"),
+        "ghost": F.make_scene("ghost"),
+    }
+    store = F.FakeStore((SIZE, SIZE), statuses={("ghost", a): "missing" for a in F.AOVS})
+    F.FakeRenderer.instances.clear()
+    data = build_report(
+        [SceneSpec("alpha"), SceneSpec("b&<c>"), SceneSpec("ghost", optional=True)],
+        out, store=store, load_scene=_loader(scenes), renderer_factory=F.FakeRenderer, progress=False,
+    )
+    return out, data, list(F.FakeRenderer.instances)
+
+
+def test_files_written(report):
+    out, data, _ = report
+    for name in ("index.html", "report.json", "summary.md", "scenes/alpha.html", "scenes/b_c.html"):
+        assert (out / name).is_file(), name
+    assert not (out / "scenes" / "ghost.html").exists()
+    assert sorted(p.name for p in (out / "charts").iterdir()) == [f"ssim_{e}.png" for e in sorted(["shading", "shadows", "direct", "ao", "full"])]
+
+
+def test_one_renderer_per_scene_each_settings_rendered_once(report):
+    _, data, renderers = report
+    assert [r.scene.name for r in renderers] == ["alpha", "b&<c>"]  # not the skipped one
+    for r in renderers:
+        assert len(r.renders) == 6 == len(set(r.renders))
+        assert not r.open
+
+
+def _img_srcs(html):
+    return re.findall(r'<img[^>]*\ssrc="([^"]+)"', html)
+
+
+@pytest.mark.parametrize("page", ["index.html", "scenes/alpha.html", "scenes/b_c.html"])
+def test_every_image_link_is_relative_and_exists(report, page):
+    out, _, _ = report
+    html = (out / page).read_text(encoding="utf-8")
+    srcs = _img_srcs(html)
+    assert srcs
+    for src in srcs:
+        assert not re.match(r"^(/|[a-z]+:)", src), src  # relative, no scheme: opens offline
+        assert ((out / page).parent / src).resolve().is_file(), src
+    assert "http://" not in html and "https://" not in html
+
+
+def test_scene_page_images(report):
+    out, _, _ = report
+    html = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
+    srcs = _img_srcs(html)
+    # per scored technique: GL, reference, error map, SSIM map (+ 2 colour bars per effect)
+    assert len([s for s in srcs if "colorbar" not in s]) == 4 * 18
+    with Image.open((out / "scenes" / srcs[2]).resolve()) as im:
+        assert im.size == (SIZE, SIZE)
+    for kind in ("gl_visibility_", "ref_visibility", "err_shadows_pcss", "ssim_shadows_pcss"):
+        assert any(kind in s for s in srcs), kind
+
+
+def test_names_and_warnings_are_escaped(report):
+    out, _, _ = report
+    for page in ("index.html", "scenes/alpha.html", "scenes/b_c.html"):
+        html = (out / page).read_text(encoding="utf-8")
+        assert "<script" not in html, page
+        assert "<c>" not in html
+    index = (out / "index.html").read_text(encoding="utf-8")
+    assert "&lt;script&gt;alert(&#39;x&#39;)&lt;/script&gt;" in index
+    assert "b&amp;&lt;c&gt;" in index
+    assert "shadow map resolution clamped" in index  # GL warnings shown too
+
+
+def test_best_technique_marked(report):
+    out, data, _ = report
+    sc = data.scenes[0]
+    shadows = next(s for s in sc.effects if s.effect.name == "shadows")
+    assert [r.technique for r in shadows.rows if r.best] == ["pcss"]
+    ao = next(s for s in sc.effects if s.effect.name == "ao")
+    assert [r.technique for r in ao.rows if r.best] == ["ssao_blur"]
+    shading = next(s for s in sc.effects if s.effect.name == "shading")
+    assert not any(r.best for r in shading.rows)  # nothing to compare with
+    page = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
+    assert re.search(r'<tr class="best"><td><span class="star">★</span> pcss', page)
+
+
+def test_report_json(report):
+    out, data, _ = report
+    d = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    assert d["format"] == "rtcompare-report/1"
+    assert len(d["scores"]) == 2 * 18
+    s = next(x for x in d["scores"] if x["scene"] == "alpha" and x["effect"] == "shadows" and x["technique"] == "pcss")
+    assert set(s) >= {"ssim", "psnr", "floor_ssim", "floor_psnr", "settings_digest", "gl_timings_ms", "reference_cost"}
+    assert s["floor_psnr"] == 48.0 and s["gl_timings_ms"]["total"] == pytest.approx(5.2)
+    assert s["ssim"] == pytest.approx(next(x.ssim for x in data.scores if x.key == "alpha/shadows/pcss"))
+    ghost = next(x for x in d["scenes"] if x["name"] == "ghost")
+    assert "missing" in ghost["skipped"]
+    alpha = next(x for x in d["scenes"] if x["name"] == "alpha")
+    assert len(alpha["renders"]) == 6 and alpha["references"][0]["cost"]["spp"] == 256
+    assert any(EVIL in w for w in alpha["warnings"])
+
+
+def test_summary_markdown(report):
+    out, _, _ = report
+    md = (out / "summary.md").read_text(encoding="utf-8")
+    assert "## shadows" in md and "| scene | none | hard | pcf | pcss | reference floor |" in md
+    row = next(line for line in md.splitlines() if line.startswith("| alpha |") and "**" in line and line.count("|") == 7)
+    assert row.split("|")[5].strip().startswith("**")  # pcss column bold
+    assert "ghost" in md and "Not scored" in md
+
+
+def test_required_scene_with_missing_reference_fails_before_rendering(tmp_path):
+    scenes = {"alpha": F.make_scene("alpha"), "beta": F.make_scene("beta")}
+    store = F.FakeStore((SIZE, SIZE), statuses={("beta", "ao"): "stale"})
+    F.FakeRenderer.instances.clear()
+    with pytest.raises(ReferenceStoreError, match="rtcompare references build beta --aov ao"):
+        build_report(["alpha", "beta"], tmp_path / "r", store=store, load_scene=_loader(scenes), renderer_factory=F.FakeRenderer, progress=False)
+    assert F.FakeRenderer.instances == []
+    assert not (tmp_path / "r" / "index.html").exists()
+
+
+@pytest.fixture
+def fake_parts(monkeypatch):
+    store = F.FakeStore((SIZE, SIZE), statuses={("stale_one", "visibility"): "stale"})
+    monkeypatch.setattr(scoring, "default_store", lambda: store)
+    monkeypatch.setattr(scoring, "default_renderer_factory", lambda: F.FakeRenderer)
+    scenes = {n: F.make_scene(n) for n in ("alpha", "stale_one")}
+    monkeypatch.setattr(scoring, "default_scene_loader", lambda: _loader(scenes))
+    return store
+
+
+def test_report_cli(fake_parts, tmp_path, capsys):
+    out = tmp_path / "cli-report"
+    assert cli.main(["report", "alpha", "--out", str(out), "--no-progress"]) == 0
+    assert (out / "index.html").is_file()
+    assert "wrote" in capsys.readouterr().out
+    assert cli.main(["report", "nope", "--out", str(out), "--no-progress"]) == 2
+    assert "nope: not a built-in scene" in capsys.readouterr().err
+
+
+def test_score_cli_table_and_json(fake_parts, capsys):
+    assert cli.main(["score", "alpha", "--effect", "shadows"]) == 0
+    text = capsys.readouterr().out
+    lines = text.splitlines()
+    assert lines[1].split()[:4] == ["effect", "technique", "SSIM", "PSNR"]
+    assert [ln.split()[1] for ln in lines[2:]] == ["none", "hard", "pcf", "pcss"]
+    assert "48.00" in lines[2]  # the noise floor beside the score
+    assert cli.main(["score", "alpha", "--technique", "ssao", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert [(s["effect"], s["technique"]) for s in d["scores"]] == [("ao", "ssao")]
+
+
+def test_score_cli_errors_are_one_line(fake_parts, capsys):
+    assert cli.main(["score", "stale_one", "--effect", "shadows"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert err.startswith("rtcompare: error: ") and "rtcompare references build stale_one --aov visibility" in err
+    assert cli.main(["score", "alpha", "--effect", "ao", "--technique", "pcss"]) == 2
+    assert "no technique 'pcss'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        cli.main(["score", "alpha", "--effect", "bogus"])
+    assert e.value.code == 2
