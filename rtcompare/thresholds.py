@@ -1,0 +1,302 @@
+"""Regression thresholds: ``references/thresholds.toml``.
+
+One entry per (scene, effect, technique) that the report scores: the minimum
+SSIM and the minimum PSNR a render must reach, and where those numbers came
+from (the score they were derived from, the margin subtracted, the date and the
+commit), so that a reader of the file can tell why every number is what it is.
+
+The file is written by ``rtcompare thresholds update`` only. Raising a
+threshold is routine; lowering one is a deliberate act (``--allow-lower``) and
+is listed as such, so a regression cannot be waved through by re-deriving the
+thresholds from worse scores.
+
+The maths here is pure (no GL, no Mitsuba): :func:`derive`, :func:`check` and
+:func:`plan_update` take plain score records, so they are tested without
+rendering anything.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+import subprocess
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping
+
+from .errors import RtcompareError
+from .fsutil import write_text
+
+#: Where the project's thresholds live, relative to the repository root.
+DEFAULT_PATH = Path(__file__).resolve().parents[1] / "references" / "thresholds.toml"
+
+#: Default margins: a threshold is the score it was derived from minus these.
+#: SSIM 0.005 and PSNR 0.5 dB are several times the run-to-run spread of a
+#: deterministic llvmpipe render (zero) and well below the gap between two
+#: techniques, so a real regression of a technique trips them.
+MARGIN_SSIM = 0.005
+MARGIN_PSNR = 0.5
+
+Key = tuple[str, str, str]  # (scene, effect, technique)
+
+
+class ThresholdsError(RtcompareError):
+    """The thresholds file is malformed or an update is refused."""
+
+
+@dataclass(frozen=True)
+class Threshold:
+    """Minimum scores for one (scene, effect, technique).
+
+    Attributes
+    ----------
+    min_ssim : float
+        Masked SSIM (Wang et al.) a render must reach, in [-1, 1].
+    min_psnr : float
+        Masked PSNR in dB a render must reach (``inf`` only if derived from
+        identical images).
+    derived_ssim, derived_psnr : float
+        The scores the minimums were derived from.
+    margin_ssim, margin_psnr : float
+        What was subtracted from the derived scores.
+    date : str
+        ISO date of the update that wrote this entry.
+    commit : str
+        Short git commit the scores were measured on (``+dirty`` when the tree
+        had uncommitted changes), or ``unknown``.
+    """
+
+    min_ssim: float
+    min_psnr: float
+    derived_ssim: float
+    derived_psnr: float
+    margin_ssim: float = MARGIN_SSIM
+    margin_psnr: float = MARGIN_PSNR
+    date: str = ""
+    commit: str = ""
+
+
+@dataclass(frozen=True)
+class Measured:
+    """One measured score, the input of :func:`check` and :func:`plan_update`."""
+
+    scene: str
+    effect: str
+    technique: str
+    ssim: float
+    psnr: float
+
+    @property
+    def key(self) -> Key:
+        return (self.scene, self.effect, self.technique)
+
+
+@dataclass(frozen=True)
+class Shortfall:
+    """A score under its threshold; ``by`` is threshold − score (> 0)."""
+
+    key: Key
+    metric: str  # "ssim" | "psnr"
+    score: float
+    threshold: float
+
+    @property
+    def by(self) -> float:
+        return self.threshold - self.score
+
+
+@dataclass(frozen=True)
+class Move:
+    """A threshold that an update changes (``old`` None: a new entry)."""
+
+    key: Key
+    metric: str
+    old: float | None
+    new: float
+
+    @property
+    def lowered(self) -> bool:
+        return self.old is not None and self.new < self.old
+
+    def describe(self) -> str:
+        name = "/".join(self.key)
+        if self.old is None:
+            return f"{name} {self.metric}: new {self.new:.4f}"
+        arrow = "lowered" if self.lowered else "raised"
+        return f"{name} {self.metric}: {self.old:.4f} -> {self.new:.4f} ({arrow} by {abs(self.new - self.old):.4f})"
+
+
+@dataclass(frozen=True)
+class UpdatePlan:
+    """What an update would write: the new table and every move."""
+
+    thresholds: dict[Key, Threshold]
+    moves: tuple[Move, ...] = field(default_factory=tuple)
+
+    @property
+    def lowered(self) -> tuple[Move, ...]:
+        return tuple(m for m in self.moves if m.lowered)
+
+
+def derive(m: Measured, *, margin_ssim: float = MARGIN_SSIM, margin_psnr: float = MARGIN_PSNR,
+           date: str = "", commit: str = "") -> Threshold:
+    """The threshold a measured score implies: score − margin (PSNR inf stays inf)."""
+    if margin_ssim < 0 or margin_psnr < 0:
+        raise ThresholdsError(f"margins must be >= 0 (got ssim {margin_ssim}, psnr {margin_psnr})")
+    return Threshold(
+        min_ssim=round(m.ssim - margin_ssim, 6),
+        min_psnr=m.psnr if math.isinf(m.psnr) else round(m.psnr - margin_psnr, 4),
+        derived_ssim=round(m.ssim, 6),
+        derived_psnr=m.psnr if math.isinf(m.psnr) else round(m.psnr, 4),
+        margin_ssim=margin_ssim,
+        margin_psnr=margin_psnr,
+        date=date,
+        commit=commit,
+    )
+
+
+def check(thresholds: Mapping[Key, Threshold], scores: Iterable[Measured]) -> list[Shortfall]:
+    """Every score that falls short of its threshold (scores without one are ignored)."""
+    out: list[Shortfall] = []
+    for m in scores:
+        t = thresholds.get(m.key)
+        if t is None:
+            continue
+        if not m.ssim >= t.min_ssim:  # written so that NaN counts as short
+            out.append(Shortfall(m.key, "ssim", m.ssim, t.min_ssim))
+        if not m.psnr >= t.min_psnr:
+            out.append(Shortfall(m.key, "psnr", m.psnr, t.min_psnr))
+    return out
+
+
+def plan_update(current: Mapping[Key, Threshold], scores: Iterable[Measured], *,
+                margin_ssim: float = MARGIN_SSIM, margin_psnr: float = MARGIN_PSNR,
+                date: str = "", commit: str = "") -> UpdatePlan:
+    """The thresholds after re-deriving the given scores; entries not scored are kept."""
+    table = dict(current)
+    moves: list[Move] = []
+    for m in scores:
+        new = derive(m, margin_ssim=margin_ssim, margin_psnr=margin_psnr, date=date, commit=commit)
+        old = current.get(m.key)
+        for metric in ("ssim", "psnr"):
+            o = None if old is None else getattr(old, f"min_{metric}")
+            n = getattr(new, f"min_{metric}")
+            if o is None or n != o:
+                moves.append(Move(m.key, metric, o, n))
+        if old is not None and old.min_ssim == new.min_ssim and old.min_psnr == new.min_psnr:
+            continue  # unchanged: keep its provenance as it was
+        table[m.key] = new
+    return UpdatePlan(table, tuple(moves))
+
+
+def match(key: Key, pattern: str) -> bool:
+    """Whether ``key`` matches ``SCENE/EFFECT/TECHNIQUE``, each part a name or ``*``."""
+    parts = pattern.split("/")
+    if len(parts) > 3 or not all(parts):
+        raise ThresholdsError(f"--only {pattern!r}: expected SCENE[/EFFECT[/TECHNIQUE]] (parts may be *)")
+    return all(p == "*" or p == k for p, k in zip(parts, key))
+
+
+# --------------------------------------------------------------------- file I/O
+
+
+def load(path: str | os.PathLike = DEFAULT_PATH) -> dict[Key, Threshold]:
+    """Read a thresholds file; a missing file is an empty table."""
+    path = Path(path)
+    if not path.exists():
+        return {}
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ThresholdsError(f"{path}: not valid TOML ({exc})") from None
+    known = set(Threshold.__dataclass_fields__)
+    required = {"min_ssim", "min_psnr", "derived_ssim", "derived_psnr"}
+    table: dict[Key, Threshold] = {}
+    for scene, effects in data.items():
+        for effect, techniques in _table(effects, path, scene).items():
+            for technique, entry in _table(techniques, path, f"{scene}.{effect}").items():
+                name = f"{scene}.{effect}.{technique}"
+                entry = _table(entry, path, name)
+                unknown = set(entry) - known
+                if unknown:
+                    raise ThresholdsError(f"{path}: [{name}] has unknown key(s) {', '.join(sorted(unknown))}")
+                missing = required - set(entry)
+                if missing:
+                    raise ThresholdsError(f"{path}: [{name}] lacks {', '.join(sorted(missing))}")
+                try:
+                    table[(scene, effect, technique)] = Threshold(**{
+                        k: (str(v) if k in ("date", "commit") else float(v)) for k, v in entry.items()})
+                except (TypeError, ValueError):
+                    raise ThresholdsError(f"{path}: [{name}] has a non-numeric value") from None
+    return table
+
+
+def _table(value, path: Path, name: str) -> dict:
+    if not isinstance(value, dict):
+        raise ThresholdsError(f"{path}: {name} must be a table of tables, got {type(value).__name__}")
+    return value
+
+
+def _num(x: float) -> str:
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return repr(float(x))
+
+
+def dumps(thresholds: Mapping[Key, Threshold]) -> str:
+    """Serialise to TOML, sorted, with a header that says how the file is made."""
+    lines = [
+        "# Regression thresholds: minimum masked SSIM and PSNR per scene, effect and technique.",
+        "# Written by `rtcompare thresholds update` (never by hand): min = derived score - margin.",
+        "# Lowering a threshold needs `--allow-lower`; see README, \"Regression thresholds\".",
+        "",
+    ]
+    for key in sorted(thresholds):
+        t = thresholds[key]
+        lines.append(f"[{'.'.join(_toml_key(k) for k in key)}]")
+        lines.append(f"min_ssim = {_num(t.min_ssim)}")
+        lines.append(f"min_psnr = {_num(t.min_psnr)}")
+        lines.append(f"derived_ssim = {_num(t.derived_ssim)}")
+        lines.append(f"derived_psnr = {_num(t.derived_psnr)}")
+        lines.append(f"margin_ssim = {_num(t.margin_ssim)}")
+        lines.append(f"margin_psnr = {_num(t.margin_psnr)}")
+        lines.append(f'date = "{t.date}"')
+        lines.append(f'commit = "{t.commit}"')
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _toml_key(k: str) -> str:
+    if k and all(c.isalnum() or c in "_-" for c in k):
+        return k
+    return '"' + k.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def save(thresholds: Mapping[Key, Threshold], path: str | os.PathLike = DEFAULT_PATH) -> None:
+    """Atomically write the thresholds file."""
+    write_text(path, dumps(thresholds))
+
+
+def provenance(repo: Path | None = None) -> tuple[str, str]:
+    """Today's ISO date and the short commit of ``repo`` (``+dirty`` if modified)."""
+    repo = repo or DEFAULT_PATH.parents[1]
+    date = _dt.date.today().isoformat()
+    try:
+        commit = subprocess.run(["git", "-C", str(repo), "rev-parse", "--short", "HEAD"],
+                                capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+        if dirty:
+            commit += "+dirty"
+    except (OSError, subprocess.CalledProcessError):
+        commit = "unknown"
+    return date, commit
+
+
+__all__ = [
+    "DEFAULT_PATH", "MARGIN_SSIM", "MARGIN_PSNR", "Threshold", "Measured", "Shortfall", "Move",
+    "UpdatePlan", "ThresholdsError", "derive", "check", "plan_update", "match", "load", "dumps",
+    "save", "provenance",
+]

@@ -1,0 +1,89 @@
+"""Thresholds file maths and I/O (pure: no rendering)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from rtcompare import thresholds as th
+
+
+def m(ssim, psnr, key=("box_on_plane", "shadows", "pcss")):
+    return th.Measured(*key, ssim=ssim, psnr=psnr)
+
+
+def test_derive_subtracts_margins_and_keeps_provenance():
+    t = th.derive(m(0.9312, 31.25), margin_ssim=0.005, margin_psnr=0.5, date="2026-12-13", commit="abc")
+    assert t.min_ssim == pytest.approx(0.9262)
+    assert t.min_psnr == pytest.approx(30.75)
+    assert (t.derived_ssim, t.derived_psnr) == (0.9312, 31.25)
+    assert (t.date, t.commit) == ("2026-12-13", "abc")
+
+
+def test_derive_keeps_inf_psnr_and_rejects_negative_margin():
+    assert math.isinf(th.derive(m(1.0, math.inf)).min_psnr)
+    with pytest.raises(th.ThresholdsError, match="margins"):
+        th.derive(m(0.9, 30), margin_ssim=-0.1)
+
+
+def test_check_reports_each_metric_short_by_how_much():
+    table = {("box_on_plane", "shadows", "pcss"): th.derive(m(0.95, 32.0))}
+    assert th.check(table, [m(0.95, 32.0)]) == []
+    short = th.check(table, [m(0.90, 31.0)])
+    assert [s.metric for s in short] == ["ssim", "psnr"]
+    assert short[0].by == pytest.approx(0.045)
+    assert short[1].by == pytest.approx(0.5)
+    # NaN is never good enough; unscored keys are ignored
+    assert len(th.check(table, [m(math.nan, 40.0)])) == 1
+    assert th.check(table, [m(0.1, 1.0, key=("x", "y", "z"))]) == []
+
+
+def test_plan_update_lists_raised_lowered_and_new():
+    key = ("box_on_plane", "shadows", "pcss")
+    table = {key: th.derive(m(0.95, 32.0))}
+    plan = th.plan_update(table, [m(0.96, 31.0), m(0.8, 20.0, key=("relief", "ao", "ssao"))])
+    moves = {(mv.key, mv.metric): mv for mv in plan.moves}
+    assert not moves[(key, "ssim")].lowered and moves[(key, "ssim")].new > moves[(key, "ssim")].old
+    assert moves[(key, "psnr")].lowered
+    assert moves[(("relief", "ao", "ssao"), "ssim")].old is None
+    assert [mv.metric for mv in plan.lowered] == ["psnr"]
+    assert "lowered" in plan.lowered[0].describe()
+
+
+def test_plan_update_unchanged_keeps_old_provenance():
+    key = ("a", "b", "c")
+    old = th.derive(m(0.9, 30.0, key), date="2020-01-01", commit="old")
+    plan = th.plan_update({key: old}, [m(0.9, 30.0, key)], date="2026-12-13", commit="new")
+    assert plan.moves == () and plan.thresholds[key].commit == "old"
+
+
+def test_round_trip_and_strict_parsing(tmp_path):
+    table = {
+        ("box_on_plane", "shadows", "pcss"): th.derive(m(0.95, 32.0), date="2026-12-13", commit="abc"),
+        ("McUsd", "full", "default"): th.derive(m(0.7, math.inf, ("McUsd", "full", "default"))),
+    }
+    path = tmp_path / "thresholds.toml"
+    th.save(table, path)
+    assert th.load(path) == table
+    assert "Written by `rtcompare thresholds update`" in path.read_text()
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[a.b.c]\nmin_ssim = 0.9\nmin_psnr = 30\nderived_ssim = 0.91\nderived_psnr = 31\nmin_sssim = 1\n")
+    with pytest.raises(th.ThresholdsError, match=r"bad.toml: \[a.b.c\] has unknown key\(s\) min_sssim"):
+        th.load(bad)
+    bad.write_text("[a.b.c]\nmin_ssim = 0.9\n")
+    with pytest.raises(th.ThresholdsError, match="lacks derived_psnr, derived_ssim, min_psnr"):
+        th.load(bad)
+    bad.write_text("[a.b.c\n")
+    with pytest.raises(th.ThresholdsError, match="not valid TOML"):
+        th.load(bad)
+    assert th.load(tmp_path / "absent.toml") == {}
+
+
+def test_match_patterns():
+    key = ("relief", "ao", "ssao")
+    assert th.match(key, "relief") and th.match(key, "relief/ao") and th.match(key, "*/ao/ssao")
+    assert not th.match(key, "relief/shadows")
+    with pytest.raises(th.ThresholdsError, match="--only"):
+        th.match(key, "a//b")
