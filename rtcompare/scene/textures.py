@@ -1,0 +1,138 @@
+"""Decoding UsdUVTexture images into :class:`~rtcompare.scene.model.Texture` arrays.
+
+An image file is read and colour-decoded once per (file, colour space) and kept
+as a (H, W, 4) RGBA float32 array; each material input that samples it then gets
+its own :class:`Texture` with the output channel(s) selected and the node's
+``scale`` and ``bias`` applied. Identical requests share one ``Texture`` object,
+so a renderer that uploads by identity uploads each one once.
+
+Channel expansion (as UsdUVTexture specifies): a 1-channel image is (L, L, L, 1),
+a 2-channel image is (L, L, L, A), a 3-channel image is (R, G, B, 1).
+
+``sourceColorSpace``: ``sRGB`` decodes R, G, B (never alpha) with the sRGB curve;
+``raw`` keeps the stored values; ``auto`` (and an unauthored value) means sRGB for
+8-bit images with three or four channels and raw otherwise (single-channel
+masks, 16-bit and float images), which is the rule Hydra's image loader applies.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..color import srgb_decode
+from ..errors import ImageFileError
+from .model import Texture
+
+CHANNEL_OUTPUTS = {"r": (0,), "g": (1,), "b": (2,), "a": (3,), "rgb": (0, 1, 2), "rgba": (0, 1, 2, 3)}
+COLOR_SPACES = ("auto", "raw", "sRGB")
+
+
+def expand_to_rgba(encoded: np.ndarray) -> np.ndarray:
+    """(H, W, C) with C in 1..4 → (H, W, 4) following UsdUVTexture's channel rules."""
+    a = np.asarray(encoded, dtype=np.float32)
+    if a.ndim == 2:
+        a = a[:, :, None]
+    c = a.shape[2]
+    h, w = a.shape[:2]
+    ones = np.ones((h, w, 1), np.float32)
+    if c == 1:
+        return np.concatenate([a, a, a, ones], axis=2)
+    if c == 2:
+        return np.concatenate([a[:, :, :1]] * 3 + [a[:, :, 1:2]], axis=2)
+    if c == 3:
+        return np.concatenate([a, ones], axis=2)
+    return np.ascontiguousarray(a[:, :, :4])
+
+
+def _is_8bit(path: Path) -> bool:
+    if path.suffix.lower() == ".exr":
+        return False
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return im.mode in ("L", "LA", "RGB", "RGBA", "P", "PA", "1")
+
+
+def resolve_color_space(path: Path, color_space: str, channels: int) -> str:
+    """The effective colour space ("sRGB" or "raw") of a file for an authored ``sourceColorSpace``."""
+    if color_space == "sRGB":
+        return "sRGB"
+    if color_space == "raw":
+        return "raw"
+    return "sRGB" if channels >= 3 and _is_8bit(path) else "raw"
+
+
+class TextureCache:
+    """Decodes each image file once and hands out :class:`Texture` objects.
+
+    Errors reading a file are raised as :class:`~rtcompare.errors.ImageFileError`
+    (the loader turns them into a warning and the input's fallback value).
+    """
+
+    def __init__(self) -> None:
+        self._decoded: dict[tuple[str, str], tuple[np.ndarray, str]] = {}
+        self._textures: dict[tuple, Texture] = {}
+        self.decode_count = 0
+
+    def decoded(self, path: str | os.PathLike, color_space: str = "auto") -> tuple[np.ndarray, str]:
+        """Return ((H, W, 4) float32 linear RGBA, effective colour space) for ``path``."""
+        path = Path(path)
+        if color_space not in COLOR_SPACES:
+            raise ValueError(f"unknown colour space {color_space!r}")
+        key = (str(path), color_space)
+        hit = self._decoded.get(key)
+        if hit is not None:
+            return hit
+        from ..imageio import read_image
+
+        encoded = read_image(path)
+        cs = resolve_color_space(path, color_space, encoded.shape[2])
+        rgba = expand_to_rgba(encoded)
+        if cs == "sRGB":
+            rgba[:, :, :3] = srgb_decode(rgba[:, :, :3]).astype(np.float32)
+        rgba.setflags(write=False)
+        self.decode_count += 1
+        self._decoded[key] = (rgba, cs)
+        return rgba, cs
+
+    def texture(
+        self,
+        path: str | os.PathLike,
+        *,
+        channels: str = "rgb",
+        color_space: str = "auto",
+        scale=(1.0, 1.0, 1.0, 1.0),
+        bias=(0.0, 0.0, 0.0, 0.0),
+        wrap_s: str = "repeat",
+        wrap_t: str = "repeat",
+        uv_set: str = "st",
+    ) -> Texture:
+        """A :class:`Texture` for one UsdUVTexture output.
+
+        Parameters
+        ----------
+        channels : {"r", "g", "b", "a", "rgb", "rgba"}
+            The UsdUVTexture output the material reads.
+        scale, bias : (4,) float
+            Applied per RGBA channel after decoding: ``value * scale + bias``.
+        """
+        if channels not in CHANNEL_OUTPUTS:
+            raise ValueError(f"unknown texture output {channels!r}")
+        scale = tuple(float(x) for x in scale)
+        bias = tuple(float(x) for x in bias)
+        key = (str(path), color_space, channels, scale, bias, wrap_s, wrap_t, uv_set)
+        hit = self._textures.get(key)
+        if hit is not None:
+            return hit
+        rgba, cs = self.decoded(path, color_space)
+        sel = list(CHANNEL_OUTPUTS[channels])
+        data = rgba[:, :, sel] * np.asarray(scale, np.float32)[sel] + np.asarray(bias, np.float32)[sel]
+        tex = Texture(data, source=str(path), channels=channels, color_space=cs, wrap_s=wrap_s, wrap_t=wrap_t, uv_set=uv_set)
+        self._textures[key] = tex
+        return tex
+
+
+__all__ = ["CHANNEL_OUTPUTS", "COLOR_SPACES", "ImageFileError", "TextureCache", "expand_to_rgba", "resolve_color_space"]

@@ -1,0 +1,856 @@
+"""USD stage → :class:`~rtcompare.scene.model.Scene`.
+
+The loader walks the *composed* stage (references, payloads, variants and
+instancing are USD's job; instance proxies are traversed), and converts
+everything into the neutral model: world space, metres, right-handed, +Y up.
+
+Conventions and choices (what a user may want to know):
+
+- Time: every attribute is read at ``Usd.TimeCode.EarliestTime()`` (the default
+  value, or the first time sample when only samples are authored).
+- Units and axes: the stage's ``metersPerUnit`` scales and its ``upAxis = Z``
+  rotates (-90° about X) every transform, so points, light sizes, clipping
+  ranges and bounds come out in Y-up metres.
+- Meshes: polygons are fan-triangulated; ``orientation = leftHanded`` and a
+  negative-determinant world transform each reverse the winding (both cancel),
+  so triangles are counter-clockwise around their geometric normals. Primvars
+  ``normals`` (or the ``normals`` attribute) and ``st`` are read with constant,
+  uniform, vertex, varying and faceVarying interpolation, indexed or not. Where
+  every attribute is per point the points stay shared; otherwise the mesh is
+  expanded to one vertex per triangle corner. Without authored normals,
+  area-weighted smooth vertex normals are computed. Subdivision surfaces are
+  rendered as their polygonal cage (with a warning).
+- Implicit Cube, Sphere, Cylinder, Cone, Capsule and Plane are tessellated by
+  :mod:`rtcompare.scene.shapes`.
+- Only ``default`` and ``render`` purposes are loaded; invisible prims and their
+  descendants are skipped.
+- Materials: UsdPreviewSurface inputs, each a constant or a UsdUVTexture (see
+  :mod:`rtcompare.scene.textures`). A texture that is missing or unreadable gives
+  a warning and the input's fallback: the texture node's authored ``fallback``,
+  else the surface input's authored value, else UsdPreviewSurface's default (a
+  missing normal map means no normal map). Gprims without a material use their
+  constant ``displayColor`` when authored, else the UsdPreviewSurface defaults.
+  Material bindings on ``GeomSubset`` s split a mesh into one :class:`Mesh` per
+  material.
+- Lights: radiance = color × intensity × 2^exposure (× the blackbody colour
+  when ``enableColorTemperature``), divided by the world-space area when
+  ``normalize`` is on. DistantLight irradiance is radiance × π·sin²(angle/2), or
+  the intensity itself when normalized. A second DomeLight, unknown light
+  types and shaping (cone < 180°) give warnings.
+- Camera: the one named by ``customLayerData.cameraSettings.boundCamera``, else
+  the first Camera prim, else a camera framing the scene's bounds (warning).
+  ``Camera.exposure`` is the camera's ``exposure`` attribute when authored,
+  else 0.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ImageFileError, SceneError
+from . import geometry, shapes
+from .builtin import USD_SUFFIXES, resolve_scene_path, scene_name
+from .model import (
+    Camera,
+    DiskLight,
+    DistantLight,
+    DomeLight,
+    Material,
+    Mesh,
+    RectLight,
+    Scene,
+    SphereLight,
+    Texture,
+)
+from .textures import TextureCache
+
+# UsdPreviewSurface inputs → (Material field, kind, UsdPreviewSurface default).
+_SURFACE_INPUTS = {
+    "diffuseColor": ("diffuse_color", "color", (0.18, 0.18, 0.18)),
+    "emissiveColor": ("emissive_color", "color", (0.0, 0.0, 0.0)),
+    "specularColor": ("specular_color", "color", (0.0, 0.0, 0.0)),
+    "metallic": ("metallic", "float", 0.0),
+    "roughness": ("roughness", "float", 0.5),
+    "opacity": ("opacity", "float", 1.0),
+    "normal": ("normal", "normal", None),
+}
+_WRAP = {"repeat": "repeat", "clamp": "clamp", "mirror": "mirror", "black": "black", "useMetadata": "repeat"}
+_DEFAULT_MATERIAL = "<default>"
+
+
+def _pxr():
+    try:
+        from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdShade  # noqa: F401
+    except ImportError as exc:  # pragma: no cover - usd-core is a hard dependency
+        raise SceneError(f"the USD Python bindings are not installed ({exc}); pip install usd-core") from None
+    import pxr
+
+    return pxr
+
+
+def _tf_message(exc: Exception) -> str:
+    """The most specific message of a (multi-line) ``Tf.ErrorException`` on one line."""
+    text = str(exc)
+    msgs = re.findall(r" : '(.*?)'(?=\s*(?:\n\tError in|$))", text, flags=re.S)
+    msg = msgs[0] if msgs else text
+    return " ".join(msg.split())
+
+
+def _matrix(gf_matrix) -> np.ndarray:
+    """Gf.Matrix4d (row vectors) → (4, 4) float64 acting on column vectors."""
+    return np.array(gf_matrix, dtype=np.float64).reshape(4, 4).T
+
+
+def stage_to_world(up_axis: str, meters_per_unit: float) -> np.ndarray:
+    """(4, 4) correction from stage coordinates to Y-up metres."""
+    m = np.eye(4) * meters_per_unit
+    m[3, 3] = 1.0
+    if up_axis == "Z":
+        rot = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0], [0, -1.0, 0, 0], [0, 0, 0, 1.0]])
+        m = rot @ m
+    return m
+
+
+@dataclass
+class _Context:
+    stage: object
+    path: Path
+    time: object
+    xf_cache: object
+    correction: np.ndarray
+    textures: TextureCache
+    warnings: list[str] = field(default_factory=list)
+    materials: dict[str, int] = field(default_factory=dict)
+    material_prims: list = field(default_factory=list)  # (key, prim or display colour)
+    double_sided: set[str] = field(default_factory=set)
+
+    def warn(self, msg: str) -> None:
+        if msg not in self.warnings:
+            self.warnings.append(msg)
+
+    def world(self, prim) -> np.ndarray:
+        return self.correction @ _matrix(self.xf_cache.GetLocalToWorldTransform(prim))
+
+    def get(self, attr, default=None):
+        if not attr or not attr.HasValue():
+            return default
+        v = attr.Get(self.time)
+        return default if v is None else v
+
+
+# --------------------------------------------------------------------------- entry point
+
+
+def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache | None = None) -> Scene:
+    """Load a built-in scene by name, or a USD file (.usd/.usda/.usdc/.usdz) by path.
+
+    Parameters
+    ----------
+    path_or_name : str or path-like
+        A name from :data:`rtcompare.scene.builtin.BUILTIN_SCENES` or a path.
+    texture_cache : TextureCache, optional
+        Share decoded images between several loads.
+
+    Returns
+    -------
+    Scene
+        ``Scene.name`` is the built-in name or the file's stem; ``warnings`` lists
+        everything skipped or replaced.
+
+    Raises
+    ------
+    SceneError
+        The file is missing, not USD, malformed, has no renderable geometry, or
+        a prim holds NaN/inf points (the message names the file or the prim).
+    """
+    path = resolve_scene_path(path_or_name)
+    pxr = _pxr()
+    Usd, UsdGeom, Tf = pxr.Usd, pxr.UsdGeom, pxr.Tf
+    if path.suffix.lower() not in USD_SUFFIXES:
+        raise SceneError(f"{path}: not a USD file (expected {', '.join(USD_SUFFIXES)})")
+    try:
+        stage = Usd.Stage.Open(str(path), Usd.Stage.LoadAll)
+    except Tf.ErrorException as exc:
+        raise SceneError(f"{path}: cannot open as USD: {_tf_message(exc)}") from None
+    if stage is None:
+        raise SceneError(f"{path}: cannot open as USD")
+    up = UsdGeom.GetStageUpAxis(stage)
+    mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
+    if up not in ("Y", "Z"):
+        raise SceneError(f"{path}: unsupported upAxis {up!r}")
+    if not (mpu > 0 and math.isfinite(mpu)):
+        raise SceneError(f"{path}: metersPerUnit must be positive, got {mpu}")
+    time = Usd.TimeCode.EarliestTime()
+    ctx = _Context(
+        stage=stage,
+        path=path,
+        time=time,
+        xf_cache=UsdGeom.XformCache(time),
+        correction=stage_to_world(up, mpu),
+        textures=texture_cache if texture_cache is not None else TextureCache(),
+    )
+    meshes: list[Mesh] = []
+    lights: list = []
+    cameras: list = []
+    subdiv: list[str] = []
+    for prim in _renderable_prims(ctx):
+        if prim.IsA(UsdGeom.Camera):
+            cameras.append(prim)
+        elif _is_light(pxr, prim):
+            light = _light(ctx, pxr, prim)
+            if light is not None:
+                lights.append(light)
+        elif prim.IsA(UsdGeom.Mesh):
+            meshes.extend(_mesh(ctx, pxr, prim, subdiv))
+        elif prim.IsA(UsdGeom.Gprim):
+            meshes.extend(_implicit(ctx, pxr, prim))
+    if subdiv:
+        ctx.warn(
+            f"{len(subdiv)} mesh(es) use a subdivision scheme ({subdiv[0]}{', ...' if len(subdiv) > 1 else ''}); "
+            "rendered as their polygonal cage"
+        )
+    meshes = [m for m in meshes if m.triangle_count > 0]
+    if not meshes:
+        raise SceneError(f"{path}: no renderable geometry (no visible Mesh or implicit prim with triangles)")
+    domes = [l for l in lights if isinstance(l, DomeLight)]
+    if len(domes) > 1:
+        ctx.warn(f"{len(domes)} DomeLights; only {domes[0].name} is used")
+        lights = [l for l in lights if not isinstance(l, DomeLight) or l is domes[0]]
+    if not lights:
+        ctx.warn("no lights in the stage")
+    materials = _build_materials(ctx, pxr)
+    bounds = np.stack([np.min([m.bounds[0] for m in meshes], axis=0), np.max([m.bounds[1] for m in meshes], axis=0)])
+    camera = _camera(ctx, pxr, cameras, bounds)
+    return Scene(
+        name=scene_name(path_or_name),
+        meshes=tuple(meshes),
+        materials=tuple(materials),
+        lights=tuple(lights),
+        camera=camera,
+        source=str(path),
+        warnings=tuple(ctx.warnings),
+        meters_per_unit=mpu,
+        up_axis=up,
+    )
+
+
+def _renderable_prims(ctx: _Context):
+    """Prims to convert, skipping invisible subtrees and proxy/guide purposes."""
+    pxr = _pxr()
+    Usd, UsdGeom = pxr.Usd, pxr.UsdGeom
+    it = iter(Usd.PrimRange(ctx.stage.GetPseudoRoot(), Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)))
+    for prim in it:
+        if prim.IsA(UsdGeom.Imageable):
+            img = UsdGeom.Imageable(prim)
+            if ctx.get(img.GetVisibilityAttr(), "inherited") == "invisible":
+                it.PruneChildren()
+                continue
+            purpose = ctx.get(img.GetPurposeAttr(), "default")
+            if purpose not in ("default", "render"):
+                it.PruneChildren()
+                continue
+        yield prim
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+def _material_key(ctx: _Context, pxr, prim, material_prim=None) -> int:
+    """Index of the material bound to ``prim`` (registering it on first use)."""
+    UsdShade, UsdGeom = pxr.UsdShade, pxr.UsdGeom
+    if material_prim is None:
+        mat, _rel = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial(UsdShade.Tokens.full)
+        material_prim = mat.GetPrim() if mat else None
+    if material_prim is not None and material_prim.IsValid():
+        key = str(material_prim.GetPath())
+        src = material_prim
+    else:
+        pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor")
+        color = None
+        if pv and pv.HasAuthoredValue() and pv.GetInterpolation() == "constant":
+            v = pv.ComputeFlattened(ctx.time)
+            if v is not None and len(v):
+                color = tuple(round(float(x), 6) for x in v[0])
+        if color is None:
+            key, src = _DEFAULT_MATERIAL, None
+        else:
+            key, src = f"<displayColor {color[0]:g} {color[1]:g} {color[2]:g}>", color
+    if key not in ctx.materials:
+        ctx.materials[key] = len(ctx.material_prims)
+        ctx.material_prims.append((key, src))
+    return ctx.materials[key]
+
+
+def _check_finite(ctx: _Context, prim, name: str, arr: np.ndarray) -> None:
+    if arr.size and not np.isfinite(arr).all():
+        raise SceneError(f"{ctx.path}: prim {prim.GetPath()}: {name} contain NaN or inf")
+
+
+def _primvar(ctx: _Context, pxr, prim, name: str, n_points: int, n_faces: int, n_corners: int, warn_missing=False):
+    """(values (K, D) float64, interpolation) for a primvar, flattened; None when absent or unusable."""
+    api = pxr.UsdGeom.PrimvarsAPI(prim)
+    pv = api.GetPrimvar(name)
+    if not pv or not pv.HasAuthoredValue():
+        return None
+    try:
+        values = pv.ComputeFlattened(ctx.time)
+    except Exception as exc:  # pxr raises Tf.ErrorException for out-of-range indices
+        ctx.warn(f"prim {prim.GetPath()}: primvar {name} is malformed ({_tf_message(exc)}); ignored")
+        return None
+    if values is None:
+        return None
+    values = np.asarray(values, dtype=np.float64)
+    if values.ndim == 1:
+        values = values[:, None]
+    interp = pv.GetInterpolation()
+    want = {"constant": 1, "uniform": n_faces, "vertex": n_points, "varying": n_points, "faceVarying": n_corners}.get(interp)
+    if want is None:
+        ctx.warn(f"prim {prim.GetPath()}: primvar {name} has unknown interpolation {interp!r}; ignored")
+        return None
+    if len(values) < want:
+        ctx.warn(f"prim {prim.GetPath()}: primvar {name} has {len(values)} values, {interp} needs {want}; ignored")
+        return None
+    return values, interp
+
+
+def _per_corner(values: np.ndarray, interp: str, fvi: np.ndarray, corners: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(T, 3, D) values for each triangle corner."""
+    if interp == "constant":
+        return np.broadcast_to(values[0], corners.shape + values.shape[1:]).copy()
+    if interp == "uniform":
+        return np.repeat(values[faces][:, None, :], 3, axis=1)
+    if interp in ("vertex", "varying"):
+        return values[fvi[corners]]
+    return values[corners]
+
+
+def _mesh(ctx: _Context, pxr, prim, subdiv: list[str]) -> list[Mesh]:
+    UsdGeom = pxr.UsdGeom
+    mesh = UsdGeom.Mesh(prim)
+    path = str(prim.GetPath())
+    points = ctx.get(mesh.GetPointsAttr())
+    counts = ctx.get(mesh.GetFaceVertexCountsAttr())
+    fvi = ctx.get(mesh.GetFaceVertexIndicesAttr())
+    if points is None or counts is None or fvi is None or len(points) == 0:
+        ctx.warn(f"prim {path}: mesh without points or faces; skipped")
+        return []
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    counts = np.asarray(counts, dtype=np.int64)
+    fvi = np.asarray(fvi, dtype=np.int64)
+    _check_finite(ctx, prim, "points", points)
+    if counts.sum() != len(fvi) or (counts < 0).any():
+        raise SceneError(f"{ctx.path}: prim {path}: faceVertexCounts sum to {counts.sum()}, faceVertexIndices has {len(fvi)}")
+    if len(fvi) and (fvi.min() < 0 or fvi.max() >= len(points)):
+        raise SceneError(f"{ctx.path}: prim {path}: faceVertexIndices out of range for {len(points)} points")
+    if ctx.get(mesh.GetSubdivisionSchemeAttr(), "catmullClark") != "none":
+        subdiv.append(path)
+    corners, faces = geometry.fan_triangulate(counts)
+    if ctx.get(mesh.GetOrientationAttr(), "rightHanded") == "leftHanded":
+        corners = corners[:, [0, 2, 1]]
+    world = ctx.world(prim)
+    if np.linalg.det(world[:3, :3]) < 0:
+        corners = corners[:, [0, 2, 1]]
+    n_points, n_faces, n_corners = len(points), len(counts), len(fvi)
+
+    normals = _primvar(ctx, pxr, prim, "normals", n_points, n_faces, n_corners)
+    if normals is None:
+        attr = mesh.GetNormalsAttr()
+        if attr.HasAuthoredValue():
+            vals = ctx.get(attr)
+            if vals is not None and len(vals):
+                interp = mesh.GetNormalsInterpolation()
+                vals = np.asarray(vals, dtype=np.float64).reshape(-1, 3)
+                want = {"constant": 1, "uniform": n_faces, "vertex": n_points, "varying": n_points, "faceVarying": n_corners}.get(interp, -1)
+                if want >= 0 and len(vals) >= want:
+                    normals = (vals, interp)
+                else:
+                    ctx.warn(f"prim {path}: normals have {len(vals)} values, {interp} needs {want}; computed instead")
+    if normals is not None:
+        _check_finite(ctx, prim, "normals", normals[0])
+    uv_name = _uv_set_for(ctx, pxr, prim)
+    uvs = _primvar(ctx, pxr, prim, uv_name, n_points, n_faces, n_corners)
+    if uvs is not None and uvs[0].shape[1] < 2:
+        ctx.warn(f"prim {path}: primvar {uv_name} is not 2-component; ignored")
+        uvs = None
+
+    shared = all(a is None or a[1] in ("vertex", "varying") for a in (normals, uvs))
+    if shared:
+        pos = points
+        idx = fvi[corners]
+        nrm = normals[0][:n_points, :3] if normals is not None else None
+        uv = uvs[0][:n_points, :2] if uvs is not None else None
+    else:
+        pos = points[fvi[corners]].reshape(-1, 3)
+        idx = np.arange(corners.size, dtype=np.int64).reshape(-1, 3)
+        nrm = _per_corner(normals[0], normals[1], fvi, corners, faces).reshape(-1, normals[0].shape[1])[:, :3] if normals is not None else None
+        uv = _per_corner(uvs[0], uvs[1], fvi, corners, faces).reshape(-1, uvs[0].shape[1])[:, :2] if uvs is not None else None
+
+    wpos = geometry.transform_points(world, pos)
+    if nrm is not None:
+        wnrm = geometry.transform_normals(world, nrm)
+        bad = (wnrm * wnrm).sum(axis=1) < 0.5
+        if bad.any():
+            ctx.warn(f"prim {path}: {int(bad.sum())} zero-length normals replaced by computed ones")
+            wnrm[bad] = geometry.vertex_normals(wpos, idx)[bad]
+    elif shared:
+        wnrm = geometry.vertex_normals(wpos, idx)
+    else:
+        # Smooth normals over the welded points, then spread to the corners.
+        welded = geometry.vertex_normals(geometry.transform_points(world, points), fvi[corners])
+        wnrm = welded[fvi[corners]].reshape(-1, 3)
+    double_sided = bool(ctx.get(mesh.GetDoubleSidedAttr(), False))
+
+    # Per-triangle material, from GeomSubsets with their own bindings.
+    base = _material_key(ctx, pxr, prim)
+    tri_material = np.full(len(corners), base, dtype=np.int64)
+    for subset in pxr.UsdShade.MaterialBindingAPI(prim).GetMaterialBindSubsets():
+        mat, _ = pxr.UsdShade.MaterialBindingAPI(subset.GetPrim()).ComputeBoundMaterial(pxr.UsdShade.Tokens.full)
+        if not mat:
+            continue
+        if subset.GetElementTypeAttr().Get() != "face":
+            continue
+        ids = np.asarray(ctx.get(subset.GetIndicesAttr(), []), dtype=np.int64)
+        key = _material_key(ctx, pxr, prim, mat.GetPrim())
+        tri_material[np.isin(faces, ids)] = key
+
+    out = []
+    for key in np.unique(tri_material):
+        sel = tri_material == key
+        name = path if len(np.unique(tri_material)) == 1 else f"{path}:{ctx.material_prims[key][0].rsplit('/', 1)[-1]}"
+        out.append(_make_mesh(ctx, name, wpos, wnrm, uv, idx[sel], int(key), double_sided))
+    return out
+
+
+def _make_mesh(ctx, name, pos, nrm, uv, idx, material, double_sided) -> Mesh:
+    used = np.unique(idx)
+    if len(used) < len(pos):
+        remap = np.full(len(pos), -1, dtype=np.int64)
+        remap[used] = np.arange(len(used))
+        pos, nrm = pos[used], nrm[used]
+        uv = uv[used] if uv is not None else None
+        idx = remap[idx]
+    tan = geometry.tangents(pos, nrm, uv, idx) if uv is not None else None
+    if double_sided:
+        ctx.double_sided.add(ctx.material_prims[material][0])
+    return Mesh(name, pos, nrm, idx, material=material, uvs=uv, tangents=tan, double_sided=double_sided)
+
+
+def _uv_set_for(ctx: _Context, pxr, prim) -> str:
+    """The texture-coordinate primvar the bound material reads (``st`` unless a reader says otherwise)."""
+    mat, _ = pxr.UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial(pxr.UsdShade.Tokens.full)
+    if not mat:
+        return "st"
+    for p in pxr.Usd.PrimRange(mat.GetPrim()):
+        if p.IsA(pxr.UsdShade.Shader):
+            sh = pxr.UsdShade.Shader(p)
+            if (sh.GetIdAttr().Get() or "").startswith("UsdPrimvarReader_float2"):
+                inp = sh.GetInput("varname")
+                name = _input_value(ctx, inp) if inp else None
+                if name:
+                    return str(name)
+    return "st"
+
+
+def _implicit(ctx: _Context, pxr, prim) -> list[Mesh]:
+    UsdGeom = pxr.UsdGeom
+    g = None
+    path = str(prim.GetPath())
+
+    def val(attr, default):
+        return float(ctx.get(attr, default))
+
+    if prim.IsA(UsdGeom.Cube):
+        g = shapes.tessellate_cube(val(UsdGeom.Cube(prim).GetSizeAttr(), 2.0))
+    elif prim.IsA(UsdGeom.Sphere):
+        g = shapes.tessellate_sphere(val(UsdGeom.Sphere(prim).GetRadiusAttr(), 1.0))
+    elif prim.IsA(UsdGeom.Cylinder):
+        c = UsdGeom.Cylinder(prim)
+        g = shapes.tessellate_cylinder(val(c.GetRadiusAttr(), 1.0), val(c.GetHeightAttr(), 2.0), ctx.get(c.GetAxisAttr(), "Z"))
+    elif prim.IsA(UsdGeom.Cone):
+        c = UsdGeom.Cone(prim)
+        g = shapes.tessellate_cone(val(c.GetRadiusAttr(), 1.0), val(c.GetHeightAttr(), 2.0), ctx.get(c.GetAxisAttr(), "Z"))
+    elif prim.IsA(UsdGeom.Capsule):
+        c = UsdGeom.Capsule(prim)
+        g = shapes.tessellate_capsule(val(c.GetRadiusAttr(), 0.5), val(c.GetHeightAttr(), 1.0), ctx.get(c.GetAxisAttr(), "Z"))
+    elif prim.IsA(UsdGeom.Plane):
+        c = UsdGeom.Plane(prim)
+        g = shapes.tessellate_plane(val(c.GetWidthAttr(), 2.0), val(c.GetLengthAttr(), 2.0), ctx.get(c.GetAxisAttr(), "Z"))
+    else:
+        ctx.warn(f"prim {path}: unsupported prim type {prim.GetTypeName()}; skipped")
+        return []
+    world = ctx.world(prim)
+    if not np.isfinite(world).all():
+        raise SceneError(f"{ctx.path}: prim {path}: transform contains NaN or inf")
+    mat = _material_key(ctx, pxr, prim)
+    double_sided = bool(ctx.get(UsdGeom.Gprim(prim).GetDoubleSidedAttr(), False))
+    m = shapes.make_mesh(path, g, world, material=mat, double_sided=double_sided)
+    if double_sided:
+        ctx.double_sided.add(ctx.material_prims[mat][0])
+    return [m]
+
+
+# --------------------------------------------------------------------------- materials
+
+
+def _input_value(ctx: _Context, inp):
+    """The value of a shader input, following connections to interface inputs; None if unset."""
+    if not inp:
+        return None
+    for attr in inp.GetValueProducingAttributes():
+        if attr.HasValue():
+            return attr.Get(ctx.time)
+    return None
+
+
+def _connected_output(pxr, inp):
+    """(shader, output name) an input is connected to (through node graphs), or None."""
+    UsdShade = pxr.UsdShade
+    for attr in inp.GetValueProducingAttributes(shaderOutputsOnly=True):
+        name = attr.GetBaseName()
+        return UsdShade.Shader(attr.GetPrim()), name
+    return None
+
+
+def _build_materials(ctx: _Context, pxr) -> list[Material]:
+    out = []
+    for key, src in ctx.material_prims:
+        ds = key in ctx.double_sided
+        if src is None:
+            out.append(Material(key, double_sided=ds))
+        elif isinstance(src, tuple):
+            out.append(Material(key, diffuse_color=src, double_sided=ds))
+        else:
+            out.append(_material(ctx, pxr, key, src, ds))
+    return out
+
+
+def _material(ctx: _Context, pxr, key: str, prim, double_sided: bool) -> Material:
+    UsdShade = pxr.UsdShade
+    mat = UsdShade.Material(prim)
+    shader = mat.ComputeSurfaceSource()[0] if mat else None
+    if not shader or (shader.GetIdAttr().Get() or "") != "UsdPreviewSurface":
+        kind = shader.GetIdAttr().Get() if shader else "no surface shader"
+        ctx.warn(f"material {key}: {kind} is not UsdPreviewSurface; using default inputs")
+        return Material(key, double_sided=double_sided)
+    kw: dict = {"double_sided": double_sided}
+    for usd_name, (field_name, kind, default) in _SURFACE_INPUTS.items():
+        inp = shader.GetInput(usd_name)
+        if not inp:
+            continue
+        value = _surface_input(ctx, pxr, key, usd_name, kind, inp, default)
+        if value is not None:
+            kw[field_name] = value
+    for usd_name, field_name in (("opacityThreshold", "opacity_threshold"), ("ior", "ior")):
+        v = _input_value(ctx, shader.GetInput(usd_name))
+        if v is not None:
+            kw[field_name] = float(v)
+    v = _input_value(ctx, shader.GetInput("useSpecularWorkflow"))
+    if v is not None:
+        kw["use_specular_workflow"] = bool(v)
+    for name in ("clearcoat", "clearcoatRoughness", "displacement", "occlusion"):
+        inp = shader.GetInput(name)
+        if inp and _connected_output(pxr, inp) is not None:
+            ctx.warn(f"material {key}: textured input {name} is not supported; ignored")
+    return Material(key, **kw)
+
+
+def _surface_input(ctx: _Context, pxr, key: str, name: str, kind: str, inp, default):
+    """A constant (tuple/float), a Texture, or None (= keep the model default)."""
+    authored = None
+    if inp.GetAttr().HasAuthoredValue():
+        authored = inp.GetAttr().Get(ctx.time)
+    conn = _connected_output(pxr, inp)
+    if conn is None:
+        value = _input_value(ctx, inp)
+        return None if value is None or kind == "normal" else _as_kind(value, kind)
+    tex_shader, output = conn
+    tex_id = tex_shader.GetIdAttr().Get() or ""
+    if not tex_id.startswith("UsdUVTexture"):
+        ctx.warn(f"material {key}: input {name} is connected to {tex_id or 'an unknown node'}; using its constant value")
+        return None if authored is None or kind == "normal" else _as_kind(authored, kind)
+    return _texture_input(ctx, pxr, key, name, kind, tex_shader, output, authored)
+
+
+def _as_kind(value, kind: str):
+    if kind == "color":
+        v = tuple(float(x) for x in value)
+        return v[:3] if len(v) >= 3 else (v[0],) * 3
+    if kind == "float":
+        try:
+            return float(value)
+        except TypeError:
+            return float(tuple(value)[0])
+    return value
+
+
+def _texture_input(ctx: _Context, pxr, key: str, name: str, kind: str, tex, output: str, authored):
+    inputs = {n: _input_value(ctx, tex.GetInput(n)) for n in ("scale", "bias", "fallback", "sourceColorSpace", "wrapS", "wrapT")}
+    scale = tuple(inputs["scale"]) if inputs["scale"] is not None else (1.0, 1.0, 1.0, 1.0)
+    bias = tuple(inputs["bias"]) if inputs["bias"] is not None else (0.0, 0.0, 0.0, 0.0)
+    color_space = str(inputs["sourceColorSpace"] or "auto")
+    if color_space not in ("auto", "raw", "sRGB"):
+        ctx.warn(f"material {key}: texture {tex.GetPath()}: unknown sourceColorSpace {color_space!r}; using auto")
+        color_space = "auto"
+    wraps = []
+    for w in ("wrapS", "wrapT"):
+        mode = str(inputs[w] or "useMetadata")
+        if mode not in _WRAP:
+            ctx.warn(f"material {key}: texture {tex.GetPath()}: unknown {w} {mode!r}; using repeat")
+        wraps.append(_WRAP.get(mode, "repeat"))
+    uv_set = "st"
+    st_inp = tex.GetInput("st")
+    if st_inp:
+        conn = _connected_output(pxr, st_inp)
+        if conn is not None:
+            reader = conn[0]
+            if (reader.GetIdAttr().Get() or "").startswith("UsdPrimvarReader"):
+                uv_set = str(_input_value(ctx, reader.GetInput("varname")) or "st")
+            else:
+                ctx.warn(f"material {key}: texture {tex.GetPath()}: st comes from {reader.GetIdAttr().Get()}; using primvar st")
+    if output not in ("r", "g", "b", "a", "rgb"):
+        ctx.warn(f"material {key}: input {name} reads unsupported texture output {output!r}; using rgb")
+        output = "rgb"
+    channels = output
+    if kind in ("color", "normal") and output != "rgb":
+        ctx.warn(f"material {key}: input {name} reads a single channel ({output}); replicated to RGB")
+    if kind == "float" and output == "rgb":
+        ctx.warn(f"material {key}: input {name} reads rgb; using the r channel")
+        channels = "r"
+
+    def fallback():
+        if kind == "normal":
+            return None
+        fb = inputs["fallback"]
+        if tex.GetInput("fallback") and tex.GetInput("fallback").GetAttr().HasAuthoredValue() and fb is not None:
+            fb = tuple(float(x) for x in fb)
+            sel = {"r": [0], "g": [1], "b": [2], "a": [3], "rgb": [0, 1, 2]}[channels]
+            vals = [fb[i] for i in sel]
+            return _as_kind(vals, kind)
+        return None if authored is None else _as_kind(authored, kind)
+
+    asset = tex.GetInput("file")
+    asset_path = asset.GetAttr().Get(ctx.time) if asset else None
+    if asset_path is None or not asset_path.path:
+        ctx.warn(f"material {key}: input {name}: texture {tex.GetPath()} has no file; using fallback")
+        return fallback()
+    resolved = asset_path.resolvedPath
+    if not resolved:
+        layer_dir = Path(ctx.path).parent
+        ctx.warn(f"material {key}: input {name}: texture file {asset_path.path} not found (relative to {layer_dir}); using fallback")
+        return fallback()
+    try:
+        texture = ctx.textures.texture(
+            resolved,
+            channels=channels,
+            color_space=color_space,
+            scale=(tuple(scale) + (1.0,) * 4)[:4],
+            bias=(tuple(bias) + (0.0,) * 4)[:4],
+            wrap_s=wraps[0],
+            wrap_t=wraps[1],
+            uv_set=uv_set,
+        )
+    except ImageFileError as exc:
+        ctx.warn(f"material {key}: input {name}: {exc}; using fallback")
+        return fallback()
+    if kind in ("color", "normal") and texture.shape[2] == 1:
+        texture = Texture(
+            np.repeat(texture.data, 3, axis=2),
+            source=texture.source,
+            channels=texture.channels,
+            color_space=texture.color_space,
+            wrap_s=texture.wrap_s,
+            wrap_t=texture.wrap_t,
+            uv_set=texture.uv_set,
+        )
+    return texture
+
+
+# --------------------------------------------------------------------------- lights
+
+
+_LIGHT_TYPES = ("SphereLight", "DistantLight", "DiskLight", "RectLight", "DomeLight", "DomeLight_1")
+
+
+def _is_light(pxr, prim) -> bool:
+    UsdLux = pxr.UsdLux
+    return prim.HasAPI(UsdLux.LightAPI) or prim.IsA(UsdLux.BoundableLightBase) or prim.IsA(UsdLux.NonboundableLightBase)
+
+
+def _light_radiance(ctx: _Context, pxr, prim) -> np.ndarray:
+    """(3,) color × intensity × 2^exposure (× blackbody colour), before normalization."""
+    api = pxr.UsdLux.LightAPI(prim)
+    color = np.asarray(ctx.get(api.GetColorAttr(), (1.0, 1.0, 1.0)), dtype=np.float64)
+    intensity = float(ctx.get(api.GetIntensityAttr(), 1.0))
+    exposure = float(ctx.get(api.GetExposureAttr(), 0.0))
+    if ctx.get(api.GetEnableColorTemperatureAttr(), False):
+        temp = float(ctx.get(api.GetColorTemperatureAttr(), 6500.0))
+        color = color * np.asarray(pxr.UsdLux.BlackbodyTemperatureAsRgb(temp), dtype=np.float64)
+    return color * intensity * 2.0**exposure
+
+
+def _axis_scales(world: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(world[:3, :3], axis=0)
+
+
+def _light(ctx: _Context, pxr, prim):
+    UsdLux = pxr.UsdLux
+    path = str(prim.GetPath())
+    type_name = str(prim.GetTypeName())
+    if type_name not in _LIGHT_TYPES:
+        ctx.warn(f"light {path}: unsupported light type {type_name or 'LightAPI'}; skipped")
+        return None
+    world = ctx.world(prim)
+    if not np.isfinite(world).all():
+        raise SceneError(f"{ctx.path}: prim {path}: transform contains NaN or inf")
+    api = UsdLux.LightAPI(prim)
+    normalize = bool(ctx.get(api.GetNormalizeAttr(), False))
+    radiance = _light_radiance(ctx, pxr, prim)
+    if prim.HasAPI(UsdLux.ShapingAPI):
+        cone = float(ctx.get(UsdLux.ShapingAPI(prim).GetShapingConeAngleAttr(), 90.0))
+        if cone < 180.0:
+            ctx.warn(f"light {path}: shaping cone {cone:g}° is not supported; the light emits unshaped")
+    position = world[:3, 3]
+    scales = _axis_scales(world)
+    if type_name == "SphereLight":
+        light = UsdLux.SphereLight(prim)
+        r_local = float(ctx.get(light.GetRadiusAttr(), 0.5))
+        if scales.max() - scales.min() > 1e-6 * scales.max():
+            ctx.warn(f"light {path}: non-uniform scale; radius uses the mean axis scale")
+        radius = r_local * float(scales.mean())
+        treat = bool(ctx.get(light.GetTreatAsPointAttr(), False))
+        if normalize and radius > 0:
+            radiance = radiance / (4.0 * math.pi * radius**2)
+        return SphereLight(path, position, radius, radiance, treat_as_point=treat)
+    if type_name == "DistantLight":
+        light = UsdLux.DistantLight(prim)
+        angle = float(ctx.get(light.GetAngleAttr(), 0.53))
+        direction = -world[:3, 2]
+        if normalize:
+            irradiance = radiance
+        else:
+            irradiance = radiance * math.pi * math.sin(math.radians(angle) / 2.0) ** 2
+        return DistantLight(path, direction, angle, irradiance)
+    if type_name == "DiskLight":
+        light = UsdLux.DiskLight(prim)
+        radius = float(ctx.get(light.GetRadiusAttr(), 0.5)) * float(scales[:2].mean())
+        if normalize and radius > 0:
+            radiance = radiance / (math.pi * radius**2)
+        return DiskLight(path, position, -world[:3, 2], radius, radiance)
+    if type_name == "RectLight":
+        light = UsdLux.RectLight(prim)
+        width = float(ctx.get(light.GetWidthAttr(), 1.0))
+        height = float(ctx.get(light.GetHeightAttr(), 1.0))
+        if ctx.get(light.GetTextureFileAttr()) is not None and ctx.get(light.GetTextureFileAttr()).path:
+            ctx.warn(f"light {path}: RectLight texture is not supported; using its colour")
+        u = world[:3, 0] * width
+        v = world[:3, 1] * height
+        area = float(np.linalg.norm(np.cross(u, v)))
+        if normalize and area > 0:
+            radiance = radiance / area
+        return RectLight(path, position, u, v, radiance)
+    # DomeLight
+    light = UsdLux.DomeLight(prim) if type_name == "DomeLight" else prim
+    rot = world[:3, :3] / np.where(scales > 0, scales, 1.0)
+    texture = None
+    file_attr = prim.GetAttribute("inputs:texture:file")
+    asset = ctx.get(file_attr) if file_attr else None
+    if asset is not None and asset.path:
+        fmt = str(ctx.get(prim.GetAttribute("inputs:texture:format"), "automatic"))
+        if fmt not in ("latlong", "automatic"):
+            ctx.warn(f"light {path}: texture format {fmt!r} is not supported; using its colour only")
+        elif not asset.resolvedPath:
+            ctx.warn(f"light {path}: texture file {asset.path} not found; using its colour only")
+        else:
+            try:
+                texture = ctx.textures.texture(asset.resolvedPath, channels="rgb", color_space="auto", wrap_t="clamp")
+            except ImageFileError as exc:
+                ctx.warn(f"light {path}: {exc}; using its colour only")
+    return DomeLight(path, radiance, texture=texture, world_from_light=rot)
+
+
+# --------------------------------------------------------------------------- camera
+
+
+def _bound_camera_path(stage) -> str | None:
+    data = stage.GetRootLayer().customLayerData or {}
+    settings = data.get("cameraSettings") or {}
+    bound = settings.get("boundCamera") if hasattr(settings, "get") else None
+    return str(bound) if bound else None
+
+
+def _camera(ctx: _Context, pxr, cameras: list, bounds: np.ndarray) -> Camera:
+    UsdGeom = pxr.UsdGeom
+    prim = None
+    bound = _bound_camera_path(ctx.stage)
+    if bound:
+        candidate = ctx.stage.GetPrimAtPath(bound)
+        if candidate and candidate.IsA(UsdGeom.Camera):
+            prim = candidate
+        else:
+            ctx.warn(f"boundCamera {bound} is not a Camera prim; using the first camera")
+    if prim is None and cameras:
+        prim = cameras[0]
+    if prim is None:
+        ctx.warn("no camera in the stage; using a camera that frames the scene's bounds")
+        return framing_camera(bounds)
+    cam = UsdGeom.Camera(prim)
+    path = str(prim.GetPath())
+    focal = float(ctx.get(cam.GetFocalLengthAttr(), 50.0))
+    h_ap = float(ctx.get(cam.GetHorizontalApertureAttr(), 20.955))
+    v_ap = float(ctx.get(cam.GetVerticalApertureAttr(), 15.2908))
+    if not (focal > 0 and h_ap > 0 and v_ap > 0):
+        raise SceneError(f"{ctx.path}: camera {path}: focal length and apertures must be positive")
+    if ctx.get(cam.GetProjectionAttr(), "perspective") != "perspective":
+        ctx.warn(f"camera {path}: orthographic projection is not supported; rendered as perspective")
+    for attr in (cam.GetHorizontalApertureOffsetAttr(), cam.GetVerticalApertureOffsetAttr()):
+        if float(ctx.get(attr, 0.0)) != 0.0:
+            ctx.warn(f"camera {path}: aperture offsets are ignored")
+            break
+    near, far = ctx.get(cam.GetClippingRangeAttr(), (1.0, 1000000.0))
+    world = ctx.world(prim)
+    if not np.isfinite(world).all():
+        raise SceneError(f"{ctx.path}: prim {path}: transform contains NaN or inf")
+    # Clipping distances are along the camera axis, so they scale like lengths.
+    axis_scale = float(np.linalg.norm(world[:3, 2]))
+    rigid = np.eye(4)
+    r = world[:3, :3]
+    # Orthonormalise (drop scale/shear) keeping the viewing direction exact.
+    z = geometry.normalize(r[:, 2])
+    x = geometry.normalize(np.cross(r[:, 1], z))
+    y = np.cross(z, x)
+    rigid[:3, 0], rigid[:3, 1], rigid[:3, 2], rigid[:3, 3] = x, y, z, world[:3, 3]
+    exposure_attr = cam.GetExposureAttr()
+    exposure = float(exposure_attr.Get(ctx.time)) if exposure_attr and exposure_attr.HasAuthoredValue() else 0.0
+    return Camera(
+        path,
+        rigid,
+        vertical_fov=math.degrees(2 * math.atan(v_ap / 2 / focal)),
+        horizontal_fov=math.degrees(2 * math.atan(h_ap / 2 / focal)),
+        near=float(near) * axis_scale,
+        far=float(far) * axis_scale,
+        exposure=exposure,
+    )
+
+
+def framing_camera(bounds: np.ndarray, vertical_fov: float = 45.0) -> Camera:
+    """A camera looking at the centre of ``bounds`` (2, 3) from above and the front-right, fitting its bounding sphere."""
+    lo, hi = np.asarray(bounds, dtype=np.float64)
+    centre = (lo + hi) / 2
+    radius = max(float(np.linalg.norm(hi - lo)) / 2, 1e-3)
+    dist = radius / math.sin(math.radians(vertical_fov) / 2) * 1.05
+    direction = geometry.normalize(np.array([1.0, 0.8, 1.6]))
+    eye = centre + direction * dist
+    return Camera(
+        "<framing>",
+        shapes.look_at(eye, centre),
+        vertical_fov=vertical_fov,
+        horizontal_fov=vertical_fov,
+        near=max(dist - radius * 1.5, dist * 1e-3),
+        far=dist + radius * 1.5,
+    )
