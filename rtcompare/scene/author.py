@@ -359,14 +359,17 @@ def relief_heightfield(n: int = 128) -> np.ndarray:
 # --------------------------------------------------------------------------- the scenes
 
 
-def _standard_ground(a: _Author, eye, target, fov, tex=None, st_per_metre=1.0, roughness=0.7):
+def _standard_ground(a: _Author, eye, target, fov, tex=None, st_per_metre=1.0, roughness=0.7, max_half_size=None):
     mat = a.material("GroundMat", (GROUND_ALBEDO,) * 3, roughness, normal_texture=tex)
-    a.ground(ground_half_size(eye, target, fov), mat, st_per_metre=st_per_metre)
+    half = ground_half_size(eye, target, fov)
+    if max_half_size is not None:
+        half = min(half, max_half_size)
+    a.ground(half, mat, st_per_metre=st_per_metre)
 
 
 def box_on_plane() -> _Author:
     a = _Author("box_on_plane")
-    eye, target, fov = (0.0, 2.3, 4.6), (0.0, 0.35, 0.0), 40.0
+    eye, target, fov = (0.0, 3.2, 3.6), (0.0, 0.3, 0.0), 40.0
     dome = 0.15
     _standard_ground(a, eye, target, fov, tex=f"./textures/{GROUND_NORMAL_TEXTURE}", st_per_metre=1.0)
     grey = a.material("RoughGrey", (0.5, 0.5, 0.5), 0.8)
@@ -382,7 +385,7 @@ def box_on_plane() -> _Author:
 
 def contact_shadows() -> _Author:
     a = _Author("contact_shadows")
-    eye, target, fov = (0.3, 1.6, 3.6), (0.0, 0.45, 0.0), 40.0
+    eye, target, fov = (0.4, 2.9, 2.9), (0.0, 0.5, 0.0), 40.0
     dome = 0.12
     _standard_ground(a, eye, target, fov)
     pole = a.material("PoleMat", (0.6, 0.6, 0.6), 0.5)
@@ -407,7 +410,7 @@ def contact_shadows() -> _Author:
 
 def crevices() -> _Author:
     a = _Author("crevices")
-    eye, target, fov = (1.4, 2.2, 3.8), (0.0, 0.4, 0.0), 45.0
+    eye, target, fov = (1.7, 3.4, 3.1), (-0.2, 0.35, -0.1), 40.0
     dome = 0.25
     _standard_ground(a, eye, target, fov)
     clay = a.material("Clay", (0.7, 0.68, 0.65), 0.8)
@@ -426,7 +429,7 @@ def crevices() -> _Author:
     # A torus lying on the ground (authored as a Mesh).
     p, q, n, st = torus(0.3, 0.1)
     a.mesh("Torus", p + np.array([0.45, 0.0, 0.75]), q, n, st, clay)
-    pos, radius = (1.2, 3.0, 1.5), 0.4
+    pos, radius = (2.6, 3.6, 0.8), 0.4
     a.sphere_light("Key", pos, radius, sphere_light_radiance(direct_irradiance_target(dome), pos, radius, (0, 0, 0)))
     a.dome_light(dome)
     a.camera(eye, target, fov)
@@ -437,7 +440,8 @@ def relief() -> _Author:
     a = _Author("relief")
     eye, target, fov = (0.0, 1.0, 2.6), (0.0, 0.9, 0.0), 45.0
     dome = 0.12
-    _standard_ground(a, eye, target, fov)
+    # The wall hides everything behind it: 3 m of ground around it is plenty.
+    _standard_ground(a, eye, target, fov, max_half_size=3.0)
     stone = a.material("Stone", (0.55, 0.53, 0.5), 0.75)
     n = 128
     width, height = 2.6, 2.1
@@ -452,7 +456,7 @@ def relief() -> _Author:
     # The light grazes the wall from the left (about 12° above its plane).
     pos, radius = (-2.4, 1.5, 0.55), 0.25
     centre = (0.0, 1.05, 0.0)
-    a.sphere_light("Key", pos, radius, sphere_light_radiance(1.4 * direct_irradiance_target(dome), pos, radius, centre, (0, 0, 1)))
+    a.sphere_light("Key", pos, radius, sphere_light_radiance(1.1 * direct_irradiance_target(dome), pos, radius, centre, (0, 0, 1)))
     a.dome_light(dome)
     a.camera(eye, target, fov)
     return a
@@ -460,7 +464,7 @@ def relief() -> _Author:
 
 def material_grid() -> _Author:
     a = _Author("material_grid")
-    eye, target, fov = (0.0, 2.1, 2.9), (0.0, 0.15, 0.05), 40.0
+    eye, target, fov = (0.0, 2.6, 2.4), (0.0, 0.15, 0.05), 40.0
     dome = 0.15
     _standard_ground(a, eye, target, fov)
     metallic = (0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0)
@@ -481,7 +485,7 @@ def material_grid() -> _Author:
 
 def distant_sun() -> _Author:
     a = _Author("distant_sun")
-    eye, target, fov = (0.4, 2.4, 4.2), (0.0, 0.4, 0.0), 42.0
+    eye, target, fov = (0.5, 3.5, 3.3), (0.0, 0.4, 0.0), 42.0
     dome = 0.15
     _standard_ground(a, eye, target, fov)
     wood = a.material("Wood", (0.55, 0.4, 0.28), 0.6)
@@ -492,7 +496,7 @@ def distant_sun() -> _Author:
     a.cube("TableTop", (1.1, 0.05, 0.7), (-0.5, top_y, -0.2), wood)
     for k, (dx, dz) in enumerate(((-0.5, -0.3), (0.5, -0.3), (-0.5, 0.3), (0.5, 0.3))):
         a.cube(f"TableLeg{k}", (0.05, top_y - 0.025, 0.05), (-0.5 + dx, (top_y - 0.025) / 2, -0.2 + dz), wood)
-    a.pole("Pole", 0.03, 2.0, (1.1, 0.0, -0.7), grey)
+    a.pole("Pole", 0.03, 1.6, (0.7, 0.0, -1.2), grey)
     a.cube("Box", (0.4, 0.4, 0.4), (0.9, 0.2, 0.5), grey, rotate=(0, 30, 0))
     a.pole("Pedestal", 0.02, 0.6, (-0.2, 0.0, 1.0), grey)
     a.sphere("RaisedSphere", 0.2, (-0.2, 0.8, 1.0), red)
