@@ -554,7 +554,9 @@ def _material(ctx: _Context, pxr, key: str, prim, double_sided: bool) -> Materia
     if v is not None:
         kw["use_specular_workflow"] = bool(v)
     opacity = kw.get("opacity", 1.0)
-    if kw.get("opacity_threshold", 0.0) <= 0.0 and (isinstance(opacity, Texture) or opacity < 1.0):
+    if kw.get("opacity_threshold", 0.0) <= 0.0 and (
+        bool((opacity.data < 1.0).any()) if isinstance(opacity, Texture) else opacity < 1.0
+    ):
         ctx.warn(f"material {key}: partial opacity without opacityThreshold (translucency) is not supported; rendered opaque")
     for name in ("clearcoat", "clearcoatRoughness", "displacement", "occlusion"):
         inp = shader.GetInput(name)
