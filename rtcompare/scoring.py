@@ -286,6 +286,8 @@ def comparison_images(
             raise ScoringError(f"GL result has no 'mask' AOV (needed by effect {effect.name!r})")
         mask = _mask2d(reference.mask, "reference mask", shape) & _mask2d(gl_aovs["mask"], "GL mask", shape)
         if effect.mask == MASK_GEOMETRY_LIT:
+            if getattr(reference, "lit", None) is None:
+                raise ScoringError(f"effect {effect.name!r}: the reference has no lit mask (lit.exr is written with the visibility reference)")
             mask &= _mask2d(reference.lit, "reference lit mask", shape)
     return np.ascontiguousarray(a, dtype=np.float32), np.ascontiguousarray(b, dtype=np.float32), mask
 
@@ -463,10 +465,11 @@ def plan(pairs: Iterable[tuple[Effect, Technique]], profile: RenderSettings) -> 
 
 
 def default_store() -> Any:
-    """``rtcompare.reference.store.ReferenceStore()`` (the committed ``references/``)."""
-    from .reference.store import ReferenceStore
+    """``rtcompare.reference.store.ReferenceStore`` of the committed ``references/``."""
+    from .reference import store
 
-    return ReferenceStore()
+    root = store.repository_references() if hasattr(store, "repository_references") else Path("references")
+    return store.ReferenceStore(root)
 
 
 def default_renderer_factory() -> Callable[[Any], Any]:
@@ -489,13 +492,17 @@ def rebuild_command(scene_name: str, aov: str) -> str:
 
 def check_reference(store: Any, scene: Any, settings: RenderSettings, aov: str) -> None:
     """Raise :class:`ReferenceStoreError` (with the path and the rebuild command) unless the reference is up to date."""
-    status = store.status(scene, settings, aov=aov)
+    if hasattr(store, "check"):  # ReferenceStore.check also says why
+        status, reason = store.check(scene, settings, aov)
+    else:
+        status, reason = store.status(scene, settings, aov=aov), ""
     if status == "ok":
         return
     root = Path(getattr(store, "root", "references"))
     path = root / scene.name / f"{aov}.exr"
-    what = "is stale (its scene or settings changed since it was rendered)" if status == "stale" else "is missing"
-    raise ReferenceStoreError(f"{path}: reference {what}; rebuild it with: {rebuild_command(scene.name, aov)}")
+    what = "is stale" if status == "stale" else "is missing"
+    why = f" ({reason})" if reason else ""
+    raise ReferenceStoreError(f"{path}: reference {what}{why}; rebuild it with: {rebuild_command(scene.name, aov)}")
 
 
 class SceneScorer:
