@@ -24,6 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--effect", choices=EFFECT_NAMES, help="only this effect")
     p.add_argument("--technique", metavar="T", help="only this technique (e.g. pcss, ssao_blur, default)")
     p.add_argument("--profile", metavar="P", help="settings profile (TOML) the techniques are applied on")
+    p.add_argument("--references", metavar="DIR", help="reference store (default: the repository's references/)")
     p.add_argument("--json", action="store_true", help="print the scores as JSON")
     p.set_defaults(func=run)
 
@@ -36,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     profile = RenderSettings.load(args.profile) if args.profile else RenderSettings()
     pairs = select(args.effect, args.technique)
     scene = scoring.default_scene_loader()(args.scene)
-    store = scoring.default_store()
+    store = scoring.store_at(args.references) if args.references else scoring.default_store()
     scorer = SceneScorer(scene, None, store)
     for job in plan(pairs, profile):  # every reference checked before a GL context is made
         for eff, _ in job.pairs:

@@ -472,6 +472,16 @@ def default_store() -> Any:
     return store.ReferenceStore(root)
 
 
+def store_at(root: str | Path) -> Any:
+    """A ``ReferenceStore`` rooted at ``root`` (``--references DIR``); ReferenceStoreError if it is not a folder."""
+    root = Path(root)
+    if not root.is_dir():
+        raise ReferenceStoreError(f"{root}: no such reference folder")
+    from .reference.store import ReferenceStore
+
+    return ReferenceStore(root)
+
+
 def default_renderer_factory() -> Callable[[Any], Any]:
     """``rtcompare.gl.Renderer``: ``Renderer(scene)`` is a context manager with ``render(settings, w, h)``."""
     from .gl import Renderer
