@@ -44,7 +44,10 @@ class MetricError(RtcompareError):
 
 
 def _as_hwc(image: np.ndarray, name: str) -> np.ndarray:
-    arr = np.asarray(image, dtype=np.float64)
+    # float32 stays float32 (half the time of SSIM's Gaussian filters on 512² AOVs,
+    # errors ~1e-6); everything else is computed in float64.
+    arr = np.asarray(image)
+    arr = arr if arr.dtype == np.float32 else arr.astype(np.float64)
     if arr.ndim == 2:
         arr = arr[:, :, None]
     if arr.ndim != 3:
@@ -71,6 +74,8 @@ def _check_pair(a: np.ndarray, b: np.ndarray, channel_axis: int | None) -> tuple
         raise MetricError(f"channel_axis must be None (single-channel) or -1/2 (last axis), got {channel_axis!r}")
     a = _as_hwc(a, "image")
     b = _as_hwc(b, "reference")
+    if a.dtype != b.dtype:
+        a, b = a.astype(np.float64), b.astype(np.float64)
     if a.shape != b.shape:
         raise MetricError(f"image and reference differ in shape: {a.shape} vs {b.shape}")
     if channel_axis is None and a.shape[2] != 1:
@@ -180,7 +185,7 @@ def masked_mse(image: np.ndarray, reference: np.ndarray, mask: np.ndarray | None
     """
     a, b = _check_pair(image, reference, channel_axis)
     m = _as_mask(mask, a.shape[:2])
-    d = a[m] - b[m]
+    d = a[m].astype(np.float64) - b[m]
     return float(np.mean(d * d))
 
 
