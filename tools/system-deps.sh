@@ -5,7 +5,7 @@
 #                  ships 14/15 by default, with which Mitsuba aborts the process.
 #   libegl1, libegl-mesa0, libgl1-mesa-dri
 #                  headless OpenGL through EGL (Mesa llvmpipe) for the GL renderer.
-#   chromium       the report's real-browser check (tests/test_report_browser.py).
+#   chromium       the report's real-browser check (tests/test_browser.py, rtcompare report --check-browser).
 set -eu
 
 need=""
