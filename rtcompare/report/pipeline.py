@@ -266,6 +266,7 @@ def _score_scene(rep: SceneReport, scene: Any, jobs: list[RenderJob], pairs, sto
 
     # references (one PNG per AOV, in the effect's comparison space)
     ref_images: dict[str, str] = {}
+    map_images: dict[tuple[str, str], tuple[str, str]] = {}
     seen_aovs = []
     for eff in dict.fromkeys(e for e, _ in pairs):
         ref = scorer.reference(eff.ref_aov, pair_settings[(eff.name, eff.techniques[0].name)])
@@ -288,8 +289,13 @@ def _score_scene(rep: SceneReport, scene: Any, jobs: list[RenderJob], pairs, sto
                     ref_images[eff.ref_aov] = submit(f"{img_rel}/ref_{eff.ref_aov}.png", m.reference)
                 row.ref_png = ref_images[eff.ref_aov]
                 row.gl_png = gl_images[(s.settings_digest, eff.gl_aov)]
-                row.err_png = submit(f"{img_rel}/err_{eff.name}_{t.name}.png", images.apply_colormap(m.abs_error, 0.0, sec.err_vmax, images.ERROR_CMAP, m.mask))
-                row.ssim_png = submit(f"{img_rel}/ssim_{eff.name}_{t.name}.png", images.apply_colormap(m.ssim, images.SSIM_MIN, 1.0, images.SSIM_CMAP, m.mask))
+                key = (eff.name, s.settings_digest)  # "default" is often the same render as a named technique
+                if key not in map_images:
+                    map_images[key] = (
+                        submit(f"{img_rel}/err_{eff.name}_{t.name}.png", images.apply_colormap(m.abs_error, 0.0, sec.err_vmax, images.ERROR_CMAP, m.mask)),
+                        submit(f"{img_rel}/ssim_{eff.name}_{t.name}.png", images.apply_colormap(m.ssim, images.SSIM_MIN, 1.0, images.SSIM_CMAP, m.mask)),
+                    )
+                row.err_png, row.ssim_png = map_images[key]
                 row.best = best is not None and len(scored) > 1 and s.ssim == best
             sec.rows.append(row)
         rep.effects.append(sec)
