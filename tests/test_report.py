@@ -189,3 +189,19 @@ def test_score_cli_errors_are_one_line(fake_parts, capsys):
     with pytest.raises(SystemExit) as e:
         cli.main(["score", "alpha", "--effect", "bogus"])
     assert e.value.code == 2
+
+
+def test_rerun_removes_pictures_of_the_previous_report(tmp_path):
+    out = tmp_path / "r"
+    scenes = {"alpha": F.make_scene("alpha"), "beta": F.make_scene("beta")}
+    kw = dict(store=F.FakeStore((SIZE, SIZE)), load_scene=_loader(scenes), renderer_factory=F.FakeRenderer, progress=False)
+    build_report(["alpha", "beta"], out, **kw)
+    assert (out / "scenes" / "beta.html").is_file() and (out / "img" / "beta").is_dir()
+    (out / "notes.txt").write_text("mine")  # not something the report writes: kept
+    build_report(["alpha"], out, **kw)
+    assert not (out / "scenes" / "beta.html").exists() and not (out / "img" / "beta").exists()
+    assert (out / "notes.txt").read_text() == "mine"
+    html = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
+    linked = {(out / "scenes" / s).resolve() for s in _img_srcs(html)}
+    on_disk = {p.resolve() for p in (out / "img" / "alpha").glob("*.png")}
+    assert on_disk <= linked

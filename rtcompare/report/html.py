@@ -77,7 +77,35 @@ def write_report(data: ReportData, out: Path) -> dict[str, Path]:
         write_text(out / "scenes" / f"{sc.slug}.html", page)
     write_text(out / "report.json", json.dumps(report_json(data), indent=1, allow_nan=False) + "\n")
     write_text(out / "summary.md", summary_markdown(data))
+    prune(out, data, charts)
     return {"index": out / "index.html", "json": out / "report.json", "summary": out / "summary.md"}
+
+
+def prune(out: Path, data: ReportData, charts: list[dict[str, Any]]) -> list[Path]:
+    """Remove pictures and scene pages an earlier report left in ``out`` that this one does not link.
+
+    Only files the report itself writes are candidates: ``*.png`` under ``img/``
+    and ``charts/``, ``*.html`` under ``scenes/``. Returns what was removed.
+    """
+    keep = {out / IMG_DIR / f"colorbar_{c}.png" for c in (images.ERROR_CMAP, images.SSIM_CMAP)}
+    keep |= {out / ch["png"] for ch in charts}
+    for sc in data.scenes:
+        if sc.skipped:
+            continue
+        keep.add(out / "scenes" / f"{sc.slug}.html")
+        for sec in sc.effects:
+            for r in sec.rows:
+                keep |= {out / p for p in (r.gl_png, r.ref_png, r.err_png, r.ssim_png) if p}
+    removed = []
+    for sub, pattern in ((IMG_DIR, "*.png"), (CHART_DIR, "*.png"), ("scenes", "*.html")):
+        for f in sorted((out / sub).rglob(pattern)):
+            if f.is_file() and f not in keep:
+                f.unlink()
+                removed.append(f)
+    for d in sorted((out / IMG_DIR).glob("*/"), reverse=True):
+        if d.is_dir() and not any(d.iterdir()):
+            d.rmdir()
+    return removed
 
 
 def timing_columns(sc: SceneReport) -> list[str]:
