@@ -368,3 +368,27 @@ def test_scene_name_is_the_file_stem(tmp_path):
     scene = load_scene(write_stage(tmp_path, TRIANGLE, name="my_scene"))
     assert scene.name == "my_scene"
     assert scene.source.endswith("my_scene.usda")
+
+
+def test_time_sampled_points_use_the_earliest_sample(tmp_path):
+    body = """
+def Mesh "Anim"
+{
+    int[] faceVertexCounts = [3]
+    int[] faceVertexIndices = [0, 1, 2]
+    point3f[] points.timeSamples = {
+        1: [(0, 0, 0), (1, 0, 0), (0, 1, 0)],
+        2: [(0, 0, 5), (1, 0, 5), (0, 1, 5)],
+    }
+    uniform token subdivisionScheme = "none"
+}
+"""
+    m = _only_mesh(load_scene(write_stage(tmp_path, body)))
+    assert np.allclose(m.positions[:, 2], 0)
+
+
+def test_mesh_lights_load_as_geometry_with_a_warning(tmp_path):
+    body = mesh("Glow", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [3], [0, 1, 2]).replace('def Mesh "Glow"', 'def Mesh "Glow" (prepend apiSchemas = ["MeshLightAPI"])')
+    scene = load_scene(write_stage(tmp_path, body))
+    assert _only_mesh(scene).name == "/Glow"
+    assert any("/Glow" in w and "mesh lights" in w for w in scene.warnings)

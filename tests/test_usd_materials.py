@@ -322,3 +322,32 @@ def test_double_sided_meshes_mark_their_material(tmp_path):
     body = material("Mat", "") + quad("Q", "/Mat", extra="    uniform bool doubleSided = 1")
     scene = load_scene(write_stage(tmp_path, body))
     assert scene.meshes[0].double_sided and _mat(scene, "/Mat").double_sided
+
+
+def test_auto_and_explicit_srgb_read_the_file_once(tmp_path, rgba_png):
+    a = material("A", "        color3f inputs:diffuseColor.connect = </A/T.outputs:rgb>",
+                 texture_node("A", "T", "./rgba.png", '        token inputs:sourceColorSpace = "auto"'))
+    b = material("B", "        color3f inputs:diffuseColor.connect = </B/T.outputs:rgb>",
+                 texture_node("B", "T", "./rgba.png", '        token inputs:sourceColorSpace = "raw"'))
+    cache = TextureCache()
+    scene = load_scene(write_stage(tmp_path, a + b + quad("Q1", "/A") + quad("Q2", "/B")), texture_cache=cache)
+    assert cache.decode_count == 1
+    assert _mat(scene, "/A").diffuse_color.color_space == "sRGB"
+    assert _mat(scene, "/B").diffuse_color.color_space == "raw"
+
+
+def test_textures_inside_a_usdz_package(tmp_path, rgba_png):
+    from pxr import UsdUtils
+
+    _, img = rgba_png
+    tex = texture_node("Mat", "T", "./rgba.png", '        token inputs:sourceColorSpace = "raw"')
+    body = material("Mat", "        color3f inputs:diffuseColor.connect = </Mat/T.outputs:rgb>", tex) + quad("Q", "/Mat")
+    src = write_stage(tmp_path, body, name="packed")
+    usdz = tmp_path / "out" / "packed.usdz"
+    usdz.parent.mkdir()
+    assert UsdUtils.CreateNewUsdzPackage(str(src), str(usdz))
+    (tmp_path / "rgba.png").unlink()  # only the packaged copy is left
+    scene = load_scene(usdz)
+    d = _mat(scene, "/Mat").diffuse_color
+    assert "[" in d.source and np.allclose(d.data, img[:, :, :3], atol=1e-6)
+    assert scene.warnings == ()

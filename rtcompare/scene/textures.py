@@ -1,7 +1,7 @@
 """Decoding UsdUVTexture images into :class:`~rtcompare.scene.model.Texture` arrays.
 
-An image file is read and colour-decoded once per (file, colour space) and kept
-as a (H, W, 4) RGBA float32 array; each material input that samples it then gets
+An image file is read once, and colour-decoded once per (file, effective colour
+space) into a (H, W, 4) RGBA float32 array; each material input that samples it then gets
 its own :class:`Texture` with the output channel(s) selected and the node's
 ``scale`` and ``bias`` applied. Identical requests share one ``Texture`` object,
 so a renderer that uploads by identity uploads each one once.
@@ -47,7 +47,32 @@ def expand_to_rgba(encoded: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a[:, :, :4])
 
 
-def _is_8bit(path: Path) -> bool:
+def resolve_color_space(color_space: str, channels: int, eight_bit: bool) -> str:
+    """The effective colour space ("sRGB" or "raw") for an authored ``sourceColorSpace``.
+
+    ``auto`` is sRGB for 8-bit images with three or four channels, raw otherwise.
+    """
+    if color_space in ("sRGB", "raw"):
+        return color_space
+    return "sRGB" if channels >= 3 and eight_bit else "raw"
+
+
+def read_encoded(path: str) -> tuple[np.ndarray, bool]:
+    """((H, W, C) float32 encoded values, is_8bit) of an image file or a USDZ package member.
+
+    Package members (``archive.usdz[textures/a.png]``, as USD's resolver names
+    them) are read through USD's asset resolver.
+    """
+    from ..imageio import read_image
+
+    if "[" in path and path.endswith("]") and not Path(path).is_file():
+        return _read_packaged(path)
+    p = Path(path)
+    data = read_image(p)
+    return data, _file_is_8bit(p)
+
+
+def _file_is_8bit(path: Path) -> bool:
     if path.suffix.lower() == ".exr":
         return False
     from PIL import Image
@@ -56,13 +81,29 @@ def _is_8bit(path: Path) -> bool:
         return im.mode in ("L", "LA", "RGB", "RGBA", "P", "PA", "1")
 
 
-def resolve_color_space(path: Path, color_space: str, channels: int) -> str:
-    """The effective colour space ("sRGB" or "raw") of a file for an authored ``sourceColorSpace``."""
-    if color_space == "sRGB":
-        return "sRGB"
-    if color_space == "raw":
-        return "raw"
-    return "sRGB" if channels >= 3 and _is_8bit(path) else "raw"
+def _read_packaged(path: str) -> tuple[np.ndarray, bool]:
+    import io
+
+    from PIL import Image, UnidentifiedImageError
+    from pxr import Ar
+
+    asset = Ar.GetResolver().OpenAsset(Ar.ResolvedPath(path))
+    if asset is None:
+        raise ImageFileError(f"{path}: no such file in the package")
+    data = bytes(asset.GetBuffer())
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            im.load()
+            eight_bit = im.mode in ("L", "LA", "RGB", "RGBA", "P", "PA", "1")
+            if im.mode not in ("L", "LA", "RGB", "RGBA", "I;16", "I", "F"):
+                im = im.convert("RGBA" if "A" in im.getbands() or im.mode == "P" else "RGB")
+            arr = np.asarray(im, dtype=np.float64)
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
+        raise ImageFileError(f"{path}: not a readable image ({exc.__class__.__name__}: {exc})") from None
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    scale = 255.0 if eight_bit else (65535.0 if arr.max() > 1.0 else 1.0)
+    return (arr / scale).astype(np.float32), eight_bit
 
 
 class TextureCache:
@@ -73,29 +114,30 @@ class TextureCache:
     """
 
     def __init__(self) -> None:
-        self._decoded: dict[tuple[str, str], tuple[np.ndarray, str]] = {}
+        self._encoded: dict[str, tuple[np.ndarray, bool]] = {}
+        self._decoded: dict[tuple[str, str], np.ndarray] = {}
         self._textures: dict[tuple, Texture] = {}
+        #: Number of image files read (each file is read once, whatever its uses).
         self.decode_count = 0
 
     def decoded(self, path: str | os.PathLike, color_space: str = "auto") -> tuple[np.ndarray, str]:
         """Return ((H, W, 4) float32 linear RGBA, effective colour space) for ``path``."""
-        path = Path(path)
+        path = str(path)
         if color_space not in COLOR_SPACES:
             raise ValueError(f"unknown colour space {color_space!r}")
-        key = (str(path), color_space)
-        hit = self._decoded.get(key)
-        if hit is not None:
-            return hit
-        from ..imageio import read_image
-
-        encoded = read_image(path)
-        cs = resolve_color_space(path, color_space, encoded.shape[2])
-        rgba = expand_to_rgba(encoded)
-        if cs == "sRGB":
-            rgba[:, :, :3] = srgb_decode(rgba[:, :, :3]).astype(np.float32)
-        rgba.setflags(write=False)
-        self.decode_count += 1
-        self._decoded[key] = (rgba, cs)
+        if path not in self._encoded:
+            self._encoded[path] = read_encoded(path)
+            self.decode_count += 1
+        encoded, eight_bit = self._encoded[path]
+        cs = resolve_color_space(color_space, encoded.shape[2], eight_bit)
+        key = (path, cs)
+        rgba = self._decoded.get(key)
+        if rgba is None:
+            rgba = expand_to_rgba(encoded)
+            if cs == "sRGB":
+                rgba[:, :, :3] = srgb_decode(rgba[:, :, :3]).astype(np.float32)
+            rgba.setflags(write=False)
+            self._decoded[key] = rgba
         return rgba, cs
 
     def texture(
@@ -135,4 +177,4 @@ class TextureCache:
         return tex
 
 
-__all__ = ["CHANNEL_OUTPUTS", "COLOR_SPACES", "ImageFileError", "TextureCache", "expand_to_rgba", "resolve_color_space"]
+__all__ = ["CHANNEL_OUTPUTS", "COLOR_SPACES", "TextureCache", "expand_to_rgba", "read_encoded", "resolve_color_space"]

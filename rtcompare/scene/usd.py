@@ -202,14 +202,17 @@ def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache |
     for prim in _renderable_prims(ctx):
         if prim.IsA(UsdGeom.Camera):
             cameras.append(prim)
+        elif prim.IsA(UsdGeom.Gprim):
+            if prim.HasAPI(pxr.UsdLux.LightAPI):
+                ctx.warn(f"prim {prim.GetPath()}: mesh lights are not supported; loaded as geometry without emission")
+            if prim.IsA(UsdGeom.Mesh):
+                meshes.extend(_mesh(ctx, pxr, prim, subdiv))
+            else:
+                meshes.extend(_implicit(ctx, pxr, prim))
         elif _is_light(pxr, prim):
             light = _light(ctx, pxr, prim)
             if light is not None:
                 lights.append(light)
-        elif prim.IsA(UsdGeom.Mesh):
-            meshes.extend(_mesh(ctx, pxr, prim, subdiv))
-        elif prim.IsA(UsdGeom.Gprim):
-            meshes.extend(_implicit(ctx, pxr, prim))
     if subdiv:
         ctx.warn(
             f"{len(subdiv)} mesh(es) use a subdivision scheme ({subdiv[0]}{', ...' if len(subdiv) > 1 else ''}); "
@@ -759,8 +762,7 @@ def _light(ctx: _Context, pxr, prim):
         if normalize and area > 0:
             radiance = radiance / area
         return RectLight(path, position, u, v, radiance)
-    # DomeLight
-    light = UsdLux.DomeLight(prim) if type_name == "DomeLight" else prim
+    # DomeLight (and DomeLight_1, whose poleAxis is not interpreted)
     rot = world[:3, :3] / np.where(scales > 0, scales, 1.0)
     texture = None
     file_attr = prim.GetAttribute("inputs:texture:file")
