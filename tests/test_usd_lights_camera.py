@@ -294,3 +294,29 @@ def test_no_camera_frames_the_scene_and_warns(tmp_path):
         clip = proj @ view @ np.append(corner, 1.0)
         ndc = clip[:3] / clip[3]
         assert (np.abs(ndc) <= 1.0).all()
+
+
+def test_unnormalized_delta_sun_reads_intensity_as_irradiance(tmp_path):
+    body = """
+def DistantLight "Delta"
+{
+    float inputs:angle = 0
+    float inputs:intensity = 3
+}
+"""
+    scene = _load(tmp_path, body, light=False)
+    sun = _light(scene, "/Delta")
+    assert sun.irradiance == pytest.approx((3, 3, 3)) and np.isinf(sun.radiance).all()
+    assert any("/Delta" in w and "angle 0" in w for w in scene.warnings)
+
+
+def test_photographic_exposure_attributes_warn(tmp_path):
+    body = """
+def Camera "Photo"
+{
+    float exposure:iso = 400
+}
+"""
+    scene = _load(tmp_path, body, camera=False)
+    assert scene.camera.exposure == 0.0
+    assert any("exposure:iso" in w for w in scene.warnings)

@@ -35,12 +35,14 @@ Conventions and choices (what a user may want to know):
 - Lights: radiance = color × intensity × 2^exposure (× the blackbody colour
   when ``enableColorTemperature``), divided by the world-space area when
   ``normalize`` is on. DistantLight irradiance is radiance × π·sin²(angle/2), or
-  the intensity itself when normalized. A second DomeLight, unknown light
-  types and shaping (cone < 180°) give warnings.
+  the intensity itself when normalized (and, with a warning, for an
+  un-normalized light of angle 0). A second DomeLight, unknown light types,
+  mesh lights (loaded as plain geometry) and shaping (cone < 180°) give warnings.
 - Camera: the one named by ``customLayerData.cameraSettings.boundCamera``, else
   the first Camera prim, else a camera framing the scene's bounds (warning).
-  ``Camera.exposure`` is the camera's ``exposure`` attribute when authored,
-  else 0.
+  ``Camera.exposure`` is the camera's ``exposure`` attribute (stops) when
+  authored, else 0; the photographic ``exposure:iso/time/fStop/responsivity``
+  attributes are ignored with a warning.
 """
 
 from __future__ import annotations
@@ -741,6 +743,10 @@ def _light(ctx: _Context, pxr, prim):
         direction = -world[:3, 2]
         if normalize:
             irradiance = radiance
+        elif angle <= 0.0:
+            # π·sin²(0) = 0 would make an un-normalized delta sun black; read intensity as irradiance.
+            ctx.warn(f"light {path}: DistantLight with angle 0 and normalize off; intensity read as irradiance")
+            irradiance = radiance
         else:
             irradiance = radiance * math.pi * math.sin(math.radians(angle) / 2.0) ** 2
         return DistantLight(path, direction, angle, irradiance)
@@ -832,6 +838,11 @@ def _camera(ctx: _Context, pxr, cameras: list, bounds: np.ndarray) -> Camera:
     x = geometry.normalize(np.cross(r[:, 1], z))
     y = np.cross(z, x)
     rigid[:3, 0], rigid[:3, 1], rigid[:3, 2], rigid[:3, 3] = x, y, z, world[:3, 3]
+    for name in ("exposure:iso", "exposure:time", "exposure:fStop", "exposure:responsivity"):
+        attr = prim.GetAttribute(name)
+        if attr and attr.HasAuthoredValue():
+            ctx.warn(f"camera {path}: {name} is ignored; Camera.exposure uses the 'exposure' attribute only")
+            break
     exposure_attr = cam.GetExposureAttr()
     exposure = float(exposure_attr.Get(ctx.time)) if exposure_attr and exposure_attr.HasAuthoredValue() else 0.0
     return Camera(
