@@ -212,10 +212,7 @@ class _Author:
         UsdGeom, Sdf, Gf = self.UsdGeom, self.Sdf, self.Gf
         m = UsdGeom.Mesh.Define(self.stage, f"/World/Geom/{name}")
         faces = np.asarray(quads_or_tris, dtype=np.int64)
-        # Rounded (10 µm, 1e-4) so the .usda stays compact; the loader renormalises normals.
-        pts = np.round(np.asarray(points, dtype=np.float64), 5)
-        normals = np.round(np.asarray(normals, dtype=np.float64), 4)
-        st = np.round(np.asarray(st, dtype=np.float64), 5)
+        pts = np.asarray(points, dtype=np.float64)
         m.CreatePointsAttr([Gf.Vec3f(*map(float, p)) for p in pts])
         m.CreateFaceVertexCountsAttr([int(faces.shape[1])] * len(faces))
         m.CreateFaceVertexIndicesAttr([int(i) for i in faces.reshape(-1)])
