@@ -392,3 +392,10 @@ def test_mesh_lights_load_as_geometry_with_a_warning(tmp_path):
     scene = load_scene(write_stage(tmp_path, body))
     assert _only_mesh(scene).name == "/Glow"
     assert any("/Glow" in w and "mesh lights" in w for w in scene.warnings)
+
+
+def test_usd_warnings_become_scene_warnings_not_stderr(tmp_path, capfd):
+    body = 'def Xform "Ref" (references = @./not_there.usda@)\n{\n}\n' + TRIANGLE
+    scene = load_scene(write_stage(tmp_path, body))
+    assert any(w.startswith("USD: ") and "not_there.usda" in w for w in scene.warnings)
+    assert "not_there" not in capfd.readouterr().err

@@ -88,7 +88,7 @@ _DEFAULT_MATERIAL = "<default>"
 
 def _pxr():
     try:
-        from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdShade  # noqa: F401
+        from pxr import Ar, Gf, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdShade, UsdUtils  # noqa: F401
     except ImportError as exc:  # pragma: no cover - usd-core is a hard dependency
         raise SceneError(f"the USD Python bindings are not installed ({exc}); pip install usd-core") from None
     import pxr
@@ -173,6 +173,27 @@ def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache |
     """
     path = resolve_scene_path(path_or_name)
     pxr = _pxr()
+    # USD's own warnings (unresolved references, bad metadata...) are collected
+    # into Scene.warnings instead of being printed to stderr.
+    delegate = pxr.UsdUtils.CoalescingDiagnosticDelegate()
+    try:
+        return _load(pxr, path, scene_name(path_or_name), texture_cache, delegate)
+    finally:
+        del delegate
+
+
+def _usd_diagnostics(delegate) -> list[str]:
+    out = []
+    for diag in delegate.TakeUncoalescedDiagnostics():
+        text = " ".join(str(diag.commentary).split())
+        # Drop the "(instantiating stage on stage @...@ <0x...>)" tail: it holds a pointer.
+        text = re.sub(r"\s*\(instantiating stage on stage @[^@]*@ <0x[0-9a-f]+>\)", "", text)
+        if text:
+            out.append(f"USD: {text}")
+    return out
+
+
+def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
     Usd, UsdGeom, Tf = pxr.Usd, pxr.UsdGeom, pxr.Tf
     if path.suffix.lower() not in USD_SUFFIXES:
         raise SceneError(f"{path}: not a USD file (expected {', '.join(USD_SUFFIXES)})")
@@ -230,10 +251,12 @@ def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache |
     if not lights:
         ctx.warn("no lights in the stage")
     materials = _build_materials(ctx, pxr)
+    for w in _usd_diagnostics(delegate):
+        ctx.warn(w)
     bounds = np.stack([np.min([m.bounds[0] for m in meshes], axis=0), np.max([m.bounds[1] for m in meshes], axis=0)])
     camera = _camera(ctx, pxr, cameras, bounds)
     return Scene(
-        name=scene_name(path_or_name),
+        name=name,
         meshes=tuple(meshes),
         materials=tuple(materials),
         lights=tuple(lights),
