@@ -399,3 +399,21 @@ def test_usd_warnings_become_scene_warnings_not_stderr(tmp_path, capfd):
     scene = load_scene(write_stage(tmp_path, body))
     assert any(w.startswith("USD: ") and "not_there.usda" in w for w in scene.warnings)
     assert "not_there" not in capfd.readouterr().err
+
+
+def test_point_instancers_are_skipped_with_their_prototypes(tmp_path):
+    body = TRIANGLE + """
+def PointInstancer "Scatter"
+{
+    point3f[] positions = [(0, 0, 0), (5, 0, 0)]
+    int[] protoIndices = [0, 0]
+    rel prototypes = </Scatter/Protos/Tri>
+    def Scope "Protos"
+    {
+""" + mesh("Tri", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [3], [0, 1, 2]) + """
+    }
+}
+"""
+    scene = load_scene(write_stage(tmp_path, body))
+    assert [m.name for m in scene.meshes] == ["/Tri"]
+    assert any("/Scatter" in w and "PointInstancer" in w for w in scene.warnings)

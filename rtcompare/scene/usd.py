@@ -274,6 +274,11 @@ def _renderable_prims(ctx: _Context):
     Usd, UsdGeom = pxr.Usd, pxr.UsdGeom
     it = iter(Usd.PrimRange(ctx.stage.GetPseudoRoot(), Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)))
     for prim in it:
+        if prim.IsA(UsdGeom.PointInstancer):
+            # Its prototypes only exist as instances; drawing them in place would be wrong.
+            ctx.warn(f"prim {prim.GetPath()}: PointInstancer is not supported; skipped with its prototypes")
+            it.PruneChildren()
+            continue
         if prim.IsA(UsdGeom.Imageable):
             img = UsdGeom.Imageable(prim)
             if ctx.get(img.GetVisibilityAttr(), "inherited") == "invisible":
