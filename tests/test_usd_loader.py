@@ -417,3 +417,15 @@ def PointInstancer "Scatter"
     scene = load_scene(write_stage(tmp_path, body))
     assert [m.name for m in scene.meshes] == ["/Tri"]
     assert any("/Scatter" in w and "PointInstancer" in w for w in scene.warnings)
+
+
+def test_hole_faces_are_dropped(tmp_path):
+    body = _two_quads("    int[] holeIndices = [0]")
+    m = _only_mesh(load_scene(write_stage(tmp_path, body)))
+    assert m.triangle_count == 2
+    assert m.bounds[0][0] == pytest.approx(1.0)
+
+
+def test_loading_is_deterministic():
+    a, b = load_scene("box_on_plane"), load_scene("box_on_plane")
+    assert a is not b and a.content_hash() == b.content_hash()

@@ -11,7 +11,8 @@ Conventions and choices (what a user may want to know):
 - Units and axes: the stage's ``metersPerUnit`` scales and its ``upAxis = Z``
   rotates (-90° about X) every transform, so points, light sizes, clipping
   ranges and bounds come out in Y-up metres.
-- Meshes: polygons are fan-triangulated; ``orientation = leftHanded`` and a
+- Meshes: polygons are fan-triangulated (faces in ``holeIndices`` dropped);
+  ``orientation = leftHanded`` and a
   negative-determinant world transform each reverse the winding (both cancel),
   so triangles are counter-clockwise around their geometric normals. Primvars
   ``normals`` (or the ``normals`` attribute) and ``st`` are read with constant,
@@ -384,6 +385,10 @@ def _mesh(ctx: _Context, pxr, prim, subdiv: list[str]) -> list[Mesh]:
     if ctx.get(mesh.GetSubdivisionSchemeAttr(), "catmullClark") != "none":
         subdiv.append(path)
     corners, faces = geometry.fan_triangulate(counts)
+    holes = ctx.get(mesh.GetHoleIndicesAttr())
+    if holes is not None and len(holes):
+        keep = ~np.isin(faces, np.asarray(holes, dtype=np.int64))
+        corners, faces = corners[keep], faces[keep]
     if ctx.get(mesh.GetOrientationAttr(), "rightHanded") == "leftHanded":
         corners = corners[:, [0, 2, 1]]
     world = ctx.world(prim)
