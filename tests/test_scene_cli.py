@@ -82,3 +82,18 @@ def test_bad_input_is_one_line_and_exit_status_2(tmp_path, content, needle):
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith("rtcompare: error: ") and str(path) in lines[0] and needle in lines[0]
     assert "Traceback" not in proc.stderr and proc.stdout == ""
+
+
+def test_info_reads_usdc_and_reports_an_unresolved_texture(tmp_path, capsys):
+    from pxr import Sdf
+
+    layer = Sdf.Layer.FindOrOpen(str(REPO / "references" / "scenes" / "box_on_plane.usda"))
+    target = tmp_path / "copy.usdc"
+    assert layer.Export(str(target))
+    assert main(["scenes", "info", str(target), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["name"] == "copy" and data["triangle_count"] == 2828
+    # The ground's normal map is relative to the original file: missing here, replaced by no normal map.
+    assert any("box_on_plane_ground_n.png" in w and "not found" in w for w in data["warnings"])
+    ground = next(m for m in data["materials"] if m["name"].endswith("GroundMat"))
+    assert ground["normal"] is None and ground["textured"] == []
