@@ -11,7 +11,8 @@ Conventions and choices (what a user may want to know):
 - Units and axes: the stage's ``metersPerUnit`` scales and its ``upAxis = Z``
   rotates (-90° about X) every transform, so points, light sizes, clipping
   ranges and bounds come out in Y-up metres.
-- Meshes: polygons are fan-triangulated; ``orientation = leftHanded`` and a
+- Meshes: polygons are fan-triangulated (faces in ``holeIndices`` dropped);
+  ``orientation = leftHanded`` and a
   negative-determinant world transform each reverse the winding (both cancel),
   so triangles are counter-clockwise around their geometric normals. Primvars
   ``normals`` (or the ``normals`` attribute) and ``st`` are read with constant,
@@ -35,12 +36,14 @@ Conventions and choices (what a user may want to know):
 - Lights: radiance = color × intensity × 2^exposure (× the blackbody colour
   when ``enableColorTemperature``), divided by the world-space area when
   ``normalize`` is on. DistantLight irradiance is radiance × π·sin²(angle/2), or
-  the intensity itself when normalized. A second DomeLight, unknown light
-  types and shaping (cone < 180°) give warnings.
+  the intensity itself when normalized (and, with a warning, for an
+  un-normalized light of angle 0). A second DomeLight, unknown light types,
+  mesh lights (loaded as plain geometry) and shaping (cone < 180°) give warnings.
 - Camera: the one named by ``customLayerData.cameraSettings.boundCamera``, else
   the first Camera prim, else a camera framing the scene's bounds (warning).
-  ``Camera.exposure`` is the camera's ``exposure`` attribute when authored,
-  else 0.
+  ``Camera.exposure`` is the camera's ``exposure`` attribute (stops) when
+  authored, else 0; the photographic ``exposure:iso/time/fStop/responsivity``
+  attributes are ignored with a warning.
 """
 
 from __future__ import annotations
@@ -86,7 +89,7 @@ _DEFAULT_MATERIAL = "<default>"
 
 def _pxr():
     try:
-        from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdShade  # noqa: F401
+        from pxr import Ar, Gf, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdShade, UsdUtils  # noqa: F401
     except ImportError as exc:  # pragma: no cover - usd-core is a hard dependency
         raise SceneError(f"the USD Python bindings are not installed ({exc}); pip install usd-core") from None
     import pxr
@@ -171,6 +174,27 @@ def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache |
     """
     path = resolve_scene_path(path_or_name)
     pxr = _pxr()
+    # USD's own warnings (unresolved references, bad metadata...) are collected
+    # into Scene.warnings instead of being printed to stderr.
+    delegate = pxr.UsdUtils.CoalescingDiagnosticDelegate()
+    try:
+        return _load(pxr, path, scene_name(path_or_name), texture_cache, delegate)
+    finally:
+        del delegate
+
+
+def _usd_diagnostics(delegate) -> list[str]:
+    out = []
+    for diag in delegate.TakeUncoalescedDiagnostics():
+        text = " ".join(str(diag.commentary).split())
+        # Drop the "(instantiating stage on stage @...@ <0x...>)" tail: it holds a pointer.
+        text = re.sub(r"\s*\(instantiating stage on stage @[^@]*@ <0x[0-9a-f]+>\)", "", text)
+        if text:
+            out.append(f"USD: {text}")
+    return out
+
+
+def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
     Usd, UsdGeom, Tf = pxr.Usd, pxr.UsdGeom, pxr.Tf
     if path.suffix.lower() not in USD_SUFFIXES:
         raise SceneError(f"{path}: not a USD file (expected {', '.join(USD_SUFFIXES)})")
@@ -202,14 +226,17 @@ def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache |
     for prim in _renderable_prims(ctx):
         if prim.IsA(UsdGeom.Camera):
             cameras.append(prim)
+        elif prim.IsA(UsdGeom.Gprim):
+            if prim.HasAPI(pxr.UsdLux.LightAPI):
+                ctx.warn(f"prim {prim.GetPath()}: mesh lights are not supported; loaded as geometry without emission")
+            if prim.IsA(UsdGeom.Mesh):
+                meshes.extend(_mesh(ctx, pxr, prim, subdiv))
+            else:
+                meshes.extend(_implicit(ctx, pxr, prim))
         elif _is_light(pxr, prim):
             light = _light(ctx, pxr, prim)
             if light is not None:
                 lights.append(light)
-        elif prim.IsA(UsdGeom.Mesh):
-            meshes.extend(_mesh(ctx, pxr, prim, subdiv))
-        elif prim.IsA(UsdGeom.Gprim):
-            meshes.extend(_implicit(ctx, pxr, prim))
     if subdiv:
         ctx.warn(
             f"{len(subdiv)} mesh(es) use a subdivision scheme ({subdiv[0]}{', ...' if len(subdiv) > 1 else ''}); "
@@ -225,10 +252,12 @@ def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache |
     if not lights:
         ctx.warn("no lights in the stage")
     materials = _build_materials(ctx, pxr)
+    for w in _usd_diagnostics(delegate):
+        ctx.warn(w)
     bounds = np.stack([np.min([m.bounds[0] for m in meshes], axis=0), np.max([m.bounds[1] for m in meshes], axis=0)])
     camera = _camera(ctx, pxr, cameras, bounds)
     return Scene(
-        name=scene_name(path_or_name),
+        name=name,
         meshes=tuple(meshes),
         materials=tuple(materials),
         lights=tuple(lights),
@@ -246,6 +275,11 @@ def _renderable_prims(ctx: _Context):
     Usd, UsdGeom = pxr.Usd, pxr.UsdGeom
     it = iter(Usd.PrimRange(ctx.stage.GetPseudoRoot(), Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)))
     for prim in it:
+        if prim.IsA(UsdGeom.PointInstancer):
+            # Its prototypes only exist as instances; drawing them in place would be wrong.
+            ctx.warn(f"prim {prim.GetPath()}: PointInstancer is not supported; skipped with its prototypes")
+            it.PruneChildren()
+            continue
         if prim.IsA(UsdGeom.Imageable):
             img = UsdGeom.Imageable(prim)
             if ctx.get(img.GetVisibilityAttr(), "inherited") == "invisible":
@@ -351,6 +385,10 @@ def _mesh(ctx: _Context, pxr, prim, subdiv: list[str]) -> list[Mesh]:
     if ctx.get(mesh.GetSubdivisionSchemeAttr(), "catmullClark") != "none":
         subdiv.append(path)
     corners, faces = geometry.fan_triangulate(counts)
+    holes = ctx.get(mesh.GetHoleIndicesAttr())
+    if holes is not None and len(holes):
+        keep = ~np.isin(faces, np.asarray(holes, dtype=np.int64))
+        corners, faces = corners[keep], faces[keep]
     if ctx.get(mesh.GetOrientationAttr(), "rightHanded") == "leftHanded":
         corners = corners[:, [0, 2, 1]]
     world = ctx.world(prim)
@@ -738,6 +776,10 @@ def _light(ctx: _Context, pxr, prim):
         direction = -world[:3, 2]
         if normalize:
             irradiance = radiance
+        elif angle <= 0.0:
+            # π·sin²(0) = 0 would make an un-normalized delta sun black; read intensity as irradiance.
+            ctx.warn(f"light {path}: DistantLight with angle 0 and normalize off; intensity read as irradiance")
+            irradiance = radiance
         else:
             irradiance = radiance * math.pi * math.sin(math.radians(angle) / 2.0) ** 2
         return DistantLight(path, direction, angle, irradiance)
@@ -759,8 +801,7 @@ def _light(ctx: _Context, pxr, prim):
         if normalize and area > 0:
             radiance = radiance / area
         return RectLight(path, position, u, v, radiance)
-    # DomeLight
-    light = UsdLux.DomeLight(prim) if type_name == "DomeLight" else prim
+    # DomeLight (and DomeLight_1, whose poleAxis is not interpreted)
     rot = world[:3, :3] / np.where(scales > 0, scales, 1.0)
     texture = None
     file_attr = prim.GetAttribute("inputs:texture:file")
@@ -830,6 +871,11 @@ def _camera(ctx: _Context, pxr, cameras: list, bounds: np.ndarray) -> Camera:
     x = geometry.normalize(np.cross(r[:, 1], z))
     y = np.cross(z, x)
     rigid[:3, 0], rigid[:3, 1], rigid[:3, 2], rigid[:3, 3] = x, y, z, world[:3, 3]
+    for name in ("exposure:iso", "exposure:time", "exposure:fStop", "exposure:responsivity"):
+        attr = prim.GetAttribute(name)
+        if attr and attr.HasAuthoredValue():
+            ctx.warn(f"camera {path}: {name} is ignored; Camera.exposure uses the 'exposure' attribute only")
+            break
     exposure_attr = cam.GetExposureAttr()
     exposure = float(exposure_attr.Get(ctx.time)) if exposure_attr and exposure_attr.HasAuthoredValue() else 0.0
     return Camera(
