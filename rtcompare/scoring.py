@@ -376,7 +376,7 @@ def _opt_float(x: Any) -> float | None:
     return None if math.isnan(x) else x
 
 
-_COST_KEYS = ("render_time_s", "render_time", "time_s", "seconds", "spp", "samples_per_pixel", "sampler", "integrator", "variant")
+_COST_KEYS = ("seconds", "render_time_s", "spp", "sampler", "variant", "floor_space", "target_db", "target_met")
 
 
 def reference_cost(reference: ReferenceLike) -> dict[str, Any]:
@@ -395,7 +395,7 @@ def reference_cost(reference: ReferenceLike) -> dict[str, Any]:
     for src in sources:
         for k in _COST_KEYS:
             v = src.get(k)
-            if isinstance(v, (int, float, str)) and not isinstance(v, bool):
+            if isinstance(v, (int, float, str)):
                 out[k] = v
     return out
 
