@@ -510,9 +510,12 @@ def check_reference(store: Any, scene: Any, settings: RenderSettings, aov: str) 
         return
     root = Path(getattr(store, "root", "references"))
     path = root / scene.name / f"{aov}.exr"
-    what = "is stale" if status == "stale" else "is missing"
-    why = f" ({reason})" if reason else ""
-    raise ReferenceStoreError(f"{path}: reference {what}{why}; rebuild it with: {rebuild_command(scene.name, aov)}")
+    what = "stale" if status == "stale" else "missing"
+    if reason.startswith(str(path)):  # the store's reason already names the file first
+        head = f"{reason} (reference {what})"
+    else:
+        head = f"{path}: reference is {what}" + (f" ({reason})" if reason else "")
+    raise ReferenceStoreError(f"{head}; rebuild it with: {rebuild_command(scene.name, aov)}")
 
 
 class SceneScorer:
