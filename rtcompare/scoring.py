@@ -349,8 +349,9 @@ def score_images(
     floor_psnr = _opt_float(getattr(reference, "floor_psnr", None))
     floor_ssim = _opt_float(getattr(reference, "floor_ssim", None))
     warnings = []
-    if floor_psnr is not None and floor_psnr < FLOOR_TARGET_PSNR:
-        warnings.append(f"{scene}: reference {eff.ref_aov} noise floor {floor_psnr:.1f} dB is under the {FLOOR_TARGET_PSNR:.0f} dB target")
+    target = floor_target(reference)
+    if floor_psnr is not None and floor_psnr < target:
+        warnings.append(f"{scene}: reference {eff.ref_aov} noise floor {floor_psnr:.1f} dB is under its {target:g} dB target")
     return Score(
         scene=scene,
         effect=eff.name,
@@ -367,6 +368,13 @@ def score_images(
         warnings=tuple(warnings),
         maps=maps,
     )
+
+
+def floor_target(reference: Any) -> float:
+    """The noise-floor target the reference was rendered for (its manifest's ``target_db``; 45 dB by default)."""
+    manifest = getattr(reference, "manifest", None) or {}
+    t = _opt_float(manifest.get("target_db")) if isinstance(manifest, Mapping) else None
+    return FLOOR_TARGET_PSNR if t is None else t
 
 
 def _opt_float(x: Any) -> float | None:

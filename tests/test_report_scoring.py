@@ -130,7 +130,7 @@ def test_low_noise_floor_is_flagged(store):
     low = F.FakeStore((H, W), floor_psnr=38.0)
     aovs, refs = _gl_from_refs(low)
     s = score_images(aovs, refs["ao"], "ao", DisplayParams(), scene="noisy")
-    assert s.floor_psnr == 38.0 and any("under the 45 dB target" in w for w in s.warnings)
+    assert s.floor_psnr == 38.0 and any("under its 45 dB target" in w for w in s.warnings)
 
 
 def test_select_pairs():

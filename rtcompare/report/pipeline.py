@@ -23,7 +23,7 @@ import numpy as np
 from ..effects import EFFECTS, SPACE_DISPLAY, Effect
 from ..errors import ReferenceStoreError
 from ..metrics import MetricError
-from ..scoring import FLOOR_TARGET_PSNR, RenderJob, SceneScorer, Score, check_reference, plan, reference_cost, select
+from ..scoring import RenderJob, floor_target, SceneScorer, Score, check_reference, plan, reference_cost, select
 from ..settings import RenderSettings
 from . import images
 
@@ -274,8 +274,9 @@ def _score_scene(rep: SceneReport, scene: Any, jobs: list[RenderJob], pairs, sto
             seen_aovs.append(eff.ref_aov)
             img = ref.image
             rep.references.append(ReferenceInfo(eff.ref_aov, _f(ref.floor_psnr), _f(ref.floor_ssim), reference_cost(ref), (int(img.shape[1]), int(img.shape[0]))))
-            if _f(ref.floor_psnr) is not None and ref.floor_psnr < FLOOR_TARGET_PSNR:
-                rep.reference_warnings.append(f"{eff.ref_aov}: noise floor {ref.floor_psnr:.1f} dB is under the {FLOOR_TARGET_PSNR:.0f} dB target")
+            target = floor_target(ref)
+            if _f(ref.floor_psnr) is not None and ref.floor_psnr < target:
+                rep.reference_warnings.append(f"{eff.ref_aov}: noise floor {ref.floor_psnr:.1f} dB is under its {target:g} dB target")
         sec = EffectSection(eff, floor_ssim=_f(ref.floor_ssim), floor_psnr=_f(ref.floor_psnr))
         scored = [by_pair[(eff.name, t.name)] for t in eff.techniques if (eff.name, t.name) in by_pair]
         sec.err_vmax = images.error_scale([s.maps.abs_error for s in scored], [s.maps.mask for s in scored])
