@@ -131,6 +131,8 @@ def test_low_noise_floor_is_flagged(store):
     aovs, refs = _gl_from_refs(low)
     s = score_images(aovs, refs["ao"], "ao", DisplayParams(), scene="noisy")
     assert s.floor_psnr == 38.0 and any("under its 45 dB target" in w for w in s.warnings)
+    refs["ao"].manifest["target_db"] = 35.0  # a reference rendered for a lower target is not flagged
+    assert score_images(aovs, refs["ao"], "ao", DisplayParams(), scene="noisy").warnings == ()
 
 
 def test_select_pairs():
