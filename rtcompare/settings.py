@@ -58,7 +58,9 @@ class ShadowSettings:
     ----------
     technique : {"none", "hard", "pcf", "pcss"}
     resolution : int
-        Shadow-map size in texels (per cube face for sphere lights).
+        Shadow-map size in texels (per cube face for sphere lights). 1024 by
+        default: six 2048² faces cost llvmpipe more than the whole 60 ms frame
+        budget, and PCSS filters over the penumbra anyway.
     sphere_map : {"cube", "perspective"}
         Omnidirectional cube map, or one perspective map aimed at the scene's
         centre with ``perspective_fov``.
@@ -75,7 +77,7 @@ class ShadowSettings:
     """
 
     technique: str = "pcss"
-    resolution: int = 2048
+    resolution: int = 1024
     sphere_map: str = "cube"
     perspective_fov: float = 120.0
     depth_bias: float = 1.0
@@ -155,7 +157,9 @@ class AOSettings:
     ----------
     technique : {"none", "ssao", "ssao_blur"}
     samples : int
-        Hemisphere kernel size.
+        Hemisphere kernel size: cosine-distributed ray directions per pixel.
+    steps : int
+        Depth-buffer tests along each direction's ray (up to ``radius``).
     radius : float, metres
         World-space sampling radius; the reference AO uses the same radius as
         the length of its occlusion rays.
@@ -171,6 +175,7 @@ class AOSettings:
 
     technique: str = "ssao_blur"
     samples: int = 32
+    steps: int = 4
     radius: float = 0.5
     bias: float = 0.01
     blur_radius: int = 4
@@ -180,6 +185,7 @@ class AOSettings:
     def validate(self, prefix: str = "ao") -> None:
         _check(self.technique in AO_TECHNIQUES, f"{prefix}.technique", f"must be one of {', '.join(AO_TECHNIQUES)} (got {self.technique!r})")
         _check(1 <= self.samples <= 512, f"{prefix}.samples", f"must be in [1, 512] (got {self.samples})")
+        _check(1 <= self.steps <= 64, f"{prefix}.steps", f"must be in [1, 64] (got {self.steps})")
         _check(self.radius > 0.0 and math.isfinite(self.radius), f"{prefix}.radius", f"must be a positive number of metres (got {self.radius})")
         _check(self.bias >= 0.0, f"{prefix}.bias", f"must be >= 0 (got {self.bias})")
         _check(0 <= self.blur_radius <= 32, f"{prefix}.blur_radius", f"must be in [0, 32] (got {self.blur_radius})")
@@ -200,6 +206,8 @@ class ShadingSettings:
     exponent_min, exponent_max : float
     roughness_floor : float
         Roughness below this is raised to it (a perfect mirror has no finite exponent).
+    fresnel : bool
+        Schlick's Fresnel on the specular lobe (F0 at normal incidence, 1 at grazing).
     ambient : {"dome", "constant"}
         The ambient radiance is the scene's DomeLight average, or ``ambient_color``.
     ambient_color : (3,) float, W m⁻² sr⁻¹
@@ -212,6 +220,7 @@ class ShadingSettings:
     exponent_min: float = 1.0
     exponent_max: float = 16384.0
     roughness_floor: float = 0.02
+    fresnel: bool = True
     ambient: str = "dome"
     ambient_color: tuple[float, float, float] = (0.0, 0.0, 0.0)
     exposure: float = 0.0

@@ -1,0 +1,331 @@
+"""Pure maths of the GL renderer, testable without a GL context.
+
+Everything the shaders compute from settings (the Blinn-Phong exponent, the
+metal/rough conversion, the PCSS penumbra, the tap patterns, the light frusta)
+is written here once in numpy; the shaders receive the results as uniforms or
+defines, and the tests check these functions against closed forms.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: F0 of a dielectric in the glTF metal/rough model.
+DIELECTRIC_F0 = 0.04
+#: Denominator floor of the glTF spec/gloss conversion.
+SPEC_GLOSS_EPS = 1e-6
+#: Rec. 709 luminance weights (same as :func:`rtcompare.color.luminance`), used to weight visibility.
+LUMINANCE_WEIGHTS = (0.2126, 0.7152, 0.0722)
+
+
+# --------------------------------------------------------------------------- shading
+
+
+def blinn_phong_exponent(roughness, *, roughness_floor: float = 0.02, exponent_min: float = 1.0, exponent_max: float = 16384.0):
+    """Blinn-Phong exponent n from perceptual roughness.
+
+    α = roughness², n = 2/α² − 2 (Walter et al. 2007's Beckmann ↔ Phong
+    correspondence), roughness first raised to ``roughness_floor`` and n clamped to
+    [exponent_min, exponent_max].
+
+    Parameters
+    ----------
+    roughness : float or (...) array, in [0, 1]
+
+    Returns
+    -------
+    float or (...) float64
+    """
+    r = np.maximum(np.asarray(roughness, dtype=np.float64), roughness_floor)
+    alpha = r * r
+    n = 2.0 / np.maximum(alpha * alpha, 1e-30) - 2.0
+    out = np.clip(n, exponent_min, exponent_max)
+    return float(out) if out.ndim == 0 else out
+
+
+def blinn_phong_lobe(n_dot_h, exponent):
+    """Normalised Blinn-Phong specular lobe (n + 8)/(8π)·(N·H)^n, 1/sr."""
+    n = np.asarray(exponent, dtype=np.float64)
+    return (n + 8.0) / (8.0 * math.pi) * np.power(np.maximum(np.asarray(n_dot_h, dtype=np.float64), 0.0), n)
+
+
+def metal_rough_to_spec_gloss(base_color, metallic, roughness):
+    """glTF metal/rough → spec/gloss conversion (KHR_materials_pbrSpecularGlossiness appendix).
+
+    F0 = mix(0.04, base, metallic);
+    diffuse = base·(1 − 0.04)·(1 − metallic) / max(1 − max(F0), ε);
+    glossiness = 1 − roughness.
+
+    The spec/gloss model reflects ``diffuse·(1 − max(F0))`` diffusely, so the
+    diffuse albedo the shader uses is :func:`effective_diffuse` of these values,
+    i.e. ``base·0.96·(1 − metallic)``.
+
+    Parameters
+    ----------
+    base_color : (..., 3) float, linear RGB
+    metallic, roughness : float or (...) float
+
+    Returns
+    -------
+    diffuse : (..., 3) float64
+    specular : (..., 3) float64, F0
+    glossiness : (...) float64
+    """
+    base = np.asarray(base_color, dtype=np.float64)
+    m = np.asarray(metallic, dtype=np.float64)[..., None]
+    f0 = DIELECTRIC_F0 * (1.0 - m) + base * m
+    diffuse = base * (1.0 - DIELECTRIC_F0) * (1.0 - m) / np.maximum(1.0 - f0.max(axis=-1, keepdims=True), SPEC_GLOSS_EPS)
+    gloss = 1.0 - np.asarray(roughness, dtype=np.float64)
+    return diffuse, f0, gloss
+
+
+def effective_diffuse(diffuse, specular):
+    """Diffuse albedo of the spec/gloss model: diffuse·(1 − max(F0)), (..., 3)."""
+    d = np.asarray(diffuse, dtype=np.float64)
+    s = np.asarray(specular, dtype=np.float64)
+    return d * (1.0 - s.max(axis=-1, keepdims=True))
+
+
+# --------------------------------------------------------------------------- shadows
+
+
+def pcss_penumbra_width(d_receiver, d_blocker, light_size):
+    """PCSS penumbra width at the receiver, w = (d_r − d_b)·W_light / d_b (Fernando 2005).
+
+    Parameters
+    ----------
+    d_receiver, d_blocker : float or array, metres from the light (d_b > 0)
+    light_size : float, metres — the light's diameter
+
+    Returns
+    -------
+    float or array, metres (0 where the blocker is at or behind the receiver)
+    """
+    dr = np.asarray(d_receiver, dtype=np.float64)
+    db = np.asarray(d_blocker, dtype=np.float64)
+    w = np.maximum(dr - db, 0.0) * light_size / db
+    return float(w) if w.ndim == 0 else w
+
+
+def pcss_filter_radius_tangent(d_receiver, d_blocker, light_radius):
+    """Radius of the PCSS filter in tangent units of a perspective/cube shadow map.
+
+    The penumbra half-width w/2 seen from the light at the receiver's distance:
+    (w/2)/d_r = r·(d_r − d_b)/(d_b·d_r). Filtering a disk of this radius in the
+    map averages exactly the part of the light disk a planar blocker hides.
+    """
+    return pcss_penumbra_width(d_receiver, d_blocker, 2.0 * light_radius) / 2.0 / np.asarray(d_receiver, dtype=np.float64)
+
+
+def distant_penumbra_width(depth_difference, angle_degrees):
+    """Penumbra width behind a blocker for a light of angular diameter θ: Δd·2·tan(θ/2), metres."""
+    return np.maximum(np.asarray(depth_difference, dtype=np.float64), 0.0) * 2.0 * math.tan(math.radians(angle_degrees) / 2.0)
+
+
+def poisson_disk(n: int, seed: int = 0, candidates: int = 32) -> np.ndarray:
+    """``n`` well-spread points in the unit disk (Mitchell's best-candidate sampling).
+
+    Deterministic for a given ``seed``; sorted by radius so that a prefix of
+    the taps covers the centre first.
+
+    Returns
+    -------
+    (n, 2) float32 in the unit disk
+    """
+    if n < 1:
+        raise ValueError("poisson_disk: n must be >= 1")
+    rng = np.random.default_rng(seed)
+    pts = np.zeros((0, 2))
+    for _ in range(n):
+        r = np.sqrt(rng.random(candidates))
+        a = rng.random(candidates) * 2.0 * math.pi
+        cand = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+        if len(pts) == 0:
+            best = cand[np.argmin(np.linalg.norm(cand, axis=1))]
+        else:
+            # Distance to the existing points, and to the disk's edge mirrored
+            # outwards so that points are not pushed onto the rim.
+            d = np.linalg.norm(cand[:, None, :] - pts[None, :, :], axis=2).min(axis=1)
+            d = np.minimum(d, 2.0 * (1.0 - np.linalg.norm(cand, axis=1)) + 1e-3)
+            best = cand[np.argmax(d)]
+        pts = np.vstack([pts, best])
+    order = np.argsort(np.linalg.norm(pts, axis=1), kind="stable")
+    return pts[order].astype(np.float32)
+
+
+def vogel_disk(n: int) -> np.ndarray:
+    """``n`` points of the golden-angle (Vogel) spiral, uniform in the unit disk, (n, 2) float32."""
+    if n < 1:
+        raise ValueError("vogel_disk: n must be >= 1")
+    i = np.arange(n, dtype=np.float64)
+    r = np.sqrt((i + 0.5) / n)
+    a = i * math.pi * (3.0 - math.sqrt(5.0))
+    return np.stack([r * np.cos(a), r * np.sin(a)], axis=1).astype(np.float32)
+
+
+def shadow_kernel(kind: str, n: int) -> np.ndarray:
+    """The tap pattern named by ``shadows.kernel``: ``"poisson"`` or ``"rotated_disk"``, (n, 2) float32."""
+    if kind == "poisson":
+        return poisson_disk(n)
+    if kind == "rotated_disk":
+        return vogel_disk(n)
+    raise ValueError(f"unknown kernel {kind!r}")
+
+
+# --------------------------------------------------------------------------- SSAO
+
+
+def cosine_hemisphere_kernel(n: int) -> np.ndarray:
+    """``n`` cosine-distributed directions on the +Z hemisphere (Malley's method on a Vogel disk).
+
+    Averaging a binary visibility over these directions estimates the
+    cosine-weighted hemisphere visibility (the reference AO).
+
+    Returns
+    -------
+    (n, 3) float32 unit vectors with z > 0
+    """
+    d = vogel_disk(n).astype(np.float64)
+    z = np.sqrt(np.maximum(1.0 - (d * d).sum(axis=1), 1e-6))
+    v = np.concatenate([d, z[:, None]], axis=1)
+    return (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32)
+
+
+def noise_tile(size: int) -> np.ndarray:
+    """(size, size) float32 in (0, 1): an interleaved (Bayer-like) ordering of size² values.
+
+    Used for the per-pixel rotation of the SSAO kernel: each value appears once
+    per tile, neighbours differ a lot, so a blur of the tile's width averages
+    every rotation.
+    """
+    order = _bayer(size)
+    return ((order + 0.5) / (size * size)).astype(np.float32)
+
+
+def _bayer(size: int) -> np.ndarray:
+    if size == 1:
+        return np.zeros((1, 1))
+    if size & (size - 1) == 0:
+        m = np.zeros((1, 1))
+        while m.shape[0] < size:
+            m = np.block([[4 * m, 4 * m + 2], [4 * m + 3, 4 * m + 1]])
+        return m
+    # Non power of two: a permutation with a large stride keeps neighbours apart.
+    k = np.arange(size * size)
+    stride = next(s for s in range(int(size * size * 0.618), size * size * 2) if math.gcd(s, size * size) == 1)
+    return ((k * stride) % (size * size)).reshape(size, size).astype(np.float64)
+
+
+# --------------------------------------------------------------------------- light frusta
+
+
+def perspective(fov_y_degrees: float, aspect: float, near: float, far: float) -> np.ndarray:
+    """(4, 4) OpenGL clip-from-view perspective matrix."""
+    t = math.tan(math.radians(fov_y_degrees) / 2.0)
+    p = np.zeros((4, 4))
+    p[0, 0] = 1.0 / (t * aspect)
+    p[1, 1] = 1.0 / t
+    p[2, 2] = -(far + near) / (far - near)
+    p[2, 3] = -2.0 * far * near / (far - near)
+    p[3, 2] = -1.0
+    return p
+
+
+def orthographic(left: float, right: float, bottom: float, top: float, near: float, far: float) -> np.ndarray:
+    """(4, 4) OpenGL clip-from-view orthographic matrix."""
+    m = np.eye(4)
+    m[0, 0] = 2.0 / (right - left)
+    m[1, 1] = 2.0 / (top - bottom)
+    m[2, 2] = -2.0 / (far - near)
+    m[0, 3] = -(right + left) / (right - left)
+    m[1, 3] = -(top + bottom) / (top - bottom)
+    m[2, 3] = -(far + near) / (far - near)
+    return m
+
+
+def view_from_basis(eye, forward, up) -> np.ndarray:
+    """(4, 4) view-from-world for a camera at ``eye`` looking along ``forward`` (camera -Z)."""
+    f = np.asarray(forward, dtype=np.float64)
+    f = f / np.linalg.norm(f)
+    u0 = np.asarray(up, dtype=np.float64)
+    r = np.cross(f, u0)
+    r = r / np.linalg.norm(r)
+    u = np.cross(r, f)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = r, u, -f
+    m[:3, 3] = -m[:3, :3] @ np.asarray(eye, dtype=np.float64)
+    return m
+
+
+def cube_face_bases() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Forward, right and up vectors of the six cube-map faces, each (6, 3) float32.
+
+    Face index = 2·axis + (1 if the major component is negative else 0). The
+    shader selects a face by a direction's major axis and maps it to the
+    face's [0, 1]² as uv = (dot(d, right), dot(d, up)) / dot(d, forward) · ½ + ½,
+    which is exactly what rendering the face with :func:`cube_face_view` and a
+    90° perspective produces; the GLSL receives these arrays as uniforms so the
+    convention lives only here.
+    """
+    fwd, right, up = [], [], []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            f = np.zeros(3)
+            f[axis] = sign
+            u = np.array([0.0, 1.0, 0.0]) if axis != 1 else np.array([0.0, 0.0, 1.0])
+            r = np.cross(f, u)
+            u = np.cross(r, f)
+            fwd.append(f)
+            right.append(r)
+            up.append(u)
+    return (np.array(fwd, np.float32), np.array(right, np.float32), np.array(up, np.float32))
+
+
+def cube_face_view(position, face: int) -> np.ndarray:
+    """(4, 4) view-from-world of cube face ``face`` for a light at ``position``."""
+    f, _, u = cube_face_bases()
+    return view_from_basis(position, f[face], u[face])
+
+
+def cube_face_uv(direction) -> tuple[int, np.ndarray]:
+    """Face index and uv in [0, 1]² of a direction, the CPU twin of the shader's lookup."""
+    d = np.asarray(direction, dtype=np.float64)
+    axis = int(np.argmax(np.abs(d)))
+    face = 2 * axis + (1 if d[axis] < 0 else 0)
+    f, r, u = cube_face_bases()
+    z = float(d @ f[face])
+    return face, np.array([d @ r[face] / z, d @ u[face] / z]) * 0.5 + 0.5
+
+
+def ortho_light_frame(direction, bounds) -> tuple[np.ndarray, np.ndarray, float, float, float]:
+    """An orthographic light frame for a DistantLight fitted to the scene bounds.
+
+    Parameters
+    ----------
+    direction : (3,) float — direction the light travels
+    bounds : (2, 3) float — scene AABB, metres
+
+    Returns
+    -------
+    view : (4, 4) view-from-world (camera -Z along ``direction``)
+    proj : (4, 4) clip-from-view covering the bounds (square, so texels are square)
+    extent : float — side of the square map, metres
+    near, far : float — depth range along ``direction`` (metres from the view origin)
+    """
+    d = np.asarray(direction, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    lo, hi = np.asarray(bounds, dtype=np.float64)
+    centre = (lo + hi) / 2.0
+    radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 1e-3)
+    up = np.array([0.0, 1.0, 0.0]) if abs(d[1]) < 0.99 else np.array([1.0, 0.0, 0.0])
+    eye = centre - d * (radius * 2.0)
+    view = view_from_basis(eye, d, up)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    cv = corners @ view[:3, :3].T + view[:3, 3]
+    half = float(max(np.abs(cv[:, 0]).max(), np.abs(cv[:, 1]).max())) * 1.01 + 1e-4
+    near = max(float((-cv[:, 2]).min()) - 0.01 * radius, 1e-4)
+    far = float((-cv[:, 2]).max()) + 0.01 * radius
+    proj = orthographic(-half, half, -half, half, near, far)
+    return view, proj, 2.0 * half, near, far

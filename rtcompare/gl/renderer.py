@@ -1,0 +1,748 @@
+"""The deferred real-time renderer: G-buffer, shadow maps, lighting, SSAO, composite.
+
+:class:`Renderer` uploads a :class:`~rtcompare.scene.Scene` once (vertex buffers
+grouped by material, textures) and renders it with any
+:class:`~rtcompare.settings.RenderSettings`; programs are compiled once per
+(file, defines) and kept, framebuffers are rebuilt only when the image size
+changes, shadow maps only when their kind or resolution does. The tuner and the
+report render hundreds of variants through one Renderer.
+
+Passes (timed with GPU timer queries, ms):
+
+``gbuffer``
+    position + view depth, normal-mapped shading normal, spec/gloss diffuse and
+    F0 (glTF conversion), roughness, smooth and face normals, base colour, emission;
+    alpha-tested cut-outs.
+``shadow_maps``
+    one float-distance map per emitter: sphere/disk/rect lights a cube map (six
+    faces in a 3×2 atlas; every tap picks its face, so kernels cross face edges)
+    or one perspective map; distant lights an orthographic map fitted to the
+    scene bounds. Skipped when ``shadows.technique`` is ``none``.
+``lighting``
+    one full-screen pass per emitter, blended: normalised Blinn-Phong in the
+    units of DESIGN.md × the shadow technique (hard, PCF, PCSS).
+``ssao``, ``ao_blur``
+    cosine-weighted, range-checked hemisphere visibility within ``ao.radius``;
+    separable depth/normal-aware blur for ``ssao_blur``.
+``composite``
+    direct + emission + ambient × (kd + F0) × AO; the dome behind the geometry.
+``readback``
+    CPU time to read the AOVs back (not a GPU pass).
+
+AOVs follow DEVELOPERS.md: float32 (H, W, C), row 0 at the top, see :data:`AOV_NAMES`.
+``display`` is ``rtcompare.color.to_display(color, ...)``, the one display transform.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import color as _color
+from ..errors import SettingsError
+from ..scene.model import DiskLight, DistantLight, Material, RectLight, Scene, SphereLight, Texture
+from ..settings import AO_TECHNIQUES, SHADOW_TECHNIQUES, RenderSettings
+from . import maths
+from .context import create_context, describe
+from .shaders import ProgramCache
+
+AOV_NAMES = ("shading", "visibility", "direct", "ao", "color", "display", "depth", "normal", "albedo", "mask")
+PASS_NAMES = ("gbuffer", "shadow_maps", "lighting", "ssao", "ao_blur", "composite", "readback")
+
+# Material input slots, in the order of the bits of u_tex_flags.
+SLOTS = ("diffuse", "metallic", "roughness", "normal", "opacity", "emissive", "specular")
+_SLOT_FIELDS = {"diffuse": "diffuse_color", "metallic": "metallic", "roughness": "roughness", "normal": "normal",
+                "opacity": "opacity", "emissive": "emissive_color", "specular": "specular_color"}
+WRAPS = ("repeat", "clamp", "mirror", "black")
+MAP_KINDS = ("cube", "perspective", "ortho")
+LIGHT_KINDS = ("sphere", "area", "distant")
+
+#: Constants shared by Python and every shader (emitted as #define, never written in GLSL).
+SHARED_CONSTANTS = {
+    "PI": math.pi,
+    "LUM_R": maths.LUMINANCE_WEIGHTS[0],
+    "LUM_G": maths.LUMINANCE_WEIGHTS[1],
+    "LUM_B": maths.LUMINANCE_WEIGHTS[2],
+    "DIELECTRIC_F0": maths.DIELECTRIC_F0,
+    "SPEC_GLOSS_EPS": maths.SPEC_GLOSS_EPS,
+    "NUM_SLOTS": len(SLOTS),
+    **{f"SLOT_{s.upper()}": i for i, s in enumerate(SLOTS)},
+    **{f"WRAP_{w.upper()}": i for i, w in enumerate(WRAPS)},
+    **{f"SHADOW_{t.upper()}": i for i, t in enumerate(SHADOW_TECHNIQUES)},
+    **{f"MAP_{k.upper()}": i for i, k in enumerate(MAP_KINDS)},
+    **{f"LIGHT_{k.upper()}": i for i, k in enumerate(LIGHT_KINDS)},
+}
+
+# G-buffer targets: (name, components, dtype).
+_GBUFFER = (("position", 4, "f4"), ("normal", 4, "f2"), ("kd", 4, "f2"), ("f0", 4, "f2"),
+            ("vnormal", 4, "f2"), ("fnormal", 4, "f2"), ("albedo", 4, "f2"), ("emission", 4, "f2"))
+
+
+@dataclass(frozen=True)
+class GLResult:
+    """What one render returns.
+
+    Attributes
+    ----------
+    aovs : dict of str → (H, W, C) float32
+        ``shading, visibility, direct, ao, color, display, depth, normal, albedo, mask``;
+        row 0 = top. Colour AOVs are linear RGB radiance (W m⁻² sr⁻¹) except
+        ``display`` (sRGB-encoded [0, 1]); ``depth`` is view depth in metres
+        (0 without geometry); ``normal`` the world-space shading normal.
+    timings : dict of str → float
+        GPU milliseconds per pass (:data:`PASS_NAMES`; ``readback`` is CPU time)
+        and ``total`` (wall-clock ms of the whole render call).
+    warnings : tuple of str
+    """
+
+    aovs: dict
+    timings: dict
+    warnings: tuple = ()
+    renderer: str = ""
+
+
+@dataclass
+class _Group:
+    """The meshes of one material in one vertex/index buffer."""
+
+    material: int
+    vbo: object
+    ibo: object
+    vaos: dict = field(default_factory=dict)
+
+
+@dataclass
+class _ShadowMap:
+    kind: str
+    resolution: int
+    texture: object
+    depth: object
+    fbo: object
+
+
+class Renderer:
+    """A scene uploaded to a GL context, ready to render many settings.
+
+    Use as a context manager, or call :meth:`release`::
+
+        with Renderer(scene) as r:
+            result = r.render(settings, 512, 512)
+
+    Parameters
+    ----------
+    scene : Scene
+    ctx : moderngl.Context, optional
+        An existing context (it is not released by :meth:`release`); by default
+        one is created through EGL (:func:`rtcompare.gl.context.create_context`).
+    """
+
+    def __init__(self, scene: Scene, ctx=None):
+        self.scene = scene
+        self._own_ctx = ctx is None
+        self.ctx = create_context() if ctx is None else ctx
+        self.renderer_name = describe(self.ctx)
+        self.programs = ProgramCache(self.ctx, SHARED_CONSTANTS)
+        self.warnings: list[str] = []
+        self._released = False
+        try:
+            self._upload()
+        except BaseException:
+            self.release()
+            raise
+
+    # ------------------------------------------------------------------ lifetime
+
+    def __enter__(self) -> "Renderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+    def release(self) -> None:
+        """Free every GL object (and the context when this Renderer created it). Idempotent."""
+        if self._released:
+            return
+        self._released = True
+        objs = []
+        for g in getattr(self, "_groups", []):
+            objs += [g.vbo, g.ibo, *g.vaos.values()]
+        objs += list(getattr(self, "_textures", {}).values())
+        objs += [getattr(self, n, None) for n in ("_white", "_noise_tex", "_dome_tex")]
+        objs += list(getattr(self, "_empty_vaos", {}).values())
+        for sm in getattr(self, "_shadow_maps", {}).values():
+            objs += [sm.fbo, sm.texture, sm.depth]
+        objs += self._frame_objects()
+        for o in objs:
+            if o is not None:
+                o.release()
+        self.programs.release()
+        if self._own_ctx:
+            self.ctx.release()
+
+    # ------------------------------------------------------------------ upload
+
+    def _upload(self) -> None:
+        import moderngl
+
+        ctx = self.ctx
+        scene = self.scene
+        self._groups: list[_Group] = []
+        by_material: dict[int, list] = {}
+        for mesh in scene.meshes:
+            if mesh.triangle_count:
+                by_material.setdefault(mesh.material, []).append(mesh)
+        for mat_index, meshes in sorted(by_material.items()):
+            verts, idx, offset = [], [], 0
+            for mesh in meshes:
+                n = mesh.positions.shape[0]
+                uvs = mesh.uvs if mesh.uvs is not None else np.zeros((n, 2), np.float32)
+                if mesh.tangents is not None:
+                    tan = mesh.tangents
+                else:
+                    from ..scene.geometry import any_perpendicular
+
+                    tan = np.concatenate([any_perpendicular(mesh.normals), np.ones((n, 1))], axis=1)
+                verts.append(np.concatenate([mesh.positions, mesh.normals, uvs, tan], axis=1).astype(np.float32))
+                idx.append(mesh.indices.astype(np.uint32) + offset)
+                offset += n
+            vbo = ctx.buffer(np.concatenate(verts).tobytes())
+            ibo = ctx.buffer(np.concatenate(idx).tobytes())
+            self._groups.append(_Group(mat_index, vbo, ibo))
+        self._textures: dict[int, object] = {}
+        for mat in scene.materials:
+            for tex in mat.textures.values():
+                self._texture(tex)
+        self._white = ctx.texture((1, 1), 4, np.ones(4, np.float32).tobytes(), dtype="f4")
+        self._empty_vaos: dict[int, object] = {}
+        dome = scene.dome
+        self._dome_tex = None
+        if dome is not None and dome.texture is not None:
+            self._dome_tex = self._make_texture(dome.texture)
+            self._dome_tex.repeat_x = True
+            self._dome_tex.repeat_y = False
+        # PCSS blocker search bound and shadow-map near planes: the nearest
+        # scene vertex to each point light.
+        allpos = np.concatenate([m.positions for m in scene.meshes]) if scene.meshes else np.zeros((1, 3), np.float32)
+        self._bounds = scene.bounds
+        self._diag = max(float(np.linalg.norm(self._bounds[1] - self._bounds[0])), 1e-3)
+        self._near_geometry = {}
+        for i, light in enumerate(scene.emitters):
+            if isinstance(light, DistantLight):
+                continue
+            d = np.linalg.norm(allpos.astype(np.float64) - np.asarray(light.position), axis=1)
+            self._near_geometry[i] = (float(d.min()), float(d.max()))
+        self._shadow_maps: dict[int, _ShadowMap] = {}
+        self._frame_size = None
+        self._frame: dict[str, object] = {}
+        self._noise_key = None
+        self._noise_tex = None
+        self._kernel_cache: dict = {}
+        for light in scene.emitters:
+            if not isinstance(light, (SphereLight, DistantLight, DiskLight, RectLight)):
+                self.warnings.append(f"light {light.name}: unsupported type {type(light).__name__}, skipped")
+
+    def _make_texture(self, tex: Texture):
+        data = np.ascontiguousarray(tex.data[::-1], dtype=np.float32)  # row 0 = bottom (st t = 0)
+        h, w, c = data.shape
+        t = self.ctx.texture((w, h), c, data.tobytes(), dtype="f4")
+        if c == 1:
+            t.swizzle = "RRR1"
+        elif c == 2:
+            t.swizzle = "RRRG"
+        import moderngl
+
+        t.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        return t
+
+    def _texture(self, tex: Texture):
+        t = self._textures.get(id(tex))
+        if t is None:
+            t = self._make_texture(tex)
+            t.repeat_x = tex.wrap_s == "repeat"
+            t.repeat_y = tex.wrap_t == "repeat"
+            self._textures[id(tex)] = t
+        return t
+
+    # ------------------------------------------------------------------ per-size objects
+
+    def _frame_objects(self) -> list:
+        return list(getattr(self, "_frame", {}).values()) if hasattr(self, "_frame") else []
+
+    def _ensure_frame(self, w: int, h: int) -> None:
+        if self._frame_size == (w, h):
+            return
+        for o in self._frame.values():
+            o.release()
+        ctx = self.ctx
+        f: dict[str, object] = {}
+        for name, comps, dtype in _GBUFFER:
+            f["g_" + name] = ctx.texture((w, h), comps, dtype=dtype)
+        f["g_depth"] = ctx.depth_renderbuffer((w, h))
+        f["fbo_g"] = ctx.framebuffer([f["g_" + n] for n, _, _ in _GBUFFER], f["g_depth"])
+        f["l_shading"] = ctx.texture((w, h), 4, dtype="f4")
+        f["l_direct"] = ctx.texture((w, h), 4, dtype="f4")
+        f["fbo_l"] = ctx.framebuffer([f["l_shading"], f["l_direct"]])
+        for n in ("ao_raw", "ao_tmp", "ao_blur"):
+            f[n] = ctx.texture((w, h), 1, dtype="f4")
+            f["fbo_" + n] = ctx.framebuffer([f[n]])
+        f["color"] = ctx.texture((w, h), 4, dtype="f4")
+        f["fbo_color"] = ctx.framebuffer([f["color"]])
+        import moderngl
+
+        for k, v in f.items():
+            if isinstance(v, moderngl.Texture):
+                v.filter = (moderngl.NEAREST, moderngl.NEAREST)
+                v.repeat_x = v.repeat_y = False
+        self._frame = f
+        self._frame_size = (w, h)
+
+    def _ensure_shadow_map(self, index: int, kind: str, res: int) -> _ShadowMap:
+        sm = self._shadow_maps.get(index)
+        if sm is not None and sm.kind == kind and sm.resolution == res:
+            return sm
+        if sm is not None:
+            for o in (sm.fbo, sm.texture, sm.depth):
+                o.release()
+        size = (3 * res, 2 * res) if kind == "cube" else (res, res)
+        import moderngl
+
+        tex = self.ctx.texture(size, 1, dtype="f4")
+        tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        tex.repeat_x = tex.repeat_y = False
+        depth = self.ctx.depth_renderbuffer(size)
+        sm = _ShadowMap(kind, res, tex, depth, self.ctx.framebuffer([tex], depth))
+        self._shadow_maps[index] = sm
+        return sm
+
+    # ------------------------------------------------------------------ helpers
+
+    def _vao(self, group: _Group, prog, depth_only: bool):
+        key = (id(prog), depth_only)
+        vao = group.vaos.get(key)
+        if vao is None:
+            if depth_only:
+                content = [(group.vbo, "3f 12x 2f 16x", "in_position", "in_uv")]
+            else:
+                content = [(group.vbo, "3f 3f 2f 4f", "in_position", "in_normal", "in_uv", "in_tangent")]
+            vao = self.ctx.vertex_array(prog.glprog, content, index_buffer=group.ibo, index_element_size=4, skip_errors=True)
+            group.vaos[key] = vao
+        return vao
+
+    def _bind_material(self, prog, mat: Material, first_unit: int = 0) -> None:
+        flags = 0
+        wraps = np.zeros((len(SLOTS), 2), np.int32)
+        for i, slot in enumerate(SLOTS):
+            value = getattr(mat, _SLOT_FIELDS[slot])
+            tex = value if isinstance(value, Texture) else None
+            if tex is not None:
+                flags |= 1 << i
+                wraps[i] = (WRAPS.index(tex.wrap_s), WRAPS.index(tex.wrap_t))
+                prog.bind_sampler(f"u_tex_{slot}", self._texture(tex), first_unit + i)
+            else:
+                prog.bind_sampler(f"u_tex_{slot}", self._white, first_unit + i)
+        prog["u_tex_flags"] = flags
+        prog.set("u_wrap", wraps)
+        prog["u_diffuse"] = mat.diffuse_color if not isinstance(mat.diffuse_color, Texture) else (1.0, 1.0, 1.0)
+        prog["u_metallic"] = mat.metallic if not isinstance(mat.metallic, Texture) else 0.0
+        prog["u_roughness"] = mat.roughness if not isinstance(mat.roughness, Texture) else 0.5
+        prog["u_opacity"] = mat.opacity if not isinstance(mat.opacity, Texture) else 1.0
+        prog["u_opacity_threshold"] = mat.opacity_threshold
+        prog["u_emissive"] = mat.emissive_color if not isinstance(mat.emissive_color, Texture) else (0.0, 0.0, 0.0)
+        prog["u_specular"] = mat.specular_color if not isinstance(mat.specular_color, Texture) else (0.0, 0.0, 0.0)
+        prog["u_specular_workflow"] = int(mat.use_specular_workflow)
+
+    def _kernel(self, kind: str, n: int) -> np.ndarray:
+        key = (kind, n)
+        if key not in self._kernel_cache:
+            if kind == "hemisphere":
+                self._kernel_cache[key] = maths.cosine_hemisphere_kernel(n)
+            else:
+                self._kernel_cache[key] = maths.shadow_kernel(kind, n)
+        return self._kernel_cache[key]
+
+    def _noise(self, size: int):
+        if self._noise_key != size:
+            if self._noise_tex is not None:
+                self._noise_tex.release()
+            rot = maths.noise_tile(size)
+            # Step jitter: another permutation of the same tile (a transpose
+            # with a golden-ratio shift), so rotation and jitter are uncorrelated.
+            jit = np.mod(rot.T + 0.61803398875, 1.0).astype(np.float32)
+            data = np.stack([rot, jit], axis=2).astype(np.float32)
+            import moderngl
+
+            self._noise_tex = self.ctx.texture((size, size), 2, data.tobytes(), dtype="f4")
+            self._noise_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self._noise_key = size
+        return self._noise_tex
+
+    # ------------------------------------------------------------------ render
+
+    def render(self, settings: RenderSettings | None = None, width: int = 512, height: int = 512) -> GLResult:
+        """Render every AOV at ``width`` × ``height`` (× ``settings.supersample`` internally).
+
+        Raises
+        ------
+        SettingsError
+            A non-positive or too large image size.
+        """
+        import moderngl
+
+        if self._released:
+            raise RuntimeError("Renderer.render called after release()")
+        settings = RenderSettings() if settings is None else settings
+        for name, v in (("width", width), ("height", height)):
+            if not isinstance(v, (int, np.integer)) or not 1 <= int(v) <= 8192:
+                raise SettingsError(f"{name}: must be an integer in [1, 8192] (got {v!r})")
+        k = settings.supersample
+        w, h = int(width) * k, int(height) * k
+        if w > 16384 or h > 16384:
+            raise SettingsError(f"supersample: {width}x{height} x {k} exceeds 16384 pixels per side")
+        t_start = time.perf_counter()
+        ctx = self.ctx
+        self._ensure_frame(w, h)
+        f = self._frame
+        cam = self.scene.camera
+        view = cam.view_matrix()
+        proj = cam.projection_matrix(w, h)
+        view_proj = proj @ view
+        eye = tuple(float(x) for x in cam.position)
+        timings = {p: 0.0 for p in PASS_NAMES}
+        queries = []
+
+        def timed(name):
+            q = ctx.query(time=True)
+            queries.append((name, q))
+            return q
+
+        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+
+        # 1. G-buffer
+        with timed("gbuffer"):
+            fbo = f["fbo_g"]
+            fbo.use()
+            fbo.viewport = (0, 0, w, h)
+            fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            ctx.enable(moderngl.DEPTH_TEST)
+            prog = self.programs.get("gbuffer.glsl")
+            prog.set("u_view_proj", view_proj)
+            prog.set("u_view", view)
+            prog["u_eye"] = eye
+            for g in self._groups:
+                self._bind_material(prog, self.scene.materials[g.material])
+                self._vao(g, prog, False).render(moderngl.TRIANGLES)
+
+        # 2. shadow maps
+        technique = settings.shadows.technique
+        lights = [(i, l) for i, l in enumerate(self.scene.emitters) if isinstance(l, (SphereLight, DistantLight, DiskLight, RectLight))]
+        maps: dict[int, tuple] = {}
+        if technique != "none" and lights:
+            with timed("shadow_maps"):
+                for i, light in lights:
+                    maps[i] = self._render_shadow_map(i, light, settings)
+
+        # 3. lighting
+        with timed("lighting"):
+            fbo = f["fbo_l"]
+            fbo.use()
+            fbo.viewport = (0, 0, w, h)
+            fbo.clear(0.0, 0.0, 0.0, 0.0)
+            ctx.disable(moderngl.DEPTH_TEST)
+            ctx.enable(moderngl.BLEND)
+            ctx.blend_func = moderngl.ONE, moderngl.ONE
+            ctx.blend_equation = moderngl.FUNC_ADD
+            for i, light in lights:
+                self._light_pass(i, light, settings, maps.get(i), eye)
+            ctx.disable(moderngl.BLEND)
+
+        # 4. SSAO
+        ao_tex = self._white
+        ao = settings.ao
+        if ao.technique != "none":
+            with timed("ssao"):
+                prog = self.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps)
+                fbo = f["fbo_ao_raw"]
+                fbo.use()
+                fbo.viewport = (0, 0, w, h)
+                prog.bind_sampler("g_position", f["g_position"], 0)
+                prog.bind_sampler("g_vnormal", f["g_vnormal"], 1)
+                prog.bind_sampler("u_noise", self._noise(ao.noise_size), 2)
+                prog.set_array("u_kernel", self._kernel("hemisphere", ao.samples))
+                prog.set("u_view_proj", view_proj)
+                prog["u_radius"] = ao.radius
+                prog["u_bias"] = ao.bias
+                self._fullscreen(prog)
+            ao_tex = f["ao_raw"]
+            if ao.technique == "ssao_blur" and ao.blur_radius > 0:
+                with timed("ao_blur"):
+                    prog = self.programs.get("ao_blur.glsl", BLUR_RADIUS=ao.blur_radius)
+                    prog.bind_sampler("g_position", f["g_position"], 1)
+                    prog.bind_sampler("g_vnormal", f["g_vnormal"], 2)
+                    prog["u_depth_sigma"] = ao.blur_depth_sigma
+                    for src, dst, step in (("ao_raw", "ao_tmp", (1, 0)), ("ao_tmp", "ao_blur", (0, 1))):
+                        fbo = f["fbo_" + dst]
+                        fbo.use()
+                        fbo.viewport = (0, 0, w, h)
+                        prog.bind_sampler("u_ao", f[src], 0)
+                        prog["u_step"] = step
+                        self._fullscreen(prog)
+                ao_tex = f["ao_blur"]
+
+        # 5. composite
+        with timed("composite"):
+            prog = self.programs.get("composite.glsl")
+            fbo = f["fbo_color"]
+            fbo.use()
+            fbo.viewport = (0, 0, w, h)
+            for unit, (name, tex) in enumerate((("g_position", f["g_position"]), ("g_kd", f["g_kd"]), ("g_f0", f["g_f0"]),
+                                                ("g_emission", f["g_emission"]), ("u_direct", f["l_direct"]), ("u_ao", ao_tex))):
+                prog.bind_sampler(name, tex, unit)
+            dome = self.scene.dome
+            prog.bind_sampler("u_dome", self._dome_tex if self._dome_tex is not None else self._white, 6)
+            prog["u_has_dome_texture"] = int(self._dome_tex is not None)
+            prog["u_dome_radiance"] = tuple(float(x) for x in (dome.radiance if dome is not None else (0.0, 0.0, 0.0)))
+            prog.set("u_light_from_world", (dome.world_from_light.T if dome is not None else np.eye(3)).astype(np.float64))
+            prog["u_ambient"] = tuple(float(x) for x in self._ambient(settings))
+            prog.set("u_inv_view_proj", np.linalg.inv(view_proj))
+            prog["u_size"] = (float(w), float(h))
+            self._fullscreen(prog)
+
+        for name, q in queries:
+            timings[name] += q.elapsed / 1e6
+        t0 = time.perf_counter()
+        aovs = self._read_aovs(settings, ao_tex, k)
+        timings["readback"] = (time.perf_counter() - t0) * 1e3
+        timings["total"] = (time.perf_counter() - t_start) * 1e3
+        return GLResult(aovs=aovs, timings=timings, warnings=tuple(self.scene.warnings) + tuple(self.warnings), renderer=self.renderer_name)
+
+    def _ambient(self, settings: RenderSettings) -> np.ndarray:
+        if settings.shading.ambient == "constant":
+            return np.asarray(settings.shading.ambient_color, dtype=np.float64)
+        dome = self.scene.dome
+        return dome.average_radiance if dome is not None else np.zeros(3)
+
+    def _fullscreen(self, prog) -> None:
+        import moderngl
+
+        vao = self._empty_vaos.get(id(prog))
+        if vao is None:
+            vao = self._empty_vaos[id(prog)] = self.ctx.vertex_array(prog.glprog, [])
+        vao.render(moderngl.TRIANGLES, vertices=3)
+
+    # ------------------------------------------------------------------ shadows
+
+    def _map_kind(self, light, settings: RenderSettings) -> str:
+        if isinstance(light, DistantLight):
+            return "ortho"
+        return "perspective" if settings.shadows.sphere_map == "perspective" else "cube"
+
+    def _render_shadow_map(self, index: int, light, settings: RenderSettings) -> dict:
+        """Render light ``index``'s map; returns the uniforms the lighting pass needs."""
+        import moderngl
+
+        ctx = self.ctx
+        kind = self._map_kind(light, settings)
+        res = settings.shadows.resolution
+        sm = self._ensure_shadow_map(index, kind, res)
+        fbo = sm.fbo
+        fbo.use()
+        fbo.viewport = (0, 0, *sm.texture.size)
+        fbo.clear(1e30, 1e30, 1e30, 1e30, depth=1.0)
+        ctx.enable(moderngl.DEPTH_TEST)
+        info: dict = {"kind": kind, "texture": sm.texture, "res": res}
+        passes = []  # (viewport, view_proj)
+        if kind == "ortho":
+            view, proj, extent, near, far = maths.ortho_light_frame(light.direction, self._bounds)
+            vp = proj @ view
+            wfv = np.linalg.inv(view)
+            origin = wfv[:3, 3]
+            # depth along the light direction from the view origin
+            info.update(origin=origin, direction=np.asarray(light.direction), right=wfv[:3, 0], up=wfv[:3, 1],
+                        extent=extent, texel=extent / res, view_proj=vp, search_near=near)
+            passes.append(((0, 0, res, res), vp))
+            depth_dir = np.asarray(light.direction)
+        else:
+            pos = np.asarray(light.position, dtype=np.float64)
+            dmin, dmax = self._near_geometry[index]
+            near = max(min(0.5 * dmin, 0.5 * self._diag), 1e-4 * self._diag, 1e-5)
+            far = max(dmax * 1.05, near * 10.0)
+            origin = pos
+            depth_dir = np.zeros(3)
+            radius = self._light_radius(light)
+            info.update(origin=pos, search_near=max(dmin, radius, near))
+            if kind == "cube":
+                proj = maths.perspective(90.0, 1.0, near, far)
+                for face in range(6):
+                    vp = proj @ maths.cube_face_view(pos, face)
+                    passes.append(((face % 3 * res, face // 3 * res, res, res), vp))
+                info.update(texel=2.0 / res, view_proj=np.eye(4))
+            else:
+                fov = settings.shadows.perspective_fov
+                centre = (self._bounds[0] + self._bounds[1]) / 2.0
+                fwd = centre - pos
+                if np.linalg.norm(fwd) < 1e-6:
+                    fwd = np.array([0.0, -1.0, 0.0])
+                up = np.array([0.0, 1.0, 0.0]) if abs(fwd[1]) < 0.99 * np.linalg.norm(fwd) else np.array([1.0, 0.0, 0.0])
+                vp = maths.perspective(fov, 1.0, near, far) @ maths.view_from_basis(pos, fwd, up)
+                passes.append(((0, 0, res, res), vp))
+                info.update(texel=2.0 * math.tan(math.radians(fov) / 2.0) / res, view_proj=vp)
+        for g in self._groups:
+            mat = self.scene.materials[g.material]
+            cut = mat.has_cutout
+            prog = self.programs.get("shadow_depth.glsl", MAP_KIND=SHARED_CONSTANTS[f"MAP_{kind.upper()}"], CUTOUT=int(cut))
+            prog.set("u_origin", np.asarray(origin, dtype=np.float64))
+            prog.set("u_direction", np.asarray(depth_dir, dtype=np.float64))
+            if cut:
+                self._bind_material(prog, mat)
+            vao = self._vao(g, prog, True)
+            for viewport, vp in passes:
+                fbo.viewport = viewport
+                prog.set("u_view_proj", vp)
+                vao.render(moderngl.TRIANGLES)
+        ctx.disable(moderngl.DEPTH_TEST)
+        return info
+
+    @staticmethod
+    def _light_radius(light) -> float:
+        """Radius of the light's disk for PCSS, metres (0 for point lights)."""
+        if isinstance(light, SphereLight):
+            return 0.0 if light.treat_as_point else light.radius
+        if isinstance(light, DiskLight):
+            return light.radius
+        if isinstance(light, RectLight):
+            return math.sqrt(light.area / math.pi)  # disk of the same area
+        return 0.0
+
+    def _light_pass(self, index: int, light, settings: RenderSettings, smap: dict | None, eye) -> None:
+        f = self._frame
+        sh = settings.shadows
+        technique = sh.technique if smap is not None else "none"
+        if isinstance(light, DistantLight):
+            lk = "distant"
+            kind = "ortho"
+        else:
+            lk = "sphere" if isinstance(light, SphereLight) else "area"
+            kind = self._map_kind(light, settings)
+        if technique == "pcf":
+            blocker_taps, filter_taps = 1, settings.pcf.taps
+        elif technique == "pcss":
+            blocker_taps, filter_taps = settings.pcss.blocker_taps, settings.pcss.filter_taps
+        else:
+            blocker_taps, filter_taps = 1, 1
+        prog = self.programs.get(
+            "lighting.glsl",
+            LIGHT_KIND=SHARED_CONSTANTS[f"LIGHT_{lk.upper()}"],
+            MAP_KIND=SHARED_CONSTANTS[f"MAP_{kind.upper()}"],
+            TECHNIQUE=SHARED_CONSTANTS[f"SHADOW_{technique.upper()}"],
+            BLOCKER_TAPS=blocker_taps,
+            FILTER_TAPS=filter_taps,
+            FRESNEL=int(settings.shading.fresnel),
+        )
+        for unit, name in enumerate(("position", "normal", "kd", "f0", "fnormal")):
+            prog.bind_sampler("g_" + name, f["g_" + name], unit)
+        prog["u_eye"] = eye
+        sd = settings.shading
+        prog["u_exponent_min"] = sd.exponent_min
+        prog["u_exponent_max"] = sd.exponent_max
+        prog["u_roughness_floor"] = sd.roughness_floor
+        if isinstance(light, DistantLight):
+            prog["u_light_dir"] = light.direction
+            prog["u_light_power"] = light.irradiance
+            prog["u_light_pos"] = (0.0, 0.0, 0.0)
+        else:
+            prog["u_light_pos"] = light.position
+            if isinstance(light, SphereLight):
+                power = light.intensity
+                prog["u_light_dir"] = (0.0, 0.0, 1.0)
+            else:
+                power = np.asarray(light.radiance) * light.area
+                prog["u_light_dir"] = tuple(float(x) for x in light.normal)
+            prog["u_light_power"] = tuple(float(x) for x in power)
+        if technique != "none":
+            prog.bind_sampler("u_shadow_map", smap["texture"], 5)
+            prog["u_map_res"] = smap["res"]
+            _, right, up = maths.cube_face_bases()
+            prog.set_array("u_face_right", right)
+            prog.set_array("u_face_up", up)
+            prog.set("u_shadow_view_proj", smap["view_proj"])
+            prog.set("u_map_origin", np.asarray(smap["origin"], dtype=np.float64))
+            if kind == "ortho":
+                prog.set("u_map_dir", np.asarray(smap["direction"], dtype=np.float64))
+                prog.set("u_map_right", np.asarray(smap["right"], dtype=np.float64))
+                prog.set("u_map_up", np.asarray(smap["up"], dtype=np.float64))
+                prog["u_map_extent"] = float(smap["extent"])
+                light_size = math.tan(light.half_angle) * settings.pcss.light_size_scale
+            else:
+                light_size = self._light_radius(light) * settings.pcss.light_size_scale
+            prog["u_texel"] = float(smap["texel"])
+            prog["u_depth_bias"] = sh.depth_bias
+            prog["u_slope_bias"] = sh.slope_bias
+            prog["u_normal_offset"] = sh.normal_offset
+            prog["u_light_size"] = float(light_size)
+            prog["u_search_near"] = float(smap["search_near"])
+            prog["u_radius_min"] = settings.pcss.min_radius
+            prog["u_radius_max"] = settings.pcss.max_radius
+            prog["u_pcf_radius"] = settings.pcf.radius
+            if technique in ("pcf", "pcss"):
+                prog.set_array("u_filter_taps", self._kernel(sh.kernel, filter_taps))
+            if technique == "pcss":
+                prog.set_array("u_blocker_taps", self._kernel(sh.kernel, blocker_taps))
+        self._fullscreen(prog)
+
+    # ------------------------------------------------------------------ readback
+
+    def _read_aovs(self, settings: RenderSettings, ao_tex, k: int) -> dict:
+        f = self._frame
+        w, h = self._frame_size
+
+        def read(tex, comps, dtype="f4"):
+            a = np.frombuffer(tex.read(), dtype=dtype).reshape(h, w, comps)
+            return a[::-1].astype(np.float32)
+
+        pos = read(f["g_position"], 4)
+        nrm = read(f["g_normal"], 4, "f2")
+        alb = read(f["g_albedo"], 4, "f2")
+        sh = read(f["l_shading"], 4)
+        di = read(f["l_direct"], 4)
+        col = read(f["color"], 4)
+        mask = nrm[:, :, 3:4]
+        if ao_tex is self._white:
+            ao = np.ones((h, w, 1), np.float32)
+        else:
+            ao = read(ao_tex, 1)
+        weight = sh[:, :, 3:4]
+        vis = np.where(weight > 1e-12, di[:, :, 3:4] / np.maximum(weight, 1e-30), 1.0).astype(np.float32)
+        aovs = {
+            "shading": sh[:, :, :3],
+            "visibility": np.clip(vis, 0.0, 1.0),
+            "direct": di[:, :, :3],
+            "ao": ao,
+            "color": col[:, :, :3],
+            "depth": pos[:, :, 3:4],
+            "normal": nrm[:, :, :3],
+            "albedo": alb[:, :, :3],
+            "mask": mask,
+        }
+        if k > 1:
+            # Visibility is the ratio of the downsampled sums, as a light-weighted mean.
+            wsum = _box_down(weight, k)
+            vsum = _box_down(di[:, :, 3:4], k)
+            aovs = {n: _box_down(a, k) for n, a in aovs.items()}
+            aovs["visibility"] = np.clip(np.where(wsum > 1e-12, vsum / np.maximum(wsum, 1e-30), 1.0), 0.0, 1.0).astype(np.float32)
+        sd = settings.shading
+        aovs["display"] = _color.to_display(aovs["color"], exposure=self.scene.camera.exposure + sd.exposure, transfer=sd.transfer, gamma=sd.gamma)
+        return {n: np.ascontiguousarray(aovs[n], dtype=np.float32) for n in AOV_NAMES}
+
+
+def _box_down(a: np.ndarray, k: int) -> np.ndarray:
+    h, w, c = a.shape
+    return a.reshape(h // k, k, w // k, k, c).mean(axis=(1, 3), dtype=np.float64).astype(np.float32)
+
+
+def render_gl(scene: Scene, settings: RenderSettings | None = None, width: int = 512, height: int = 512) -> GLResult:
+    """Render ``scene`` once (creates and releases a context); see :class:`Renderer`."""
+    with Renderer(scene) as r:
+        return r.render(settings, width, height)

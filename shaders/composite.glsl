@@ -1,0 +1,51 @@
+// Pass 5: final linear colour = direct + emission + ambient, where the ambient
+// term is the dome's (or a constant) radiance La reflected by a uniform
+// environment: La (kd + F0) AO (the normalised lobe integrates to about F0).
+// Pixels without geometry show the dome. Display encoding happens in Python
+// through rtcompare.color.to_display, the one transfer both renderers use.
+#include "common.glsl"
+#include "fullscreen.glsl"
+
+#if defined(FRAGMENT_SHADER)
+uniform sampler2D g_position;
+uniform sampler2D g_kd;
+uniform sampler2D g_f0;
+uniform sampler2D g_emission;
+uniform sampler2D u_direct;
+uniform sampler2D u_ao;
+uniform sampler2D u_dome;          // lat-long, rows flipped on upload
+uniform int u_has_dome_texture;
+uniform vec3 u_dome_radiance;      // multiplies the texture
+uniform mat3 u_light_from_world;   // dome orientation
+uniform vec3 u_ambient;            // La, W m^-2 sr^-1
+uniform mat4 u_inv_view_proj;
+uniform vec2 u_size;
+
+out vec4 o_color;
+
+vec3 dome(vec3 d) {
+    if (u_has_dome_texture == 0) return u_dome_radiance;
+    vec3 l = normalize(u_light_from_world * d);
+    // USD lat-long: top row +Y; u = 0.5 at -Z, increasing towards +X... see renderer docs.
+    float u = 0.5 + atan(l.x, -l.z) / (2.0 * PI);
+    float v = 0.5 + asin(clamp(l.y, -1.0, 1.0)) / PI;
+    return u_dome_radiance * texture(u_dome, vec2(u, v)).rgb;
+}
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    vec4 pos = texelFetch(g_position, px, 0);
+    if (pos.w <= 0.0) {
+        vec2 ndc = gl_FragCoord.xy / u_size * 2.0 - 1.0;
+        vec4 a = u_inv_view_proj * vec4(ndc, -1.0, 1.0);
+        vec4 b = u_inv_view_proj * vec4(ndc, 1.0, 1.0);
+        o_color = vec4(dome(normalize(b.xyz / b.w - a.xyz / a.w)), 1.0);
+        return;
+    }
+    vec3 kd = texelFetch(g_kd, px, 0).rgb;
+    vec3 f0 = texelFetch(g_f0, px, 0).rgb;
+    float ao = texelFetch(u_ao, px, 0).r;
+    vec3 c = texelFetch(u_direct, px, 0).rgb + texelFetch(g_emission, px, 0).rgb + u_ambient * (kd + f0) * ao;
+    o_color = vec4(c, 1.0);
+}
+#endif

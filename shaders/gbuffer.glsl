@@ -1,0 +1,91 @@
+// Pass 1: G-buffer. World position + view depth, normal-mapped shading normal +
+// coverage, spec/gloss diffuse + roughness, F0 + metallic, smooth vertex normal,
+// camera-facing face normal, base colour and emission.
+#include "common.glsl"
+
+uniform mat4 u_view_proj;
+uniform mat4 u_view;
+uniform vec3 u_eye;
+
+#if defined(VERTEX_SHADER)
+in vec3 in_position;
+in vec3 in_normal;
+in vec2 in_uv;
+in vec4 in_tangent;
+out vec3 v_pos;
+out vec3 v_nrm;
+out vec2 v_uv;
+out vec4 v_tan;
+void main() {
+    v_pos = in_position;
+    v_nrm = in_normal;
+    v_uv = in_uv;
+    v_tan = in_tangent;
+    gl_Position = u_view_proj * vec4(in_position, 1.0);
+}
+#endif
+
+#if defined(FRAGMENT_SHADER)
+#include "material.glsl"
+in vec3 v_pos;
+in vec3 v_nrm;
+in vec2 v_uv;
+in vec4 v_tan;
+layout(location = 0) out vec4 o_position;
+layout(location = 1) out vec4 o_normal;
+layout(location = 2) out vec4 o_kd;
+layout(location = 3) out vec4 o_f0;
+layout(location = 4) out vec4 o_vnormal;
+layout(location = 5) out vec4 o_fnormal;
+layout(location = 6) out vec4 o_albedo;
+layout(location = 7) out vec4 o_emission;
+
+void main() {
+    if (cut_out(v_uv)) discard;
+    // The triangle's own plane, turned towards the camera: meshes are drawn
+    // double-sided (USD scenes disagree on winding), and shading happens on
+    // the side that is seen.
+    vec3 fn = normalize(cross(dFdx(v_pos), dFdy(v_pos)));
+    if (dot(fn, u_eye - v_pos) < 0.0) fn = -fn;
+    vec3 n = normalize(v_nrm);
+    float side = dot(n, fn) < 0.0 ? -1.0 : 1.0;
+    n *= side;
+    vec3 ns = n;
+    if (has_tex(SLOT_NORMAL)) {
+        vec3 t = v_tan.xyz - n * dot(n, v_tan.xyz);
+        float tl = length(t);
+        if (tl > 1e-6) {
+            t /= tl;
+            vec3 b = (v_tan.w * side) * cross(n, t);
+            vec3 m = tex(u_tex_normal, v_uv, SLOT_NORMAL).xyz;
+            ns = normalize(t * m.x + b * m.y + n * m.z);
+        }
+    }
+    vec3 base = has_tex(SLOT_DIFFUSE) ? tex(u_tex_diffuse, v_uv, SLOT_DIFFUSE).rgb : u_diffuse;
+    float metallic = clamp(has_tex(SLOT_METALLIC) ? tex(u_tex_metallic, v_uv, SLOT_METALLIC).r : u_metallic, 0.0, 1.0);
+    float rough = clamp(has_tex(SLOT_ROUGHNESS) ? tex(u_tex_roughness, v_uv, SLOT_ROUGHNESS).r : u_roughness, 0.0, 1.0);
+    vec3 emission = has_tex(SLOT_EMISSIVE) ? tex(u_tex_emissive, v_uv, SLOT_EMISSIVE).rgb : u_emissive;
+    vec3 f0;
+    vec3 kd;
+    if (u_specular_workflow != 0) {
+        f0 = has_tex(SLOT_SPECULAR) ? tex(u_tex_specular, v_uv, SLOT_SPECULAR).rgb : u_specular;
+        kd = base * (1.0 - max(f0.r, max(f0.g, f0.b)));
+        metallic = 0.0;
+    } else {
+        // glTF metal/rough -> spec/gloss (rtcompare.gl.maths.metal_rough_to_spec_gloss);
+        // the diffuse albedo of the spec/gloss model is diffuse * (1 - max(F0)).
+        f0 = mix(vec3(DIELECTRIC_F0), base, metallic);
+        vec3 diffuse = base * (1.0 - DIELECTRIC_F0) * (1.0 - metallic) / max(1.0 - max(f0.r, max(f0.g, f0.b)), SPEC_GLOSS_EPS);
+        kd = diffuse * (1.0 - max(f0.r, max(f0.g, f0.b)));
+    }
+    float view_depth = -(u_view * vec4(v_pos, 1.0)).z;
+    o_position = vec4(v_pos, view_depth);
+    o_normal = vec4(ns, 1.0);
+    o_kd = vec4(kd, rough);
+    o_f0 = vec4(f0, metallic);
+    o_vnormal = vec4(n, 0.0);
+    o_fnormal = vec4(fn, 0.0);
+    o_albedo = vec4(base, 1.0);
+    o_emission = vec4(emission, 0.0);
+}
+#endif

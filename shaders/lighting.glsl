@@ -1,0 +1,79 @@
+// Pass 3: direct lighting from one light, added (blended) into two targets:
+//   o_shading = (unshadowed radiance,  w)      w = luminance of the unshadowed irradiance
+//   o_direct  = (shadowed radiance,    w * V)  V = shadow visibility
+// so that visibility = sum(w V) / sum(w) is weighted by each light's contribution.
+//
+// Units (DESIGN.md, "Radiometry"): sphere light I = L pi r^2 and E = I cos / d^2;
+// disk/rect lights as points of intensity L A cos(theta_light); distant light E cos.
+// BRDF: kd / pi + F (n + 8) / (8 pi) (N.H)^n, n from roughness (maths.blinn_phong_exponent).
+#include "common.glsl"
+#include "fullscreen.glsl"
+
+#default LIGHT_KIND LIGHT_SPHERE
+#default FRESNEL 1
+
+#if defined(FRAGMENT_SHADER)
+#include "shadow_lookup.glsl"
+
+uniform sampler2D g_position;
+uniform sampler2D g_normal;
+uniform sampler2D g_kd;
+uniform sampler2D g_f0;
+uniform sampler2D g_fnormal;
+uniform vec3 u_eye;
+uniform vec3 u_light_pos;
+uniform vec3 u_light_dir;      // distant: travel direction; disk/rect: emission normal
+uniform vec3 u_light_power;    // sphere/disk/rect: intensity W/sr (disk/rect: on-axis); distant: irradiance
+uniform float u_exponent_min;
+uniform float u_exponent_max;
+uniform float u_roughness_floor;
+
+layout(location = 0) out vec4 o_shading;
+layout(location = 1) out vec4 o_direct;
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    vec4 pos = texelFetch(g_position, px, 0);
+    if (pos.w <= 0.0) discard;
+    vec3 p = pos.xyz;
+    vec3 n = texelFetch(g_normal, px, 0).xyz;
+    vec3 fn = texelFetch(g_fnormal, px, 0).xyz;
+    vec4 kd_r = texelFetch(g_kd, px, 0);
+    vec3 f0 = texelFetch(g_f0, px, 0).rgb;
+
+    vec3 l;
+    vec3 e;  // irradiance on a surface facing the light, W/m^2
+#if LIGHT_KIND == LIGHT_DISTANT
+    l = -u_light_dir;
+    e = u_light_power;
+#else
+    vec3 lv = u_light_pos - p;
+    float d2 = max(dot(lv, lv), 1e-12);
+    l = lv * inversesqrt(d2);
+    e = u_light_power / d2;
+#if LIGHT_KIND == LIGHT_AREA
+    e *= max(dot(u_light_dir, -l), 0.0);
+#endif
+#endif
+    float cos_i = dot(n, l);
+    if (cos_i <= 0.0 || dot(fn, l) <= 0.0 || max(e.r, max(e.g, e.b)) <= 0.0) discard;
+    vec3 irr = e * cos_i;
+
+    vec3 v = normalize(u_eye - p);
+    vec3 h = normalize(l + v);
+    float r = max(kd_r.a, u_roughness_floor);
+    float alpha = r * r;
+    float expo = clamp(2.0 / (alpha * alpha) - 2.0, u_exponent_min, u_exponent_max);
+    float ndh = max(dot(n, h), 0.0);
+    vec3 fres = f0;
+#if FRESNEL
+    fres = f0 + (1.0 - f0) * pow(1.0 - max(dot(v, h), 0.0), 5.0);
+#endif
+    vec3 brdf = kd_r.rgb / PI + fres * ((expo + 8.0) / (8.0 * PI) * pow(ndh, expo));
+    vec3 radiance = brdf * irr;
+    float w = luminance(irr);
+    float vis = shadow_visibility(p, fn, l, gl_FragCoord.xy);
+    o_shading = vec4(radiance, w);
+    o_direct = vec4(radiance * vis, w * vis);
+}
+#endif

@@ -1,0 +1,47 @@
+// UsdPreviewSurface inputs: each a constant or a texture (bit SLOT_x of
+// u_tex_flags). Texture rows were flipped on upload, so st (0, 0) is the
+// bottom-left texel as USD defines it. Hardware wrap does "repeat"/"clamp";
+// "mirror" and "black" are applied here per slot (u_wrap[slot]).
+
+uniform int u_tex_flags;
+uniform ivec2 u_wrap[NUM_SLOTS];
+uniform vec3 u_diffuse;
+uniform float u_metallic;
+uniform float u_roughness;
+uniform float u_opacity;
+uniform float u_opacity_threshold;
+uniform vec3 u_emissive;
+uniform vec3 u_specular;
+uniform int u_specular_workflow;
+uniform sampler2D u_tex_diffuse;
+uniform sampler2D u_tex_metallic;
+uniform sampler2D u_tex_roughness;
+uniform sampler2D u_tex_normal;
+uniform sampler2D u_tex_opacity;
+uniform sampler2D u_tex_emissive;
+uniform sampler2D u_tex_specular;
+
+float wrap1(float x, int mode, inout bool black) {
+    if (mode == WRAP_MIRROR) return 1.0 - abs(mod(x, 2.0) - 1.0);
+    if (mode == WRAP_BLACK && (x < 0.0 || x > 1.0)) black = true;
+    return x;
+}
+
+vec4 tex(sampler2D s, vec2 st, int slot) {
+    bool black = false;
+    ivec2 w = u_wrap[slot];
+    vec2 uv = vec2(wrap1(st.x, w.x, black), wrap1(st.y, w.y, black));
+    return black ? vec4(0.0) : texture(s, uv);
+}
+
+bool has_tex(int slot) { return (u_tex_flags & (1 << slot)) != 0; }
+
+float opacity_at(vec2 st) {
+    return has_tex(SLOT_OPACITY) ? tex(u_tex_opacity, st, SLOT_OPACITY).r : u_opacity;
+}
+
+// Alpha test shared by the G-buffer and shadow passes, so cut-outs cast the
+// shadows they show.
+bool cut_out(vec2 st) {
+    return u_opacity_threshold > 0.0 && opacity_at(st) < u_opacity_threshold;
+}

@@ -1,0 +1,184 @@
+// Shadow-map lookups and the four shadow techniques.
+//
+// Maps store float distances (see shadow_depth.glsl). A tap is an offset in
+// the map's tangent plane: tangent units (tan of the angle off the receiver's
+// ray) for cube/perspective maps, metres for orthographic maps. Each tap is
+// compared with the *receiver plane's* depth along that tap's ray, so that
+// wide PCF/PCSS kernels on tilted receivers do not self-shadow; the remaining
+// constant + slope-scaled bias is in shadow-map texels at the receiver.
+//
+// Cube maps are six faces in one 3x2 atlas (face f at tile (f % 3, f / 3)).
+// Every tap selects its own face, so kernels cross face edges seamlessly.
+
+#default MAP_KIND MAP_CUBE
+#default TECHNIQUE SHADOW_PCSS
+#default BLOCKER_TAPS 16
+#default FILTER_TAPS 32
+
+uniform sampler2D u_shadow_map;
+uniform int u_map_res;
+uniform vec3 u_face_right[6];
+uniform vec3 u_face_up[6];
+uniform mat4 u_shadow_view_proj;
+uniform vec3 u_map_origin;     // light centre (cube/perspective) or ortho eye
+uniform vec3 u_map_dir;        // ortho: light travel direction
+uniform vec3 u_map_right;      // ortho: map +x, metres
+uniform vec3 u_map_up;         // ortho: map +y, metres
+uniform float u_map_extent;    // ortho: side of the map, metres
+uniform float u_texel;         // tangent units (cube/perspective) or metres (ortho) per texel
+uniform float u_depth_bias;    // texels
+uniform float u_slope_bias;    // texels x tan(theta)
+uniform float u_normal_offset; // texels
+uniform float u_light_size;    // PCSS: light radius, metres (cube/perspective) or tan(half angle) (ortho)
+uniform float u_search_near;   // PCSS: nearest geometry to the light, metres
+uniform float u_radius_min;    // PCSS filter radius bounds, texels
+uniform float u_radius_max;
+uniform float u_pcf_radius;    // PCF radius, texels
+uniform vec2 u_blocker_taps[BLOCKER_TAPS];
+uniform vec2 u_filter_taps[FILTER_TAPS];
+
+const float NO_BLOCKER = 1e30;
+
+float fetch_texel(vec2 uv, ivec2 tile) {
+    ivec2 t = clamp(ivec2(floor(uv * float(u_map_res))), ivec2(0), ivec2(u_map_res - 1));
+    return texelFetch(u_shadow_map, t + tile * u_map_res, 0).r;
+}
+
+// Stored distance in the texel a direction (from the light) falls in.
+float fetch_dir(vec3 d) {
+#if MAP_KIND == MAP_CUBE
+    vec3 a = abs(d);
+    int axis = (a.x >= a.y && a.x >= a.z) ? 0 : (a.y >= a.z ? 1 : 2);
+    float c = axis == 0 ? d.x : (axis == 1 ? d.y : d.z);
+    int face = 2 * axis + (c < 0.0 ? 1 : 0);
+    vec2 uv = vec2(dot(d, u_face_right[face]), dot(d, u_face_up[face])) / abs(c) * 0.5 + 0.5;
+    return fetch_texel(uv, ivec2(face % 3, face / 3));
+#else
+    vec4 clip = u_shadow_view_proj * vec4(u_map_origin + d, 1.0);
+    if (clip.w <= 0.0) return NO_BLOCKER;
+    vec2 uv = clip.xy / clip.w * 0.5 + 0.5;
+    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return NO_BLOCKER;
+    return fetch_texel(uv, ivec2(0));
+#endif
+}
+
+struct Receiver {
+    vec3 p;       // offset receiver position
+    vec3 n;       // face normal
+    vec3 dir;     // cube/persp: unit ray light -> receiver; ortho: light direction
+    vec3 t;       // tangent-plane basis (unit)
+    vec3 b;
+    float dist;   // cube/persp: distance from the light; ortho: depth along dir
+    vec2 xy;      // ortho: map coordinates, metres
+    float bias;   // metres
+    float texel;  // metres per texel at the receiver
+};
+
+Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
+    Receiver r;
+    float c = clamp(dot(n, to_light), 1e-3, 1.0);
+    float tan_theta = min(sqrt(1.0 - c * c) / c, 10.0);
+#if MAP_KIND == MAP_ORTHO
+    r.texel = u_texel;
+    r.p = p + n * (u_normal_offset * r.texel);
+    r.dir = u_map_dir;
+    r.t = u_map_right;
+    r.b = u_map_up;
+    vec3 q = r.p - u_map_origin;
+    r.dist = dot(q, r.dir);
+    r.xy = vec2(dot(q, r.t), dot(q, r.b));
+#else
+    float d0 = length(p - u_map_origin);
+    r.texel = u_texel * d0;
+    r.p = p + n * (u_normal_offset * r.texel);
+    vec3 v = r.p - u_map_origin;
+    r.dist = length(v);
+    r.dir = v / r.dist;
+    basis(r.dir, r.t, r.b);
+    r.xy = vec2(0.0);
+#endif
+    r.n = n;
+    r.bias = r.texel * (u_depth_bias + u_slope_bias * tan_theta);
+    return r;
+}
+
+// One tap: x = receiver-plane depth along the tap's ray minus the bias,
+// y = the stored blocker distance.
+vec2 tap(Receiver r, vec2 o) {
+#if MAP_KIND == MAP_ORTHO
+    vec3 off = o.x * r.t + o.y * r.b;
+    float nd = dot(r.n, r.dir);
+    float dz = abs(nd) > 1e-2 ? -dot(r.n, off) / nd : 0.0;
+    vec2 xy = r.xy + o;
+    vec2 uv = xy / u_map_extent + 0.5;
+    float stored = (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) ? NO_BLOCKER : fetch_texel(uv, ivec2(0));
+    return vec2(r.dist + dz - r.bias, stored);
+#else
+    vec3 d = normalize(r.dir + o.x * r.t + o.y * r.b);
+    float nd = dot(r.n, d);
+    float t = r.dist;
+    if (nd < -1e-2) {
+        t = dot(r.n, r.p - u_map_origin) / nd;
+        t = clamp(t, 0.5 * r.dist, 2.0 * r.dist);
+    }
+    return vec2(t - r.bias, fetch_dir(d));
+#endif
+}
+
+float pcf(Receiver r, float radius, float angle) {
+    float c = cos(angle), s = sin(angle);
+    mat2 rot = mat2(c, s, -s, c);
+    float lit = 0.0;
+    for (int i = 0; i < FILTER_TAPS; ++i) {
+        vec2 z = tap(r, rot * u_filter_taps[i] * radius);
+        lit += z.y >= z.x ? 1.0 : 0.0;
+    }
+    return lit / float(FILTER_TAPS);
+}
+
+// Visibility of the light from a receiver at p with face normal n.
+float shadow_visibility(vec3 p, vec3 n, vec3 to_light, vec2 px) {
+#if TECHNIQUE == SHADOW_NONE
+    return 1.0;
+#else
+    Receiver r = make_receiver(p, n, to_light);
+#if TECHNIQUE == SHADOW_HARD
+    vec2 z = tap(r, vec2(0.0));
+    return z.y >= z.x ? 1.0 : 0.0;
+#else
+    float angle = 6.28318530718 * ign(px);
+#if TECHNIQUE == SHADOW_PCF
+    return pcf(r, u_pcf_radius * u_texel, angle);
+#else
+    // PCSS 1: blocker search over the part of the map that can hold a blocker
+    // between the receiver and the light's disk (nearest geometry bounds it).
+#if MAP_KIND == MAP_ORTHO
+    float search = u_light_size * max(r.dist - u_search_near, 0.0);
+#else
+    float search = u_light_size * max(1.0 / u_search_near - 1.0 / r.dist, 0.0);
+#endif
+    search = clamp(search, u_radius_min * u_texel, u_radius_max * u_texel);
+    float c = cos(angle), s = sin(angle);
+    mat2 rot = mat2(c, s, -s, c);
+    float sum = 0.0;
+    float count = 0.0;
+    for (int i = 0; i < BLOCKER_TAPS; ++i) {
+        vec2 z = tap(r, rot * u_blocker_taps[i] * search);
+        if (z.y < z.x) { sum += z.y; count += 1.0; }
+    }
+    if (count == 0.0) return 1.0;
+    float d_blocker = sum / count;
+    // PCSS 2: penumbra w = (d_r - d_b) W_light / d_b at the receiver, as a radius in the map.
+#if MAP_KIND == MAP_ORTHO
+    float radius = max(r.dist - d_blocker, 0.0) * u_light_size;
+#else
+    float d_b = max(d_blocker, 1e-4);
+    float radius = u_light_size * max(r.dist - d_b, 0.0) / (d_b * r.dist);
+#endif
+    radius = clamp(radius, u_radius_min * u_texel, u_radius_max * u_texel);
+    // PCSS 3: filter over the penumbra (other rotation than the search).
+    return pcf(r, radius, angle + 2.39996323);
+#endif
+#endif
+#endif
+}
