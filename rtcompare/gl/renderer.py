@@ -49,6 +49,8 @@ from . import maths
 from .context import create_context, describe
 from .shaders import ProgramCache
 
+import os
+_WALL_TIMING = os.environ.get("RTCOMPARE_GL_WALL_TIMING") == "1"
 AOV_NAMES = ("shading", "visibility", "direct", "ao", "color", "display", "depth", "normal", "albedo", "mask")
 PASS_NAMES = ("gbuffer", "shadow_maps", "lighting", "ssao", "ao_blur", "composite", "readback")
 
@@ -417,6 +419,17 @@ class Renderer:
             q = ctx.query(time=True)
             queries.append((name, q))
             return q
+
+        if _WALL_TIMING:
+            import contextlib
+
+            @contextlib.contextmanager
+            def timed(name):
+                ctx.finish()
+                t = time.perf_counter()
+                yield
+                ctx.finish()
+                timings[name] += (time.perf_counter() - t) * 1e3
 
         ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
 

@@ -1,0 +1,56 @@
+"""Small in-memory scenes and pixel helpers for the GL tests."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rtcompare.scene import Camera, Material, Scene, SphereLight
+from rtcompare.scene import shapes
+
+
+def require_gl():
+    """A moderngl context through EGL, or skip saying why."""
+    from rtcompare.errors import GLContextError
+    from rtcompare.gl.context import create_context
+
+    try:
+        return create_context()
+    except GLContextError as exc:
+        pytest.skip(str(exc))
+
+
+def camera(eye, target, fov=50.0, up=(0.0, 1.0, 0.0), near=0.05, far=100.0) -> Camera:
+    return Camera("/cam", shapes.look_at(eye, target, up), fov, fov, near=near, far=far)
+
+
+def scene(meshes, materials, lights, cam, name="test") -> Scene:
+    return Scene(name, tuple(meshes), tuple(materials), tuple(lights), cam)
+
+
+def ground(size=8.0, y=0.0, material=0, segments=1):
+    return shapes.make_mesh("/ground", shapes.tessellate_plane(size, size, "Y", segments=segments), shapes.translate(0, y, 0), material=material)
+
+
+def box(name, size, centre, material=0, sx=1.0, sy=1.0, sz=1.0):
+    m = shapes.translate(*centre) @ shapes.scale(sx, sy, sz)
+    return shapes.make_mesh(name, shapes.tessellate_cube(size), m, material=material)
+
+
+def lambert(name="/white", albedo=1.0) -> Material:
+    """A purely diffuse material: specular workflow with F0 = 0, diffuse = albedo."""
+    return Material(name, (albedo, albedo, albedo), roughness=1.0, use_specular_workflow=True, specular_color=(0.0, 0.0, 0.0))
+
+
+def world_positions(cam: Camera, depth: np.ndarray) -> np.ndarray:
+    """(H, W, 3) world positions of pixel centres from the view-depth AOV (row 0 = top)."""
+    h, w = depth.shape[:2]
+    t = math.tan(math.radians(cam.fov_y(w / h)) / 2.0)
+    xs = ((np.arange(w) + 0.5) / w * 2.0 - 1.0) * t * (w / h)
+    ys = (1.0 - (np.arange(h) + 0.5) / h * 2.0) * t
+    x, y = np.meshgrid(xs, ys)
+    d = depth[:, :, 0].astype(np.float64)
+    pc = np.stack([x * d, y * d, -d, np.ones_like(d)], axis=-1)
+    return (pc @ cam.world_from_camera.T)[:, :, :3]

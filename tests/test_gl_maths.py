@@ -1,0 +1,144 @@
+"""Pure maths of the GL renderer (no GL context)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rtcompare.gl import maths
+
+
+def test_penumbra_width_formula():
+    # w = (d_r - d_b) W / d_b
+    assert maths.pcss_penumbra_width(2.0, 1.0, 0.2) == pytest.approx(0.2)
+    assert maths.pcss_penumbra_width(3.0, 1.0, 0.2) == pytest.approx(0.4)
+    assert maths.pcss_penumbra_width(1.0, 1.0, 0.2) == 0.0
+    assert maths.pcss_penumbra_width(0.5, 1.0, 0.2) == 0.0  # blocker behind receiver
+    # the filter radius in tangent units is the half-width seen from the light
+    r = maths.pcss_filter_radius_tangent(2.0, 1.0, 0.1)
+    assert r == pytest.approx(0.1 * (2.0 - 1.0) / (1.0 * 2.0))
+    assert maths.distant_penumbra_width(1.0, 2.0) == pytest.approx(2 * math.tan(math.radians(1.0)))
+
+
+def test_penumbra_matches_similar_triangles():
+    # Edge of a blocker at d_b, light disk of radius a at the origin: the
+    # penumbra on a receiver at d_r spans the rays through the edge from -a..+a.
+    a, db, dr = 0.3, 1.2, 3.0
+    # ray from light point (s) through the edge (0 at d_b): x(d_r) = s + (0 - s) d_r / d_b
+    left = -a + a * dr / db
+    right = a - a * dr / db
+    assert abs(left - right) == pytest.approx(maths.pcss_penumbra_width(dr, db, 2 * a))
+
+
+def test_metal_rough_to_spec_gloss():
+    base = np.array([0.8, 0.5, 0.2])
+    d, s, g = maths.metal_rough_to_spec_gloss(base, 0.0, 0.3)
+    np.testing.assert_allclose(s, [0.04] * 3)
+    np.testing.assert_allclose(d, base)  # 0.96 / (1 - 0.04) = 1
+    assert g == pytest.approx(0.7)
+    d, s, g = maths.metal_rough_to_spec_gloss(base, 1.0, 0.3)
+    np.testing.assert_allclose(s, base)
+    np.testing.assert_allclose(d, 0.0)
+    d, s, _ = maths.metal_rough_to_spec_gloss(base, 0.5, 0.3)
+    np.testing.assert_allclose(s, 0.5 * 0.04 + 0.5 * base)
+    np.testing.assert_allclose(maths.effective_diffuse(d, s), base * 0.96 * 0.5)
+    # vectorised over pixels
+    d, s, g = maths.metal_rough_to_spec_gloss(np.ones((4, 5, 3)), np.zeros((4, 5)), np.zeros((4, 5)))
+    assert d.shape == (4, 5, 3) and s.shape == (4, 5, 3) and g.shape == (4, 5)
+
+
+def test_exponent_mapping():
+    # alpha = r^2, n = 2 / alpha^2 - 2
+    assert maths.blinn_phong_exponent(0.5) == pytest.approx(2 / 0.25**2 - 2)
+    assert maths.blinn_phong_exponent(1.0) == pytest.approx(1.0)  # n = 0 clamped to the minimum
+    assert maths.blinn_phong_exponent(0.0, roughness_floor=0.2) == pytest.approx(2 / 0.04**2 - 2)
+    assert maths.blinn_phong_exponent(0.0, roughness_floor=0.02) == pytest.approx(16384.0)  # clamped
+    assert maths.blinn_phong_exponent(0.3, exponent_max=50.0) == 50.0
+    r = np.linspace(0.05, 1.0, 20)
+    n = maths.blinn_phong_exponent(r)
+    assert (np.diff(n) <= 0).all()  # rougher = wider lobe
+
+
+def test_normalised_blinn_phong_conserves_energy_at_normal_incidence():
+    # ∫ lobe(N·H) cos(θ) dω over the hemisphere, with V = N (so N·H = cos(θ/2)):
+    # the (n + 8) / (8π) normalisation keeps it close to 1.
+    for n in (10.0, 50.0, 200.0):
+        theta = np.linspace(0, math.pi / 2, 20001)
+        f = maths.blinn_phong_lobe(np.cos(theta / 2), n) * np.cos(theta) * np.sin(theta) * 2 * math.pi
+        total = np.trapezoid(f, theta)
+        assert 0.85 < total < 1.15, (n, total)
+
+
+def _min_dist(p):
+    d = np.linalg.norm(p[:, None] - p[None], axis=2)
+    d[np.arange(len(p)), np.arange(len(p))] = np.inf
+    return d.min()
+
+
+@pytest.mark.parametrize("n", [8, 16, 32, 64])
+def test_poisson_disk_properties(n):
+    p = maths.poisson_disk(n)
+    assert p.shape == (n, 2) and p.dtype == np.float32
+    assert (np.linalg.norm(p, axis=1) <= 1.0 + 1e-6).all()
+    np.testing.assert_array_equal(p, maths.poisson_disk(n))  # deterministic
+    # well spread: far better than random points (whose minimum distance is ~1/n)
+    assert _min_dist(p) > 0.75 / math.sqrt(n)
+    rng = np.random.default_rng(1)
+    random_min = []
+    for _ in range(20):
+        r = np.sqrt(rng.random(n)); a = rng.random(n) * 2 * math.pi
+        random_min.append(_min_dist(np.stack([r * np.cos(a), r * np.sin(a)], 1)))
+    assert _min_dist(p) > 1.5 * np.mean(random_min)
+    # covers the disk evenly: centred, mean r^2 close to the uniform 1/2
+    assert np.linalg.norm(p.mean(axis=0)) < 0.15
+    assert abs((p**2).sum(axis=1).mean() - 0.5) < 0.15
+
+
+def test_vogel_disk_is_uniform():
+    p = maths.vogel_disk(64).astype(np.float64)
+    assert (np.linalg.norm(p, axis=1) <= 1.0).all()
+    assert abs((p**2).sum(axis=1).mean() - 0.5) < 0.01
+    assert np.linalg.norm(p.mean(axis=0)) < 0.05
+
+
+def test_cosine_hemisphere_kernel():
+    k = maths.cosine_hemisphere_kernel(256).astype(np.float64)
+    np.testing.assert_allclose(np.linalg.norm(k, axis=1), 1.0, atol=1e-5)
+    assert (k[:, 2] > 0).all()
+    # cosine-weighted: E[cos θ] = 2/3, E[cos² θ] = 1/2
+    assert k[:, 2].mean() == pytest.approx(2 / 3, abs=0.01)
+    assert (k[:, 2] ** 2).mean() == pytest.approx(0.5, abs=0.01)
+
+
+def test_noise_tile_is_a_permutation():
+    for size in (1, 4, 5, 8):
+        t = maths.noise_tile(size)
+        assert t.shape == (size, size)
+        np.testing.assert_allclose(np.sort(t.ravel()), (np.arange(size * size) + 0.5) / size**2, atol=1e-6)
+
+
+def test_cube_faces_match_their_projection():
+    rng = np.random.default_rng(0)
+    pos = np.array([0.3, -1.0, 2.0])
+    proj = maths.perspective(90.0, 1.0, 0.1, 10.0)
+    for d in rng.normal(size=(200, 3)):
+        face, uv = maths.cube_face_uv(d)
+        assert ((uv >= 0) & (uv <= 1)).all()
+        clip = proj @ maths.cube_face_view(pos, face) @ np.append(pos + d, 1.0)
+        assert clip[3] > 0
+        np.testing.assert_allclose(clip[:2] / clip[3], uv * 2 - 1, atol=1e-9)
+    f, r, u = maths.cube_face_bases()
+    for i in range(6):
+        np.testing.assert_allclose(np.cross(r[i], u[i]), -f[i], atol=1e-6)  # right-handed, looking down -Z
+
+
+def test_ortho_frame_covers_bounds():
+    bounds = np.array([[-2.0, 0.0, -1.0], [3.0, 2.5, 4.0]])
+    d = np.array([0.3, -1.0, 0.2])
+    view, proj, extent, near, far = maths.ortho_light_frame(d, bounds)
+    corners = np.array([[x, y, z] for x in bounds[:, 0] for y in bounds[:, 1] for z in bounds[:, 2]])
+    clip = (proj @ view @ np.c_[corners, np.ones(8)].T).T
+    assert (np.abs(clip[:, :3]) <= 1.0).all()
+    # the view looks along the light
+    np.testing.assert_allclose(-view[2, :3], d / np.linalg.norm(d), atol=1e-12)
+    assert extent > 0 and 0 < near < far
