@@ -166,7 +166,8 @@ class AOSettings:
     bias : float, metres
         Depth bias against self-occlusion.
     blur_radius : int, pixels
-        Half-width of the depth-aware blur (``ssao_blur``).
+        Half-width of the depth-aware blur (``ssao_blur``); 2 (5 taps) spans
+        the 4-pixel noise tile without smearing the occlusion gradient.
     blur_depth_sigma : float
         Relative depth difference at which the bilateral weight falls to e^-½.
     noise_size : int, pixels
@@ -178,7 +179,7 @@ class AOSettings:
     steps: int = 4
     radius: float = 0.5
     bias: float = 0.01
-    blur_radius: int = 4
+    blur_radius: int = 2
     blur_depth_sigma: float = 0.05
     noise_size: int = 4
 

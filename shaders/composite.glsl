@@ -13,6 +13,7 @@ uniform sampler2D g_f0;
 uniform sampler2D g_emission;
 uniform sampler2D u_direct;
 uniform sampler2D u_ao;
+uniform int u_has_ao;              // 0: AO technique none (AO = 1)
 uniform sampler2D u_dome;          // lat-long, rows flipped on upload
 uniform int u_has_dome_texture;
 uniform vec3 u_dome_radiance;      // multiplies the texture
@@ -44,7 +45,7 @@ void main() {
     }
     vec3 kd = texelFetch(g_kd, px, 0).rgb;
     vec3 f0 = texelFetch(g_f0, px, 0).rgb;
-    float ao = texelFetch(u_ao, px, 0).r;
+    float ao = u_has_ao != 0 ? texelFetch(u_ao, px, 0).r : 1.0;
     vec3 c = texelFetch(u_direct, px, 0).rgb + texelFetch(g_emission, px, 0).rgb + u_ambient * (kd + f0) * ao;
     o_color = vec4(c, 1.0);
 }

@@ -142,3 +142,26 @@ def test_ortho_frame_covers_bounds():
     # the view looks along the light
     np.testing.assert_allclose(-view[2, :3], d / np.linalg.norm(d), atol=1e-12)
     assert extent > 0 and 0 < near < far
+
+
+def test_point_triangle_distance_regions():
+    a, b, c = np.array([[0.0, 0, 0]]), np.array([[1.0, 0, 0]]), np.array([[0.0, 1, 0]])
+    cases = {
+        (0.2, 0.2, 2.0): 2.0,          # above the interior
+        (-1.0, -1.0, 0.0): math.sqrt(2),  # vertex a
+        (2.0, 0.0, 0.0): 1.0,           # vertex b
+        (0.5, -1.0, 0.0): 1.0,          # edge ab
+        (1.0, 1.0, 0.0): math.sqrt(0.5),  # edge bc
+        (-0.5, 0.5, 1.0): math.sqrt(1.25),  # edge ac, off-plane
+    }
+    for p, want in cases.items():
+        assert maths.point_triangle_distance(p, a, b, c)[0] == pytest.approx(want), p
+    # brute force on random triangles
+    rng = np.random.default_rng(3)
+    A, B, C = rng.normal(size=(3, 50, 3))
+    p = rng.normal(size=3)
+    uv = rng.random((4000, 2))
+    uv = np.where(uv.sum(1, keepdims=True) > 1, 1 - uv, uv)
+    brute = [np.linalg.norm(A[i] + (B[i] - A[i]) * uv[:, :1] + (C[i] - A[i]) * uv[:, 1:] - p, axis=1).min() for i in range(50)]
+    got = maths.point_triangle_distance(p, A, B, C)
+    assert (got <= np.array(brute) + 1e-9).all() and np.allclose(got, brute, atol=0.05)

@@ -330,3 +330,41 @@ def ortho_light_frame(direction, bounds) -> tuple[np.ndarray, np.ndarray, float,
     far = float((-cv[:, 2]).max()) + 0.01 * radius
     proj = orthographic(-half, half, -half, half, near, far)
     return view, proj, 2.0 * half, near, far
+
+
+def point_triangle_distance(p, a, b, c) -> np.ndarray:
+    """Distance from point ``p`` (3,) to each triangle (a, b, c), each (T, 3); (T,) float64.
+
+    Closest-point regions after Ericson, *Real-Time Collision Detection* §5.1.5,
+    vectorised over triangles.
+    """
+    p = np.asarray(p, dtype=np.float64)
+    a, b, c = (np.asarray(x, dtype=np.float64) for x in (a, b, c))
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = (ab * ap).sum(1), (ac * ap).sum(1)
+    bp = p - b
+    d3, d4 = (ab * bp).sum(1), (ac * bp).sum(1)
+    cp = p - c
+    d5, d6 = (ab * cp).sum(1), (ac * cp).sum(1)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v = np.where(denom != 0, vb / denom, 0.0)
+        w = np.where(denom != 0, vc / denom, 0.0)
+        closest = a + ab * v[:, None] + ac * w[:, None]  # interior
+        # edge regions
+        t_ab = np.clip(np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0), 0, 1)
+        t_ac = np.clip(np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0), 0, 1)
+        t_bc = np.clip(np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0), 0, 1)
+    on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+    on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    on_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
+    closest = np.where(on_bc[:, None], b + (c - b) * t_bc[:, None], closest)
+    closest = np.where(on_ac[:, None], a + ac * t_ac[:, None], closest)
+    closest = np.where(on_ab[:, None], a + ab * t_ab[:, None], closest)
+    closest = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, closest)
+    closest = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, closest)
+    closest = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, closest)
+    return np.linalg.norm(closest - p, axis=1)

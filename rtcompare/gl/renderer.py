@@ -227,15 +227,19 @@ class Renderer:
             self._dome_tex.repeat_y = False
         # PCSS blocker search bound and shadow-map near planes: the nearest
         # scene vertex to each point light.
-        allpos = np.concatenate([m.positions for m in scene.meshes]) if scene.meshes else np.zeros((1, 3), np.float32)
+        # scene triangles: exact nearest distance (vertices alone miss big triangles).
+        tris = [m.positions[m.indices] for m in scene.meshes if m.triangle_count]
+        tris = np.concatenate(tris).astype(np.float64) if tris else np.zeros((1, 3, 3))
         self._bounds = scene.bounds
         self._diag = max(float(np.linalg.norm(self._bounds[1] - self._bounds[0])), 1e-3)
         self._near_geometry = {}
         for i, light in enumerate(scene.emitters):
             if isinstance(light, DistantLight):
                 continue
-            d = np.linalg.norm(allpos.astype(np.float64) - np.asarray(light.position), axis=1)
-            self._near_geometry[i] = (float(d.min()), float(d.max()))
+            pos = np.asarray(light.position, dtype=np.float64)
+            dmin = float(maths.point_triangle_distance(pos, tris[:, 0], tris[:, 1], tris[:, 2]).min())
+            dmax = float(np.linalg.norm(tris.reshape(-1, 3) - pos, axis=1).max())
+            self._near_geometry[i] = (dmin, dmax)
         self._shadow_maps: dict[int, _ShadowMap] = {}
         self._frame_size = None
         self._frame: dict[str, object] = {}
@@ -516,6 +520,7 @@ class Renderer:
             dome = self.scene.dome
             prog.bind_sampler("u_dome", self._dome_tex if self._dome_tex is not None else self._white, 6)
             prog["u_has_dome_texture"] = int(self._dome_tex is not None)
+            prog["u_has_ao"] = int(ao_tex is not self._white)
             prog["u_dome_radiance"] = tuple(float(x) for x in (dome.radiance if dome is not None else (0.0, 0.0, 0.0)))
             prog.set("u_light_from_world", (dome.world_from_light.T if dome is not None else np.eye(3)).astype(np.float64))
             prog["u_ambient"] = tuple(float(x) for x in self._ambient(settings))

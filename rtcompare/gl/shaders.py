@@ -59,6 +59,7 @@ class Source:
     files : tuple of str — file of each source-string number
     defaults : dict of NAME → default value declared with ``#default``
     uniforms : frozenset of str — uniform names declared in the source
+    arrays : frozenset of str — those declared as arrays
     """
 
     name: str
@@ -66,6 +67,7 @@ class Source:
     files: tuple
     defaults: dict
     uniforms: frozenset
+    arrays: frozenset = frozenset()
 
 
 def _format_value(v: Any) -> str:
@@ -157,8 +159,10 @@ def preprocess(name: str, defines: Mapping[str, Any] | None = None, constants: M
             stages[stage] = f"{version}\n#define {stage} 1\n{head_constants}{text}\n"
     if "VERTEX_SHADER" not in stages:
         raise ShaderError(f"{root / name}: no VERTEX_SHADER stage")
-    uniforms = frozenset(m.group(1) for m in _UNIFORM.finditer(_strip_comments(text)))
-    return Source(name, stages, tuple(files), defaults, uniforms)
+    found = list(_UNIFORM.finditer(_strip_comments(text)))
+    uniforms = frozenset(m.group(1) for m in found)
+    arrays = frozenset(m.group(1) for m in found if m.group(2))
+    return Source(name, stages, tuple(files), defaults, uniforms, arrays)
 
 
 def _strip_comments(text: str) -> str:
@@ -229,7 +233,11 @@ class Program:
             arr = value
             if arr.ndim == 2 and arr.shape[0] == arr.shape[1] and arr.shape[0] in (2, 3, 4) and u.dimension == arr.size:
                 arr = arr.T  # numpy row-major, GLSL column-major
-            u.write(np.ascontiguousarray(arr, dtype="f4" if arr.dtype.kind == "f" else "i4").tobytes())
+            arr = np.ascontiguousarray(arr, dtype="f4" if arr.dtype.kind == "f" else "i4").reshape(-1)
+            active = u.array_length * u.dimension
+            if arr.size > active and name in self.source.arrays:
+                arr = arr[:active]  # the compiler trimmed the array to the elements the shader reads
+            u.write(arr.tobytes())
         else:
             u.value = value
 
@@ -242,6 +250,8 @@ class Program:
         u = self.glprog[name]
         arr = np.ascontiguousarray(values, dtype="f4")
         need = u.array_length * u.dimension
+        if arr.size > need and name in self.source.arrays:
+            arr = arr.reshape(-1)[:need]  # the compiler trimmed the array to what the shader reads
         if arr.size != need:
             raise ShaderError(f"{self.source.name}: uniform {name} needs {need} floats, got {arr.size}")
         u.write(arr.tobytes())

@@ -1,0 +1,373 @@
+"""GL renderer behaviour on small in-memory scenes (llvmpipe through EGL)."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from rtcompare.color import to_display
+from rtcompare.errors import GLContextError, SettingsError
+from rtcompare.gl import AOV_NAMES, Renderer, render_gl
+from rtcompare.scene import DistantLight, DomeLight, Material, SphereLight, Texture
+from rtcompare.scene import shapes
+from rtcompare.settings import RenderSettings
+
+from gl_helpers import box, camera, ground, lambert, require_gl, scene, world_positions
+
+pytestmark = pytest.mark.gl
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    c = require_gl()
+    yield c
+    c.release()
+
+
+def render(ctx, sc, settings=None, size=64, **changes):
+    settings = (settings or RenderSettings()).replace(**changes) if changes else (settings or RenderSettings())
+    with Renderer(sc, ctx=ctx) as r:
+        return r.render(settings, size, size)
+
+
+def _plane_scene(light=None, material=None, blockers=(), cam=None):
+    light = light or SphereLight("/l", (0.0, 2.0, 0.0), 0.1, (10.0, 10.0, 10.0))
+    mats = [material or lambert(albedo=0.8), lambert("/b", 0.5)]
+    meshes = [ground(8.0)] + [b for b in blockers]
+    cam = cam or camera((0.0, 3.0, 0.01), (0.0, 0.0, 0.0), fov=60.0, up=(0.0, 0.0, -1.0))
+    return scene(meshes, mats, [light], cam)
+
+
+# ---------------------------------------------------------------- conventions
+
+
+def test_aovs_shapes_dtypes_and_orientation(ctx):
+    # A box in the upper part of the image only: row 0 is the top.
+    cam = camera((0, 0, 4), (0, 0, 0), fov=40.0)
+    sc = scene([box("/b", 0.5, (0, 0.6, 0), 0)], [lambert()], [SphereLight("/l", (0, 2, 3), 0.1, (50, 50, 50))], cam)
+    res = render(ctx, sc, size=48)
+    assert set(res.aovs) == set(AOV_NAMES)
+    for name, a in res.aovs.items():
+        assert a.dtype == np.float32 and a.shape[:2] == (48, 48), name
+        assert a.shape[2] == (1 if name in ("visibility", "ao", "depth", "mask") else 3), name
+    mask = res.aovs["mask"][:, :, 0]
+    assert mask[:24].sum() > 0 and mask[30:].sum() == 0
+    assert set(np.unique(mask)) <= {0.0, 1.0}
+    # no geometry: mask 0, visibility 1, ao 1, no lighting
+    bg = mask == 0
+    assert (res.aovs["visibility"][bg] == 1).all() and (res.aovs["ao"][bg] == 1).all()
+    assert (res.aovs["shading"][bg] == 0).all()
+    # depth is the view depth of the box's front face (z = 0.25, camera at z = 4)
+    assert np.median(res.aovs["depth"][mask > 0]) == pytest.approx(3.75, abs=0.02)
+    # timings per pass and total
+    for k in ("gbuffer", "shadow_maps", "lighting", "ssao", "ao_blur", "composite", "total"):
+        assert k in res.timings and res.timings[k] >= 0.0
+    assert res.timings["total"] > 0
+
+
+def test_display_is_to_display_of_color(ctx):
+    sc = _plane_scene()
+    s = RenderSettings().replace(**{"shading.exposure": 1.5})
+    res = render(ctx, sc, s)
+    np.testing.assert_array_equal(res.aovs["display"], to_display(res.aovs["color"], exposure=sc.camera.exposure + 1.5))
+
+
+def test_render_is_deterministic(ctx):
+    sc = _plane_scene(blockers=[box("/b", 0.4, (0.2, 1.0, 0.0), 1)])
+    s = RenderSettings()
+    with Renderer(sc, ctx=ctx) as r:
+        a = r.render(s, 64, 64)
+        b = r.render(s, 64, 64)
+    c = render(ctx, sc, s)
+    for name in AOV_NAMES:
+        np.testing.assert_array_equal(a.aovs[name], b.aovs[name], err_msg=name)
+        np.testing.assert_array_equal(a.aovs[name], c.aovs[name], err_msg=name)
+
+
+# ---------------------------------------------------------------- radiometry
+
+
+def test_lambertian_plane_under_sphere_light_matches_closed_form(ctx):
+    L, r, h, albedo = 10.0, 0.1, 1.0, 0.8
+    sc = _plane_scene(SphereLight("/l", (0.0, h, 0.0), r, (L, L, L)), lambert(albedo=albedo))
+    res = render(ctx, sc, **{"shadows.technique": "none", "ao.technique": "none"})
+    mask = res.aovs["mask"][:, :, 0] > 0
+    p = world_positions(sc.camera, res.aovs["depth"])
+    # directly below: radiance = albedo E / π with E = π L (r/d)²
+    below = np.unravel_index(np.argmin(np.where(mask, np.linalg.norm(p - [0, 0, 0], axis=2), np.inf)), mask.shape)
+    assert res.aovs["shading"][below][0] == pytest.approx(albedo * L * (r / h) ** 2, rel=0.01)
+    # everywhere: albedo/π · I cosθ / d² with I = L π r²
+    v = np.array([0.0, h, 0.0]) - p
+    d = np.linalg.norm(v, axis=2)
+    expected = albedo / math.pi * (L * math.pi * r * r) * (v[:, :, 1] / d) / d**2
+    got = res.aovs["shading"][:, :, 1]
+    np.testing.assert_allclose(got[mask], expected[mask], rtol=0.01)
+    # unshadowed: direct == shading, visibility 1
+    np.testing.assert_allclose(res.aovs["direct"][mask], res.aovs["shading"][mask], rtol=1e-6)
+
+
+def test_distant_light_irradiance(ctx):
+    d = np.array([0.3, -1.0, 0.2])
+    d /= np.linalg.norm(d)
+    sc = _plane_scene(DistantLight("/sun", d, 1.0, (3.0, 2.0, 1.0)), lambert(albedo=0.5))
+    res = render(ctx, sc, **{"shadows.technique": "none", "ao.technique": "none"})
+    mask = res.aovs["mask"][:, :, 0] > 0
+    expected = 0.5 / math.pi * np.array([3.0, 2.0, 1.0]) * (-d[1])
+    np.testing.assert_allclose(res.aovs["shading"][mask], np.broadcast_to(expected, (mask.sum(), 3)), rtol=1e-3)
+
+
+def test_dome_ambient_term(ctx):
+    # No emitter: color = La (kd + F0) AO, kd = 0.96 base for a dielectric
+    base = 0.5
+    sc = scene([ground(8.0)], [Material("/m", (base, base, base), roughness=0.7)], [DomeLight("/dome", (0.2, 0.4, 0.8))],
+               camera((0.0, 3.0, 0.01), (0.0, 0.0, 0.0), fov=60.0, up=(0.0, 0.0, -1.0)))
+    res = render(ctx, sc, **{"ao.technique": "none"})
+    mask = res.aovs["mask"][:, :, 0] > 0
+    expected = np.array([0.2, 0.4, 0.8]) * (0.96 * base + 0.04)
+    np.testing.assert_allclose(res.aovs["color"][mask], np.broadcast_to(expected, (mask.sum(), 3)), rtol=2e-3)
+    s = RenderSettings().replace(**{"shading.ambient": "constant", "shading.ambient_color": (1.0, 0.0, 0.0), "ao.technique": "none"})
+    res = render(ctx, sc, s)
+    np.testing.assert_allclose(res.aovs["color"][mask][:, 0], 0.96 * base + 0.04, rtol=2e-3)
+
+
+def test_normal_map_tilts_the_shading_normal(ctx):
+    a = math.radians(30.0)
+    nmap = Texture(np.tile(np.array([math.sin(a), 0.0, math.cos(a)], np.float32), (4, 4, 1)))
+    sc = _plane_scene(material=Material("/n", (0.8, 0.8, 0.8), normal=nmap))
+    res = render(ctx, sc, **{"ao.technique": "none"})
+    mask = res.aovs["mask"][:, :, 0] > 0
+    # tessellate_plane("Y"): u runs along +X, the normal is +Y
+    np.testing.assert_allclose(res.aovs["normal"][mask], np.broadcast_to([math.sin(a), math.cos(a), 0.0], (mask.sum(), 3)), atol=2e-3)
+
+
+# ---------------------------------------------------------------- shadows
+
+
+@pytest.mark.parametrize("technique", ["hard", "pcf", "pcss"])
+def test_unoccluded_plane_is_fully_visible_and_open(ctx, technique):
+    sc = _plane_scene()
+    res = render(ctx, sc, **{"shadows.technique": technique, "ao.technique": "ssao"})
+    mask = res.aovs["mask"][:, :, 0] > 0
+    assert mask.all()
+    assert res.aovs["visibility"][mask].min() == 1.0
+    assert res.aovs["ao"][mask].min() > 0.99
+
+
+@pytest.mark.parametrize("sphere_map", ["cube", "perspective"])
+def test_hard_shadow_umbra_is_black(ctx, sphere_map):
+    # light (0, 2, 0), 0.4 m square blocker at 1 m around x = 0.5: shadow square of
+    # 0.8 m around x = 1 on the ground, seen from above beside the blocker
+    cam = camera((1.0, 3.0, 0.01), (1.0, 0.0, 0.0), fov=60.0, up=(0.0, 0.0, -1.0))
+    sc = _plane_scene(blockers=[box("/b", 0.4, (0.5, 1.0, 0.0), 1, sy=0.05)], cam=cam)
+    res = render(ctx, sc, **{"shadows.technique": "hard", "shadows.sphere_map": sphere_map}, size=96)
+    p = world_positions(sc.camera, res.aovs["depth"])
+    vis = res.aovs["visibility"][:, :, 0]
+    on_ground = np.abs(p[:, :, 1]) < 1e-3
+    inner = on_ground & (np.abs(p[:, :, 0] - 1.0) < 0.3) & (np.abs(p[:, :, 2]) < 0.3)
+    outer = on_ground & ((np.abs(p[:, :, 0] - 1.0) > 0.55) | (np.abs(p[:, :, 2]) > 0.55))
+    assert inner.sum() > 10 and outer.sum() > 100
+    assert vis[inner].max() == 0.0
+    assert vis[outer].min() == 1.0
+    # direct lighting follows the visibility; unshadowed shading does not
+    assert res.aovs["direct"][inner].max() == 0.0 and res.aovs["shading"][inner].min() > 0.0
+
+
+def _edge_penumbra(ctx, light_radius, plate_height, technique="pcss", size=128):
+    """10–90 % width of the penumbra of a plate's straight edge, metres along the ground."""
+    H = 3.0
+    light = SphereLight("/l", (-1.0, H, 0.0), light_radius, (10.0, 10.0, 10.0))
+    plate = box("/plate", 1.0, (-2.5, plate_height, 0.0), 1, sx=5.0, sy=0.01, sz=5.0)  # x in [-5, 0]
+    x_edge = -1.0 + 1.0 * H / (H - plate_height)  # where the edge's shadow falls on the ground
+    cam = camera((x_edge, 2.0, 0.001), (x_edge, 0.0, 0.0), fov=50.0, up=(0.0, 0.0, -1.0))
+    sc = _plane_scene(light, blockers=[plate], cam=cam)
+    s = RenderSettings().replace(**{"shadows.technique": technique, "ao.technique": "none", "pcss.filter_taps": 64})
+    res = render(ctx, sc, s, size=size)
+    p = world_positions(sc.camera, res.aovs["depth"])
+    vis = res.aovs["visibility"][:, :, 0]
+    rows = slice(size // 2 - 20, size // 2 + 20)
+    x = p[rows, :, 0].mean(axis=0)
+    v = vis[rows, :].mean(axis=0)
+    ground_cols = np.abs(p[rows, :, 1]).max(axis=0) < 1e-3
+    x, v = x[ground_cols], v[ground_cols]
+    order = np.argsort(x)
+    x, v = x[order], np.maximum.accumulate(v[order])
+    x10, x90 = np.interp(0.1, v, x), np.interp(0.9, v, x)
+    return x90 - x10, x_edge
+
+
+def test_pcss_penumbra_grows_with_blocker_distance_and_light_size(ctx):
+    w_low, _ = _edge_penumbra(ctx, 0.2, 0.5)
+    w_high, _ = _edge_penumbra(ctx, 0.2, 1.5)
+    w_big, _ = _edge_penumbra(ctx, 0.4, 1.5)
+    assert w_high > 2.0 * w_low
+    assert w_big / w_high == pytest.approx(2.0, rel=0.25)
+    # the 10–90 % width of a disk light's edge penumbra is ~0.67 of its full width
+    # (w = (d_r − d_b)·2r/d_b along the light's ray, stretched by 1/cos on the ground)
+    H, h, r = 3.0, 1.5, 0.2
+    d_b = math.hypot(1.0, H - h)
+    d_r = d_b * H / (H - h)
+    cos_t = H / math.hypot(1.0 + (-1.0 + H / (H - h)), H)
+    full = (d_r - d_b) * 2 * r / d_b / cos_t
+    assert 0.4 * full < w_high < 1.0 * full
+    # hard shadows have (almost) no penumbra
+    w_hard, _ = _edge_penumbra(ctx, 0.2, 1.5, technique="hard")
+    assert w_hard < 0.25 * w_high
+
+
+def test_cube_map_shadows_every_wall_of_a_closed_room(ctx):
+    room = box("/room", 4.0, (0.0, 0.0, 0.0), 0)
+    axes = [np.eye(3)[i] * s for i in range(3) for s in (1.0, -1.0)]
+    blockers = [box(f"/b{i}", 0.2, tuple(0.5 * a), 1) for i, a in enumerate(axes)]
+    light = SphereLight("/l", (0.0, 0.0, 0.0), 0.02, (100.0, 100.0, 100.0))
+    for i, a in enumerate(axes):
+        u = np.roll(a, 1) if a.sum() > 0 else np.roll(-a, 1)
+        eye = -0.5 * a + 1.2 * u
+        target = 2.0 * a
+        up = np.roll(u, 1)
+        sc = scene([room, *blockers], [lambert(albedo=0.8), lambert("/b", 0.5)], [light], camera(eye, target, fov=70.0, up=up))
+        res = render(ctx, sc, **{"shadows.technique": "hard", "ao.technique": "none"}, size=64)
+        p = world_positions(sc.camera, res.aovs["depth"])
+        vis = res.aovs["visibility"][:, :, 0]
+        dist = np.linalg.norm(p - target, axis=2)
+        wall = np.abs(p @ a - 2.0) < 1e-3
+        centre = wall & (dist < 0.15)
+        lit = wall & (dist > 0.8) & (dist < 1.5)
+        assert centre.sum() > 0 and lit.sum() > 20, f"wall {a}"
+        assert vis[centre].max() == 0.0, f"no shadow on wall {a}"
+        assert vis[lit].min() == 1.0, f"spurious shadow on wall {a}"
+
+
+def test_cutouts_are_alpha_tested_in_both_passes(ctx):
+    # A blocker plate whose left half is cut away (opacity 0 < threshold 0.5).
+    opacity = Texture(np.concatenate([np.zeros((8, 4, 1)), np.ones((8, 4, 1))], axis=1).astype(np.float32), channels="r", wrap_s="clamp", wrap_t="clamp")
+    plate = shapes.make_mesh("/plate", shapes.tessellate_plane(1.0, 1.0, "Y"), shapes.translate(0.0, 1.0, 0.0), material=1)
+    mats = [lambert(albedo=0.8), Material("/cut", (0.5, 0.5, 0.5), opacity=opacity, opacity_threshold=0.5)]
+    sc = scene([ground(8.0), plate], mats, [SphereLight("/l", (0.0, 2.0, 0.0), 0.02, (10.0, 10.0, 10.0))],
+               camera((0.0, 3.0, 0.01), (0.0, 0.0, 0.0), fov=60.0, up=(0.0, 0.0, -1.0)))
+    res = render(ctx, sc, **{"shadows.technique": "hard", "ao.technique": "none"}, size=96)
+    p = world_positions(sc.camera, res.aovs["depth"])
+    vis = res.aovs["visibility"][:, :, 0]
+    on_ground = np.abs(p[:, :, 1]) < 1e-3
+    # the plate's kept half (x > 0) is seen at y = 1; through the cut half the ground shows
+    kept = (np.abs(p[:, :, 1] - 1.0) < 1e-3)
+    assert kept.sum() > 50 and (p[kept][:, 0] > -0.02).all()
+    # the shadow (scaled ×2 on the ground) only behind the kept half
+    shadow_kept = on_ground & (p[:, :, 0] > 0.1) & (p[:, :, 0] < 0.9) & (np.abs(p[:, :, 2]) < 0.9)
+    shadow_cut = on_ground & (p[:, :, 0] < -0.1) & (p[:, :, 0] > -0.9) & (np.abs(p[:, :, 2]) < 0.9)
+    assert shadow_kept.sum() > 10 and shadow_cut.sum() > 10
+    assert vis[shadow_kept].max() == 0.0
+    assert vis[shadow_cut].min() == 1.0
+
+
+# ---------------------------------------------------------------- ambient occlusion
+
+
+def _corner_ao_reference(x, radius, n=20000):
+    """Cosine-weighted visibility within ``radius`` of a floor point at distance x from a wall (numpy MC)."""
+    rng = np.random.default_rng(0)
+    u1, u2 = rng.random(n), rng.random(n)
+    rr, phi = np.sqrt(u1), 2 * math.pi * u2
+    d = np.stack([rr * np.cos(phi), np.sqrt(1 - u1), rr * np.sin(phi)], 1)  # y up, wall at x = -x0 (normal +x)
+    out = []
+    for x0 in np.atleast_1d(x):
+        t = np.where(d[:, 0] < 0, x0 / np.maximum(-d[:, 0], 1e-12), np.inf)
+        out.append(float((t > radius).mean()))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("technique", ["ssao", "ssao_blur"])
+def test_corner_ao_darkens_towards_the_crease(ctx, technique):
+    R = 0.5
+    wall = shapes.make_mesh("/wall", shapes.tessellate_plane(8.0, 8.0, "X"), shapes.translate(0.0, 0.0, 0.0))
+    floor = ground(8.0)
+    cam = camera((1.6, 1.2, 0.0), (0.4, 0.0, 0.0), fov=60.0)
+    sc = scene([floor, wall], [lambert(albedo=0.8)], [SphereLight("/l", (2, 2, 0), 0.1, (10, 10, 10))], cam)
+    res = render(ctx, sc, **{"ao.technique": technique, "ao.radius": R}, size=96)
+    p = world_positions(cam, res.aovs["depth"])
+    ao = res.aovs["ao"][:, :, 0]
+    on_floor = (np.abs(p[:, :, 1]) < 1e-3) & (np.abs(p[:, :, 2]) < 0.5)
+    bins = [(0.02, 0.08), (0.1, 0.2), (0.25, 0.4), (0.6, 1.0)]
+    means = []
+    for lo, hi in bins:
+        sel = on_floor & (p[:, :, 0] > lo) & (p[:, :, 0] < hi)
+        assert sel.sum() > 10
+        means.append(ao[sel].mean())
+    assert all(a < b for a, b in zip(means, means[1:])), means
+    assert means[0] < 0.8 and means[-1] > 0.97
+    # close to the cosine-weighted visibility within R (a heightfield estimate)
+    ref = _corner_ao_reference([(lo + hi) / 2 for lo, hi in bins], R)
+    np.testing.assert_allclose(means, ref, atol=0.08)
+
+
+# ---------------------------------------------------------------- settings and lifetime
+
+
+def test_bad_settings_are_clear_errors():
+    with pytest.raises(SettingsError, match=r"ao\.radius"):
+        RenderSettings().replace(**{"ao.radius": -1.0})
+    with pytest.raises(SettingsError, match=r"ao\.samples"):
+        RenderSettings().replace(**{"ao.samples": 0})
+    with pytest.raises(SettingsError, match=r"ao\.steps"):
+        RenderSettings().replace(**{"ao.steps": 0})
+    with pytest.raises(SettingsError, match=r"shadows\.technique"):
+        RenderSettings().replace(**{"shadows.technique": "vsm"})
+    with pytest.raises(SettingsError, match=r"pcss\.filter_taps"):
+        RenderSettings().replace(**{"pcss.filter_taps": 0})
+    with pytest.raises(SettingsError, match=r"shading\.fresnel"):
+        RenderSettings().replace(**{"shading.fresnel": "yes"})
+
+
+def test_bad_image_size_is_a_settings_error(ctx):
+    with Renderer(_plane_scene(), ctx=ctx) as r:
+        with pytest.raises(SettingsError, match="width"):
+            r.render(RenderSettings(), 0, 64)
+
+
+def test_context_failure_says_what_to_install(monkeypatch):
+    import moderngl
+
+    from rtcompare.gl import context
+
+    def boom(**kw):
+        raise Exception("eglGetDisplay failed")
+
+    monkeypatch.setattr(moderngl, "create_context", boom)
+    with pytest.raises(GLContextError, match="libegl1 libegl-mesa0 libgl1-mesa-dri"):
+        context.create_context()
+
+
+def test_renderer_reuses_programs_and_rebuilds_only_what_changes(ctx):
+    sc = _plane_scene(blockers=[box("/b", 0.4, (0.2, 1.0, 0.0), 1)])
+    s = RenderSettings()
+    with Renderer(sc, ctx=ctx) as r:
+        r.render(s, 64, 64)
+        compiles = r.programs.compiles
+        vbos = [g.vbo for g in r._groups]
+        sm = r._shadow_maps[0].texture
+        r.render(s.replace(**{"pcss.light_size_scale": 2.0, "ao.radius": 0.3}), 64, 64)
+        assert r.programs.compiles == compiles  # uniforms only
+        assert r._shadow_maps[0].texture is sm
+        r.render(s.replace(**{"shadows.resolution": 512}), 64, 64)
+        assert r._shadow_maps[0].texture is not sm and r._shadow_maps[0].resolution == 512
+        assert [g.vbo for g in r._groups] == vbos
+        r.render(s.replace(**{"ao.samples": 8}), 64, 64)
+        assert r.programs.compiles == compiles + 1  # the kernel size is a define
+    assert r._released
+
+
+def test_supersample_box_downsamples(ctx):
+    sc = _plane_scene(blockers=[box("/b", 0.4, (0.2, 1.0, 0.0), 1)])
+    s = RenderSettings().replace(**{"shadows.technique": "hard", "ao.technique": "none"})
+    one = render(ctx, sc, s, size=32)
+    two = render(ctx, sc, s.replace(supersample=2), size=32)
+    assert two.aovs["color"].shape == one.aovs["color"].shape == (32, 32, 3)
+    # supersampled hard shadow edges get fractional visibility
+    v = two.aovs["visibility"]
+    assert ((v > 0.05) & (v < 0.95)).any() and not ((one.aovs["visibility"] > 0.05) & (one.aovs["visibility"] < 0.95)).any()
+
+
+def test_render_gl_one_shot():
+    require_gl().release()
+    res = render_gl(_plane_scene(), RenderSettings(), 16, 16)
+    assert res.aovs["color"].shape == (16, 16, 3) and "llvmpipe" in res.renderer or res.renderer
