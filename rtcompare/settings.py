@@ -158,6 +158,8 @@ class AOSettings:
     technique : {"none", "ssao", "ssao_blur"}
     samples : int
         Hemisphere kernel size: cosine-distributed ray directions per pixel.
+        16 by default: with the 4×4 rotation tile and the blur that is 256
+        directions per neighbourhood, at a quarter of the cost of 32 × 4 taps.
     steps : int
         Depth-buffer tests along each direction's ray (up to ``radius``).
     radius : float, metres
@@ -175,8 +177,8 @@ class AOSettings:
     """
 
     technique: str = "ssao_blur"
-    samples: int = 32
-    steps: int = 4
+    samples: int = 16
+    steps: int = 2
     radius: float = 0.5
     bias: float = 0.01
     blur_radius: int = 2

@@ -7,6 +7,21 @@ float luminance(vec3 c) { return dot(c, vec3(LUM_R, LUM_G, LUM_B)); }
 // neighbours differ strongly, so rotated tap patterns decorrelate between pixels.
 float ign(vec2 px) { return fract(52.9829189 * fract(dot(px, vec2(0.06711056, 0.00583715)))); }
 
+// World position of a pixel centre from its view depth (G-buffer target 0):
+// the G-buffer stores one float instead of a position, which halves its cost.
+uniform mat4 u_world_from_view;
+uniform vec2 u_proj_scale;      // (P[0][0], P[1][1]) of the camera projection
+uniform vec2 u_frame_size;      // render-target size in pixels
+
+vec3 view_position(vec2 frag, float depth) {
+    vec2 ndc = frag / u_frame_size * 2.0 - 1.0;
+    return vec3(ndc / u_proj_scale * depth, -depth);
+}
+
+vec3 world_position(vec2 frag, float depth) {
+    return (u_world_from_view * vec4(view_position(frag, depth), 1.0)).xyz;
+}
+
 // An orthonormal basis around a unit vector (Duff et al. 2017).
 void basis(vec3 n, out vec3 t, out vec3 b) {
     float s = n.z >= 0.0 ? 1.0 : -1.0;

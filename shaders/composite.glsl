@@ -7,7 +7,7 @@
 #include "fullscreen.glsl"
 
 #if defined(FRAGMENT_SHADER)
-uniform sampler2D g_position;
+uniform sampler2D g_depth;
 uniform sampler2D g_kd;
 uniform sampler2D g_f0;
 uniform sampler2D g_emission;
@@ -35,8 +35,7 @@ vec3 dome(vec3 d) {
 
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
-    vec4 pos = texelFetch(g_position, px, 0);
-    if (pos.w <= 0.0) {
+    if (texelFetch(g_depth, px, 0).r <= 0.0) {
         vec2 ndc = gl_FragCoord.xy / u_size * 2.0 - 1.0;
         vec4 a = u_inv_view_proj * vec4(ndc, -1.0, 1.0);
         vec4 b = u_inv_view_proj * vec4(ndc, 1.0, 1.0);

@@ -1,4 +1,4 @@
-// Pass 1: G-buffer. World position + view depth, normal-mapped shading normal +
+// Pass 1: G-buffer. View depth (0 = no geometry), normal-mapped shading normal +
 // coverage, spec/gloss diffuse + roughness, F0 + metallic, smooth vertex normal,
 // camera-facing face normal, base colour and emission.
 #include "common.glsl"
@@ -31,7 +31,7 @@ in vec3 v_pos;
 in vec3 v_nrm;
 in vec2 v_uv;
 in vec4 v_tan;
-layout(location = 0) out vec4 o_position;
+layout(location = 0) out float o_depth;
 layout(location = 1) out vec4 o_normal;
 layout(location = 2) out vec4 o_kd;
 layout(location = 3) out vec4 o_f0;
@@ -79,7 +79,7 @@ void main() {
         kd = diffuse * (1.0 - max(f0.r, max(f0.g, f0.b)));
     }
     float view_depth = -(u_view * vec4(v_pos, 1.0)).z;
-    o_position = vec4(v_pos, view_depth);
+    o_depth = view_depth;
     o_normal = vec4(ns, 1.0);
     o_kd = vec4(kd, rough);
     o_f0 = vec4(f0, metallic);

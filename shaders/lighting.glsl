@@ -15,7 +15,7 @@
 #if defined(FRAGMENT_SHADER)
 #include "shadow_lookup.glsl"
 
-uniform sampler2D g_position;
+uniform sampler2D g_depth;
 uniform sampler2D g_normal;
 uniform sampler2D g_kd;
 uniform sampler2D g_f0;
@@ -33,9 +33,9 @@ layout(location = 1) out vec4 o_direct;
 
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
-    vec4 pos = texelFetch(g_position, px, 0);
-    if (pos.w <= 0.0) discard;
-    vec3 p = pos.xyz;
+    float depth = texelFetch(g_depth, px, 0).r;
+    if (depth <= 0.0) discard;
+    vec3 p = world_position(gl_FragCoord.xy, depth);
     vec3 n = texelFetch(g_normal, px, 0).xyz;
     vec3 fn = texelFetch(g_fnormal, px, 0).xyz;
     vec4 kd_r = texelFetch(g_kd, px, 0);

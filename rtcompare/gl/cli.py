@@ -26,6 +26,9 @@ def register(subparsers) -> None:
     p.add_argument("--width", type=int, default=512, help="image width in pixels (default 512)")
     p.add_argument("--height", type=int, default=512, help="image height in pixels (default 512)")
     p.add_argument("--supersample", type=int, metavar="K", help="render K×K samples per pixel and box-filter")
+    p.add_argument("--no-warmup", action="store_true",
+                   help="time the first frame (by default one untimed frame runs first, so that the timings "
+                        "exclude the driver's shader compilation)")
     p.set_defaults(func=run)
 
 
@@ -35,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     from ..imageio import write_exr, write_png
     from ..scene import load_scene
     from ..settings import RenderSettings
-    from .renderer import AOV_NAMES, PASS_NAMES, render_gl
+    from .renderer import AOV_NAMES, PASS_NAMES, Renderer
 
     settings = RenderSettings.load(args.profile) if args.profile else RenderSettings()
     changes = {}
@@ -52,14 +55,17 @@ def run(args: argparse.Namespace) -> int:
         if not 1 <= v <= 8192:
             raise SettingsError(f"--{name}: must be in [1, 8192] (got {v})")
     scene = load_scene(args.scene)
-    result = render_gl(scene, settings, args.width, args.height)
+    with Renderer(scene) as renderer:
+        if not args.no_warmup:
+            renderer.render(settings, args.width, args.height)
+        result = renderer.render(settings, args.width, args.height)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     for name in AOV_NAMES:
         write_exr(out / f"{name}.exr", result.aovs[name])
     write_png(out / "display.png", result.aovs["display"])
     info = {"scene": scene.name, "source": scene.source, "width": args.width, "height": args.height,
-            "renderer": result.renderer, "timings_ms": result.timings, "warnings": list(result.warnings)}
+            "renderer": result.renderer, "warm": not args.no_warmup, "timings_ms": result.timings, "warnings": list(result.warnings)}
     write_text(out / "timings.json", json.dumps(info, indent=2) + "\n")
     settings.save(out / "settings.toml")
     for w in result.warnings:

@@ -27,7 +27,12 @@ Passes (timed with GPU timer queries, ms):
 ``composite``
     direct + emission + ambient × (kd + F0) × AO; the dome behind the geometry.
 ``readback``
-    CPU time to read the AOVs back (not a GPU pass).
+    CPU time to read the AOVs back and build ``display`` (not a GPU pass).
+
+Timings come from timer queries (``ctx.query(time=True)``). On Mesa's llvmpipe a
+query only sees the rasterisation that happens inside it, and llvmpipe defers
+rasterisation to the next flush, so there each timed pass ends with
+``ctx.finish()``; on a GPU the queries time the passes as queued.
 
 AOVs follow DEVELOPERS.md: float32 (H, W, C), row 0 at the top, see :data:`AOV_NAMES`.
 ``display`` is ``rtcompare.color.to_display(color, ...)``, the one display transform.
@@ -49,8 +54,6 @@ from . import maths
 from .context import create_context, describe
 from .shaders import ProgramCache
 
-import os
-_WALL_TIMING = os.environ.get("RTCOMPARE_GL_WALL_TIMING") == "1"
 AOV_NAMES = ("shading", "visibility", "direct", "ao", "color", "display", "depth", "normal", "albedo", "mask")
 PASS_NAMES = ("gbuffer", "shadow_maps", "lighting", "ssao", "ao_blur", "composite", "readback")
 
@@ -79,7 +82,7 @@ SHARED_CONSTANTS = {
 }
 
 # G-buffer targets: (name, components, dtype).
-_GBUFFER = (("position", 4, "f4"), ("normal", 4, "f2"), ("kd", 4, "f2"), ("f0", 4, "f2"),
+_GBUFFER = (("depth", 1, "f4"), ("normal", 4, "f2"), ("kd", 4, "f2"), ("f0", 4, "f2"),
             ("vnormal", 4, "f2"), ("fnormal", 4, "f2"), ("albedo", 4, "f2"), ("emission", 4, "f2"))
 
 
@@ -146,10 +149,12 @@ class Renderer:
         self._own_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
         self.renderer_name = describe(self.ctx)
+        self._software = any(k in self.renderer_name.lower() for k in ("llvmpipe", "softpipe", "swrast"))
         self.programs = ProgramCache(self.ctx, SHARED_CONSTANTS)
         self.warnings: list[str] = []
         self._released = False
         try:
+            self._warm_up_timer()
             self._upload()
         except BaseException:
             self.release()
@@ -183,6 +188,18 @@ class Renderer:
         self.programs.release()
         if self._own_ctx:
             self.ctx.release()
+
+    def _warm_up_timer(self) -> None:
+        # Mesa's first timer query on a context reports 2^32 - 1 ns: spend it here.
+        tex = self.ctx.texture((1, 1), 4, dtype="f4")
+        fbo = self.ctx.framebuffer([tex])
+        q = self.ctx.query(time=True)
+        with q:
+            fbo.use()
+            fbo.clear(0.0, 0.0, 0.0, 0.0)
+        _ = q.elapsed
+        fbo.release()
+        tex.release()
 
     # ------------------------------------------------------------------ upload
 
@@ -286,13 +303,13 @@ class Renderer:
         f: dict[str, object] = {}
         for name, comps, dtype in _GBUFFER:
             f["g_" + name] = ctx.texture((w, h), comps, dtype=dtype)
-        f["g_depth"] = ctx.depth_renderbuffer((w, h))
-        f["fbo_g"] = ctx.framebuffer([f["g_" + n] for n, _, _ in _GBUFFER], f["g_depth"])
+        f["g_zbuffer"] = ctx.depth_renderbuffer((w, h))
+        f["fbo_g"] = ctx.framebuffer([f["g_" + n] for n, _, _ in _GBUFFER], f["g_zbuffer"])
         f["l_shading"] = ctx.texture((w, h), 4, dtype="f4")
         f["l_direct"] = ctx.texture((w, h), 4, dtype="f4")
         f["fbo_l"] = ctx.framebuffer([f["l_shading"], f["l_direct"]])
         for n in ("ao_raw", "ao_tmp", "ao_blur"):
-            f[n] = ctx.texture((w, h), 1, dtype="f4")
+            f[n] = ctx.texture((w, h), 2, dtype="f4")  # (AO, view depth)
             f["fbo_" + n] = ctx.framebuffer([f[n]])
         f["color"] = ctx.texture((w, h), 4, dtype="f4")
         f["fbo_color"] = ctx.framebuffer([f["color"]])
@@ -416,24 +433,24 @@ class Renderer:
         proj = cam.projection_matrix(w, h)
         view_proj = proj @ view
         eye = tuple(float(x) for x in cam.position)
+        cam_uniforms = {"u_world_from_view": cam.world_from_camera, "u_proj_scale": (float(proj[0, 0]), float(proj[1, 1])),
+                        "u_frame_size": (float(w), float(h))}
+        self._cam_uniforms = cam_uniforms
         timings = {p: 0.0 for p in PASS_NAMES}
         queries = []
 
+        import contextlib
+
+        @contextlib.contextmanager
         def timed(name):
             q = ctx.query(time=True)
             queries.append((name, q))
-            return q
-
-        if _WALL_TIMING:
-            import contextlib
-
-            @contextlib.contextmanager
-            def timed(name):
-                ctx.finish()
-                t = time.perf_counter()
+            with q:
                 yield
-                ctx.finish()
-                timings[name] += (time.perf_counter() - t) * 1e3
+                if self._software:
+                    # llvmpipe bins draws and rasterises them at the next flush:
+                    # without one inside the query the work lands in a later pass.
+                    ctx.finish()
 
         ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
 
@@ -484,11 +501,12 @@ class Renderer:
                 fbo = f["fbo_ao_raw"]
                 fbo.use()
                 fbo.viewport = (0, 0, w, h)
-                prog.bind_sampler("g_position", f["g_position"], 0)
+                prog.bind_sampler("g_depth", f["g_depth"], 0)
                 prog.bind_sampler("g_vnormal", f["g_vnormal"], 1)
                 prog.bind_sampler("u_noise", self._noise(ao.noise_size), 2)
                 prog.set_array("u_kernel", self._kernel("hemisphere", ao.samples))
-                prog.set("u_view_proj", view_proj)
+                prog.set("u_view_rotation", view[:3, :3])
+                self._set_camera(prog, cam_uniforms)
                 prog["u_radius"] = ao.radius
                 prog["u_bias"] = ao.bias
                 self._fullscreen(prog)
@@ -496,8 +514,6 @@ class Renderer:
             if ao.technique == "ssao_blur" and ao.blur_radius > 0:
                 with timed("ao_blur"):
                     prog = self.programs.get("ao_blur.glsl", BLUR_RADIUS=ao.blur_radius)
-                    prog.bind_sampler("g_position", f["g_position"], 1)
-                    prog.bind_sampler("g_vnormal", f["g_vnormal"], 2)
                     prog["u_depth_sigma"] = ao.blur_depth_sigma
                     for src, dst, step in (("ao_raw", "ao_tmp", (1, 0)), ("ao_tmp", "ao_blur", (0, 1))):
                         fbo = f["fbo_" + dst]
@@ -514,7 +530,8 @@ class Renderer:
             fbo = f["fbo_color"]
             fbo.use()
             fbo.viewport = (0, 0, w, h)
-            for unit, (name, tex) in enumerate((("g_position", f["g_position"]), ("g_kd", f["g_kd"]), ("g_f0", f["g_f0"]),
+            self._set_camera(prog, cam_uniforms)
+            for unit, (name, tex) in enumerate((("g_depth", f["g_depth"]), ("g_kd", f["g_kd"]), ("g_f0", f["g_f0"]),
                                                 ("g_emission", f["g_emission"]), ("u_direct", f["l_direct"]), ("u_ao", ao_tex))):
                 prog.bind_sampler(name, tex, unit)
             dome = self.scene.dome
@@ -541,6 +558,11 @@ class Renderer:
             return np.asarray(settings.shading.ambient_color, dtype=np.float64)
         dome = self.scene.dome
         return dome.average_radiance if dome is not None else np.zeros(3)
+
+    @staticmethod
+    def _set_camera(prog, cam_uniforms: dict) -> None:
+        for k, v in cam_uniforms.items():
+            prog.set(k, np.asarray(v, dtype=np.float64) if isinstance(v, np.ndarray) else v)
 
     def _fullscreen(self, prog) -> None:
         import moderngl
@@ -659,7 +681,8 @@ class Renderer:
             FILTER_TAPS=filter_taps,
             FRESNEL=int(settings.shading.fresnel),
         )
-        for unit, name in enumerate(("position", "normal", "kd", "f0", "fnormal")):
+        self._set_camera(prog, self._cam_uniforms)
+        for unit, name in enumerate(("depth", "normal", "kd", "f0", "fnormal")):
             prog.bind_sampler("g_" + name, f["g_" + name], unit)
         prog["u_eye"] = eye
         sd = settings.shading
@@ -720,7 +743,7 @@ class Renderer:
             a = np.frombuffer(tex.read(), dtype=dtype).reshape(h, w, comps)
             return a[::-1].astype(np.float32)
 
-        pos = read(f["g_position"], 4)
+        depth = read(f["g_depth"], 1)
         nrm = read(f["g_normal"], 4, "f2")
         alb = read(f["g_albedo"], 4, "f2")
         sh = read(f["l_shading"], 4)
@@ -730,7 +753,7 @@ class Renderer:
         if ao_tex is self._white:
             ao = np.ones((h, w, 1), np.float32)
         else:
-            ao = read(ao_tex, 1)
+            ao = read(ao_tex, 2)[:, :, :1]
         weight = sh[:, :, 3:4]
         vis = np.where(weight > 1e-12, di[:, :, 3:4] / np.maximum(weight, 1e-30), 1.0).astype(np.float32)
         aovs = {
@@ -739,7 +762,7 @@ class Renderer:
             "direct": di[:, :, :3],
             "ao": ao,
             "color": col[:, :, :3],
-            "depth": pos[:, :, 3:4],
+            "depth": depth,
             "normal": nrm[:, :, :3],
             "albedo": alb[:, :, :3],
             "mask": mask,
