@@ -1,9 +1,11 @@
 // UsdPreviewSurface inputs: each a constant or a texture (bit SLOT_x of
-// u_tex_flags). Texture rows were flipped on upload, so st (0, 0) is the
+// TEX_FLAGS). The flags are a define, not a uniform: llvmpipe evaluates both
+// sides of a branch, so a sampler behind a uniform test costs a texture fetch
+// per fragment even when unused; a define compiles it out. Texture rows were flipped on upload, so st (0, 0) is the
 // bottom-left texel as USD defines it. Hardware wrap does "repeat"/"clamp";
 // "mirror" and "black" are applied here per slot (u_wrap[slot]).
 
-uniform int u_tex_flags;
+#default TEX_FLAGS 0
 uniform ivec2 u_wrap[NUM_SLOTS];
 uniform vec3 u_diffuse;
 uniform float u_metallic;
@@ -34,7 +36,7 @@ vec4 tex(sampler2D s, vec2 st, int slot) {
     return black ? vec4(0.0) : texture(s, uv);
 }
 
-bool has_tex(int slot) { return (u_tex_flags & (1 << slot)) != 0; }
+bool has_tex(int slot) { return (TEX_FLAGS & (1 << slot)) != 0; }
 
 float opacity_at(vec2 st) {
     return has_tex(SLOT_OPACITY) ? tex(u_tex_opacity, st, SLOT_OPACITY).r : u_opacity;

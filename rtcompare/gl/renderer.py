@@ -354,6 +354,11 @@ class Renderer:
             group.vaos[key] = vao
         return vao
 
+    @staticmethod
+    def _tex_flags(mat: Material) -> int:
+        """Bit i set when material input SLOTS[i] is a texture (the TEX_FLAGS define)."""
+        return sum(1 << i for i, slot in enumerate(SLOTS) if isinstance(getattr(mat, _SLOT_FIELDS[slot]), Texture))
+
     def _bind_material(self, prog, mat: Material, first_unit: int = 0) -> None:
         flags = 0
         wraps = np.zeros((len(SLOTS), 2), np.int32)
@@ -366,7 +371,6 @@ class Renderer:
                 prog.bind_sampler(f"u_tex_{slot}", self._texture(tex), first_unit + i)
             else:
                 prog.bind_sampler(f"u_tex_{slot}", self._white, first_unit + i)
-        prog["u_tex_flags"] = flags
         prog.set("u_wrap", wraps)
         prog["u_diffuse"] = mat.diffuse_color if not isinstance(mat.diffuse_color, Texture) else (1.0, 1.0, 1.0)
         prog["u_metallic"] = mat.metallic if not isinstance(mat.metallic, Texture) else 0.0
@@ -461,12 +465,13 @@ class Renderer:
             fbo.viewport = (0, 0, w, h)
             fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
             ctx.enable(moderngl.DEPTH_TEST)
-            prog = self.programs.get("gbuffer.glsl")
-            prog.set("u_view_proj", view_proj)
-            prog.set("u_view", view)
-            prog["u_eye"] = eye
             for g in self._groups:
-                self._bind_material(prog, self.scene.materials[g.material])
+                mat = self.scene.materials[g.material]
+                prog = self.programs.get("gbuffer.glsl", TEX_FLAGS=self._tex_flags(mat))
+                prog.set("u_view_proj", view_proj)
+                prog.set("u_view", view)
+                prog["u_eye"] = eye
+                self._bind_material(prog, mat)
                 self._vao(g, prog, False).render(moderngl.TRIANGLES)
 
         # 2. shadow maps
@@ -632,7 +637,10 @@ class Renderer:
         for g in self._groups:
             mat = self.scene.materials[g.material]
             cut = mat.has_cutout
-            prog = self.programs.get("shadow_depth.glsl", MAP_KIND=SHARED_CONSTANTS[f"MAP_{kind.upper()}"], CUTOUT=int(cut))
+            defines = {"MAP_KIND": SHARED_CONSTANTS[f"MAP_{kind.upper()}"], "CUTOUT": int(cut)}
+            if cut:
+                defines["TEX_FLAGS"] = self._tex_flags(mat)
+            prog = self.programs.get("shadow_depth.glsl", **defines)
             prog.set("u_origin", np.asarray(origin, dtype=np.float64))
             prog.set("u_direction", np.asarray(depth_dir, dtype=np.float64))
             if cut:
@@ -739,8 +747,8 @@ class Renderer:
         f = self._frame
         w, h = self._frame_size
 
-        def read(tex, comps, dtype="f4"):
-            a = np.frombuffer(tex.read(), dtype=dtype).reshape(h, w, comps)
+        def read(tex, comps, _unused=None):
+            a = np.frombuffer(tex.read(), dtype=tex.dtype).reshape(h, w, comps)
             return a[::-1].astype(np.float32)
 
         depth = read(f["g_depth"], 1)
