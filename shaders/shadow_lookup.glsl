@@ -117,11 +117,16 @@ vec2 tap(Receiver r, vec2 o) {
     vec3 d = normalize(r.dir + o.x * r.t + o.y * r.b);
     float nd = dot(r.n, d);
     float t = r.dist;
-    if (nd < -1e-2) {
-        t = dot(r.n, r.p - u_map_origin) / nd;
-        t = clamp(t, 0.5 * r.dist, 2.0 * r.dist);
-    }
-    return vec2(t - r.bias, fetch_dir(d));
+    // The stored distance is the one along the texel centre's ray, up to ~0.7
+    // texel off this tap's ray: on a plane seen at angle theta from its normal
+    // that moves the depth by ~texel * t * tan(theta), so the slope bias is
+    // evaluated per tap, with this tap's own incidence (grazing taps of wide
+    // kernels would otherwise shadow their own receiver).
+    float c = max(-nd, 0.02);
+    float tan_theta = min(sqrt(max(1.0 - c * c, 0.0)) / c, 50.0);
+    if (nd < -0.02) t = min(dot(r.n, r.p - u_map_origin) / nd, 4.0 * r.dist);
+    float bias = u_texel * t * (u_depth_bias + u_slope_bias * tan_theta);
+    return vec2(t - bias, fetch_dir(d));
 #endif
 }
 
@@ -163,8 +168,17 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, vec2 px) {
     float sum = 0.0;
     float count = 0.0;
     for (int i = 0; i < BLOCKER_TAPS; ++i) {
-        vec2 z = tap(r, rot * u_blocker_taps[i] * search);
-        if (z.y < z.x) { sum += z.y; count += 1.0; }
+        vec2 o = rot * u_blocker_taps[i] * search;
+        vec2 z = tap(r, o);
+        // A closer surface is a blocker only inside the cone from the receiver
+        // to the light's disk: at distance d_s from the light that cone's
+        // radius is r (1/d_s - 1/d_r) in tangent units (ortho: tan(half) (d_r - d_s)).
+#if MAP_KIND == MAP_ORTHO
+        float cone = u_light_size * (r.dist - z.y);
+#else
+        float cone = u_light_size * (1.0 / max(z.y, 1e-4) - 1.0 / r.dist);
+#endif
+        if (z.y < z.x && length(o) <= max(cone, u_radius_min * u_texel)) { sum += z.y; count += 1.0; }
     }
     if (count == 0.0) return 1.0;
     float d_blocker = sum / count;
