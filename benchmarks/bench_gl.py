@@ -75,7 +75,7 @@ def main(argv=None) -> int:
     else:
         scene = synthetic_scene()
     settings = RenderSettings.load(args.profile) if args.profile else RenderSettings()
-    with Renderer(scene) as r:
+    with Renderer(scene, cache_shadow_maps=False) as r:  # time whole frames
         r.render(settings, args.size, args.size)  # shader JIT, allocations
         frames = []
         walls = []

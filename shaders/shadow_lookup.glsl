@@ -181,6 +181,8 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, vec2 px) {
         if (z.y < z.x && length(o) <= max(cone, u_radius_min * u_texel)) { sum += z.y; count += 1.0; }
     }
     if (count == 0.0) return 1.0;
+    // Every tap blocked: the receiver is in the umbra (the filter would agree).
+    if (count == float(BLOCKER_TAPS)) return 0.0;
     float d_blocker = sum / count;
     // PCSS 2: penumbra w = (d_r - d_b) W_light / d_b at the receiver, as a radius in the map.
 #if MAP_KIND == MAP_ORTHO

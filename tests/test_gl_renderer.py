@@ -76,7 +76,7 @@ def test_display_is_to_display_of_color(ctx):
 def test_render_is_deterministic(ctx):
     sc = _plane_scene(blockers=[box("/b", 0.4, (0.2, 1.0, 0.0), 1)])
     s = RenderSettings()
-    with Renderer(sc, ctx=ctx) as r:
+    with Renderer(sc, ctx=ctx, cache_shadow_maps=False) as r:
         a = r.render(s, 64, 64)
         b = r.render(s, 64, 64)
     c = render(ctx, sc, s)
@@ -348,6 +348,8 @@ def test_renderer_reuses_programs_and_rebuilds_only_what_changes(ctx):
         r.render(s.replace(**{"pcss.light_size_scale": 2.0, "ao.radius": 0.3}), 64, 64)
         assert r.programs.compiles == compiles  # uniforms only
         assert r._shadow_maps[0].texture is sm
+        t = r.render(s, 64, 64).timings
+        assert t["shadow_maps"] == 0.0  # static scene: the map is kept
         r.render(s.replace(**{"shadows.resolution": 512}), 64, 64)
         assert r._shadow_maps[0].texture is not sm and r._shadow_maps[0].resolution == 512
         assert [g.vbo for g in r._groups] == vbos

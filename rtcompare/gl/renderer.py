@@ -126,6 +126,8 @@ class _ShadowMap:
     texture: object
     depth: object
     fbo: object
+    key: tuple = ()        # what the contents depend on
+    info: dict | None = None  # lighting-pass uniforms of the rendered contents
 
 
 class Renderer:
@@ -142,10 +144,16 @@ class Renderer:
     ctx : moderngl.Context, optional
         An existing context (it is not released by :meth:`release`); by default
         one is created through EGL (:func:`rtcompare.gl.context.create_context`).
+    cache_shadow_maps : bool
+        Keep shadow maps between renders while their kind and resolution stay
+        the same (the scene cannot change), so that the report's and tuner's
+        variants do not pay for them again; their ``shadow_maps`` time is then 0.
+        False renders them every frame (a real-time frame; the benchmark).
     """
 
-    def __init__(self, scene: Scene, ctx=None):
+    def __init__(self, scene: Scene, ctx=None, *, cache_shadow_maps: bool = True):
         self.scene = scene
+        self.cache_shadow_maps = cache_shadow_maps
         self._own_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
         self.renderer_name = describe(self.ctx)
@@ -479,9 +487,13 @@ class Renderer:
         lights = [(i, l) for i, l in enumerate(self.scene.emitters) if isinstance(l, (SphereLight, DistantLight, DiskLight, RectLight))]
         maps: dict[int, tuple] = {}
         if technique != "none" and lights:
-            with timed("shadow_maps"):
-                for i, light in lights:
-                    maps[i] = self._render_shadow_map(i, light, settings)
+            for i, light in lights:
+                maps[i] = self._cached_shadow_map(i, light, settings)
+            stale = [(i, l) for i, l in lights if maps[i] is None]
+            if stale:
+                with timed("shadow_maps"):
+                    for i, light in stale:
+                        maps[i] = self._shadow_map(i, light, settings)
 
         # 3. lighting
         with timed("lighting"):
@@ -583,6 +595,30 @@ class Renderer:
         if isinstance(light, DistantLight):
             return "ortho"
         return "perspective" if settings.shadows.sphere_map == "perspective" else "cube"
+
+    def _shadow_key(self, light, settings: RenderSettings) -> tuple:
+        kind = self._map_kind(light, settings)
+        return (kind, settings.shadows.resolution, settings.shadows.perspective_fov if kind == "perspective" else None)
+
+    def _cached_shadow_map(self, index: int, light, settings: RenderSettings) -> dict | None:
+        sm = self._shadow_maps.get(index)
+        if self.cache_shadow_maps and sm is not None and sm.info is not None and sm.key == self._shadow_key(light, settings):
+            return sm.info
+        return None
+
+    def _shadow_map(self, index: int, light, settings: RenderSettings) -> dict:
+        """Light ``index``'s map, re-rendered only when what it depends on changed.
+
+        The scene is static for a Renderer, so a map depends only on its kind,
+        resolution and (perspective maps) field of view; with
+        ``cache_shadow_maps=False`` every frame renders its maps, as a real-time
+        frame would (the benchmark times it that way).
+        """
+        key = self._shadow_key(light, settings)
+        info = self._render_shadow_map(index, light, settings)
+        sm = self._shadow_maps[index]
+        sm.key, sm.info = key, info
+        return info
 
     def _render_shadow_map(self, index: int, light, settings: RenderSettings) -> dict:
         """Render light ``index``'s map; returns the uniforms the lighting pass needs."""
