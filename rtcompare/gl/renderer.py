@@ -117,6 +117,8 @@ class _Group:
     vbo: object
     ibo: object
     vaos: dict = field(default_factory=dict)
+    ranges: list = field(default_factory=list)  # (first index, index count) per mesh
+    bounds: np.ndarray | None = None  # (M, 2, 3) per-mesh AABBs, for frustum culling
 
 
 @dataclass
@@ -223,7 +225,11 @@ class Renderer:
                 by_material.setdefault(mesh.material, []).append(mesh)
         for mat_index, meshes in sorted(by_material.items()):
             verts, idx, offset = [], [], 0
+            ranges, bounds, first = [], [], 0
             for mesh in meshes:
+                ranges.append((first, 3 * mesh.triangle_count))
+                bounds.append(mesh.bounds)
+                first += 3 * mesh.triangle_count
                 n = mesh.positions.shape[0]
                 uvs = mesh.uvs if mesh.uvs is not None else np.zeros((n, 2), np.float32)
                 if mesh.tangents is not None:
@@ -237,7 +243,7 @@ class Renderer:
                 offset += n
             vbo = ctx.buffer(np.concatenate(verts).tobytes())
             ibo = ctx.buffer(np.concatenate(idx).tobytes())
-            self._groups.append(_Group(mat_index, vbo, ibo))
+            self._groups.append(_Group(mat_index, vbo, ibo, ranges=ranges, bounds=np.asarray(bounds)))
         self._textures: dict[int, object] = {}
         for mat in scene.materials:
             for tex in mat.textures.values():
@@ -367,6 +373,37 @@ class Renderer:
         """Bit i set when material input SLOTS[i] is a texture (the TEX_FLAGS define)."""
         return sum(1 << i for i, slot in enumerate(SLOTS) if isinstance(getattr(mat, _SLOT_FIELDS[slot]), Texture))
 
+    @staticmethod
+    def _draw(vao, group: _Group, view_proj: np.ndarray) -> None:
+        """Draw the group's meshes whose bounds intersect the frustum of ``view_proj``.
+
+        llvmpipe transforms, clips and bins every submitted triangle; skipping
+        meshes outside a cube face's frustum saves most of a shadow pass.
+        """
+        import moderngl
+
+        b = group.bounds
+        corners = np.stack([np.stack([b[:, i >> 2 & 1, 0], b[:, i >> 1 & 1, 1], b[:, i & 1, 2]], axis=1) for i in range(8)], axis=1)
+        clip = corners @ view_proj[:3, :3].T + view_proj[:3, 3]
+        w = corners @ view_proj[3, :3] + view_proj[3, 3]
+        outside = np.zeros(len(b), dtype=bool)
+        for axis in range(3):
+            outside |= (clip[:, :, axis] > w).all(axis=1) | (clip[:, :, axis] < -w).all(axis=1)
+        visible = ~outside
+        if visible.all():
+            vao.render(moderngl.TRIANGLES)
+            return
+        # merge runs of consecutive visible meshes into one draw each
+        start = None
+        for k, (first, count) in enumerate(group.ranges + [(None, None)]):
+            if k < len(visible) and visible[k]:
+                if start is None:
+                    start = first
+                end = first + count
+            elif start is not None:
+                vao.render(moderngl.TRIANGLES, vertices=end - start, first=start)
+                start = None
+
     def _bind_material(self, prog, mat: Material, first_unit: int = 0) -> None:
         flags = 0
         wraps = np.zeros((len(SLOTS), 2), np.int32)
@@ -480,7 +517,7 @@ class Renderer:
                 prog.set("u_view", view)
                 prog["u_eye"] = eye
                 self._bind_material(prog, mat)
-                self._vao(g, prog, False).render(moderngl.TRIANGLES)
+                self._draw(self._vao(g, prog, False), g, view_proj)
 
         # 2. shadow maps
         technique = settings.shadows.technique
@@ -685,7 +722,7 @@ class Renderer:
             for viewport, vp in passes:
                 fbo.viewport = viewport
                 prog.set("u_view_proj", vp)
-                vao.render(moderngl.TRIANGLES)
+                self._draw(vao, g, vp)
         ctx.disable(moderngl.DEPTH_TEST)
         return info
 
