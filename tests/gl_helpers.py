@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rtcompare.scene import Camera, Material, Scene, SphereLight
+from rtcompare.scene import Camera, Material, Scene
 from rtcompare.scene import shapes
 
 

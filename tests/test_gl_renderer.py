@@ -1,6 +1,5 @@
 """GL renderer behaviour on small in-memory scenes (llvmpipe through EGL)."""
 
-import dataclasses
 import math
 
 import numpy as np

@@ -101,7 +101,6 @@ def test_log_locations_are_mapped_to_files():
 
 def test_every_repository_shader_preprocesses():
     from rtcompare.gl.renderer import SHARED_CONSTANTS
-    from rtcompare.gl.shaders import SHADER_DIR
 
     programs = ("gbuffer.glsl", "shadow_depth.glsl", "lighting.glsl", "ssao.glsl", "ao_blur.glsl", "composite.glsl")
     for name in programs:

@@ -49,7 +49,7 @@ import numpy as np
 from .. import color as _color
 from ..errors import SettingsError
 from ..scene.model import DiskLight, DistantLight, Material, RectLight, Scene, SphereLight, Texture
-from ..settings import AO_TECHNIQUES, SHADOW_TECHNIQUES, RenderSettings
+from ..settings import SHADOW_TECHNIQUES, RenderSettings
 from . import maths
 from .context import create_context, describe
 from .shaders import ProgramCache
