@@ -372,3 +372,45 @@ def test_render_gl_one_shot():
     require_gl().release()
     res = render_gl(_plane_scene(), RenderSettings(), 16, 16)
     assert res.aovs["color"].shape == (16, 16, 3) and "llvmpipe" in res.renderer or res.renderer
+
+
+def test_disk_and_rect_lights_are_area_weighted_points(ctx):
+    from rtcompare.scene import DiskLight, RectLight
+
+    L, h, albedo = 5.0, 2.0, 0.8
+    for light, area in ((DiskLight("/disk", (0.0, h, 0.0), (0.0, -1.0, 0.0), 0.1, (L, L, L)), math.pi * 0.01),
+                        (RectLight("/rect", (0.0, h, 0.0), (0.2, 0.0, 0.0), (0.0, 0.0, -0.3), (L, L, L)), 0.06)):
+        sc = _plane_scene(light, lambert(albedo=albedo))
+        res = render(ctx, sc, **{"shadows.technique": "pcss", "ao.technique": "none"})
+        mask = res.aovs["mask"][:, :, 0] > 0
+        p = world_positions(sc.camera, res.aovs["depth"])
+        v = np.array([0.0, h, 0.0]) - p
+        d = np.linalg.norm(v, axis=2)
+        cos = v[:, :, 1] / d  # both at the receiver and at the (downward-facing) light
+        expected = albedo / math.pi * L * area * cos * cos / d**2
+        np.testing.assert_allclose(res.aovs["shading"][:, :, 0][mask], expected[mask], rtol=0.01)
+        assert res.aovs["visibility"][mask].min() == 1.0
+    # a one-sided light facing away lights nothing
+    sc = _plane_scene(DiskLight("/up", (0.0, h, 0.0), (0.0, 1.0, 0.0), 0.1, (L, L, L)))
+    assert render(ctx, sc).aovs["shading"].max() == 0.0
+
+
+def test_visibility_is_weighted_by_each_lights_unshadowed_irradiance(ctx):
+    # Two lights; a blocker hides only light A from the ground around x = 1.
+    la = SphereLight("/a", (0.0, 2.0, 0.0), 0.02, (10.0, 10.0, 10.0))
+    lb = SphereLight("/b", (3.0, 2.0, 0.0), 0.02, (5.0, 5.0, 5.0))
+    cam = camera((1.0, 3.0, 0.01), (1.0, 0.0, 0.0), fov=60.0, up=(0.0, 0.0, -1.0))
+    sc = _plane_scene(blockers=[box("/blk", 0.4, (0.5, 1.0, 0.0), 1, sy=0.05)], cam=cam)
+    sc = scene(sc.meshes, sc.materials, [la, lb], cam)
+    res = render(ctx, sc, **{"shadows.technique": "hard", "ao.technique": "none"}, size=96)
+    p = world_positions(cam, res.aovs["depth"])
+    umbra = (np.abs(p[:, :, 1]) < 1e-3) & (np.abs(p[:, :, 0] - 1.0) < 0.25) & (np.abs(p[:, :, 2]) < 0.25)
+    assert umbra.sum() > 10
+    def irradiance(light):
+        v = np.asarray(light.position) - p
+        d = np.linalg.norm(v, axis=2)
+        return light.intensity[0] * (v[:, :, 1] / d) / d**2
+    ea, eb = irradiance(la), irradiance(lb)
+    np.testing.assert_allclose(res.aovs["visibility"][:, :, 0][umbra], (eb / (ea + eb))[umbra], rtol=2e-3)
+    # direct = light B alone there
+    np.testing.assert_allclose(res.aovs["direct"][:, :, 0][umbra], (0.8 / math.pi * eb)[umbra], rtol=0.01)
