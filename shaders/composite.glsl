@@ -27,8 +27,9 @@ out vec4 o_color;
 vec3 dome(vec3 d) {
     if (u_has_dome_texture == 0) return u_dome_radiance;
     vec3 l = normalize(u_light_from_world * d);
-    // USD lat-long: top row +Y; u = 0.5 at -Z, increasing towards +X... see renderer docs.
-    float u = 0.5 + atan(l.x, -l.z) / (2.0 * PI);
+    // Lat-long as Storm and Mitsuba's envmap read it: top row +Y, u = 0 at -Z,
+    // u = 0.25 at +X (the texture repeats in u).
+    float u = atan(l.x, -l.z) / (2.0 * PI);
     float v = 0.5 + asin(clamp(l.y, -1.0, 1.0)) / PI;
     return u_dome_radiance * texture(u_dome, vec2(u, v)).rgb;
 }

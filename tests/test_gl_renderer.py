@@ -414,3 +414,16 @@ def test_visibility_is_weighted_by_each_lights_unshadowed_irradiance(ctx):
     np.testing.assert_allclose(res.aovs["visibility"][:, :, 0][umbra], (eb / (ea + eb))[umbra], rtol=2e-3)
     # direct = light B alone there
     np.testing.assert_allclose(res.aovs["direct"][:, :, 0][umbra], (0.8 / math.pi * eb)[umbra], rtol=0.01)
+
+
+def test_background_shows_the_dome_latlong(ctx):
+    # 8 columns of value = column index; u = 0 at -Z, u = 0.25 at +X (Storm/Mitsuba).
+    tex = Texture(np.tile(np.arange(8, dtype=np.float32)[None, :, None], (1, 1, 3)))
+    dome = DomeLight("/dome", (1.0, 1.0, 1.0), texture=tex)
+    for column in (2, 5):
+        phi = 2 * math.pi * (column + 0.5) / 8
+        d = np.array([math.sin(phi), 0.0, -math.cos(phi)])
+        sc = scene([ground(1.0, y=-50.0)], [lambert()], [dome], camera((0, 0, 0), d, fov=10.0))
+        res = render(ctx, sc, **{"ao.technique": "none"}, size=16)
+        assert res.aovs["mask"][8, 8, 0] == 0
+        assert res.aovs["color"][8, 8, 0] == pytest.approx(column, abs=0.05)
