@@ -2,6 +2,8 @@
 //   o_shading = (unshadowed radiance,  w)      w = luminance of the unshadowed irradiance
 //   o_direct  = (shadowed radiance,    w * V)  V = shadow visibility
 // so that visibility = sum(w V) / sum(w) is weighted by each light's contribution.
+// As in the reference, w uses the smooth (interpolated, not normal-mapped)
+// normal; the normal map only changes the shading.
 //
 // Units (DESIGN.md, "Radiometry"): sphere light I = L pi r^2 and E = I cos / d^2;
 // disk/rect lights as points of intensity L A cos(theta_light); distant light E cos.
@@ -20,6 +22,7 @@ uniform sampler2D g_normal;
 uniform sampler2D g_kd;
 uniform sampler2D g_f0;
 uniform sampler2D g_fnormal;
+uniform sampler2D g_vnormal;
 uniform vec3 u_eye;
 uniform vec3 u_light_pos;
 uniform vec3 u_light_dir;      // distant: travel direction; disk/rect: emission normal
@@ -55,8 +58,10 @@ void main() {
     e *= max(dot(u_light_dir, -l), 0.0);
 #endif
 #endif
-    float cos_i = dot(n, l);
-    if (cos_i <= 0.0 || dot(fn, l) <= 0.0 || max(e.r, max(e.g, e.b)) <= 0.0) discard;
+    vec3 nv = texelFetch(g_vnormal, px, 0).xyz;
+    float cos_i = max(dot(n, l), 0.0);
+    float cos_v = max(dot(nv, l), 0.0);
+    if ((cos_i <= 0.0 && cos_v <= 0.0) || max(e.r, max(e.g, e.b)) <= 0.0) discard;
     vec3 irr = e * cos_i;
 
     vec3 v = normalize(u_eye - p);
@@ -71,8 +76,9 @@ void main() {
 #endif
     vec3 brdf = kd_r.rgb / PI + fres * ((expo + 8.0) / (8.0 * PI) * pow(ndh, expo));
     vec3 radiance = brdf * irr;
-    float w = luminance(irr);
-    float vis = shadow_visibility(p, fn, l, gl_FragCoord.xy);
+    float w = luminance(e) * cos_v;
+    // Light behind the triangle's own plane: the surface shadows itself.
+    float vis = dot(fn, l) > 0.0 ? shadow_visibility(p, fn, l, gl_FragCoord.xy) : 0.0;
     o_shading = vec4(radiance, w);
     o_direct = vec4(radiance * vis, w * vis);
 }

@@ -763,7 +763,7 @@ class Renderer:
             FRESNEL=int(settings.shading.fresnel),
         )
         self._set_camera(prog, self._cam_uniforms)
-        for unit, name in enumerate(("depth", "normal", "kd", "f0", "fnormal")):
+        for unit, name in enumerate(("depth", "normal", "kd", "f0", "fnormal", "vnormal")):
             prog.bind_sampler("g_" + name, f["g_" + name], unit)
         prog["u_eye"] = eye
         sd = settings.shading
@@ -784,7 +784,7 @@ class Renderer:
                 prog["u_light_dir"] = tuple(float(x) for x in light.normal)
             prog["u_light_power"] = tuple(float(x) for x in power)
         if technique != "none":
-            prog.bind_sampler("u_shadow_map", smap["texture"], 5)
+            prog.bind_sampler("u_shadow_map", smap["texture"], 6)
             prog["u_map_res"] = smap["res"]
             _, right, up = maths.cube_face_bases()
             prog.set_array("u_face_right", right)
