@@ -3,6 +3,8 @@
 // camera-facing face normal, base colour and emission.
 #include "common.glsl"
 
+#default CUTOUT 0
+
 uniform mat4 u_view_proj;
 uniform mat4 u_view;
 uniform vec3 u_eye;
@@ -41,7 +43,11 @@ layout(location = 6) out vec4 o_albedo;
 layout(location = 7) out vec4 o_emission;
 
 void main() {
+#if CUTOUT
+    // Only alpha-tested materials get a discard: a shader that can discard
+    // loses early depth testing on llvmpipe.
     if (cut_out(v_uv)) discard;
+#endif
     // The triangle's own plane, turned towards the camera: meshes are drawn
     // double-sided (USD scenes disagree on winding), and shading happens on
     // the side that is seen.

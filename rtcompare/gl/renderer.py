@@ -512,7 +512,7 @@ class Renderer:
             ctx.enable(moderngl.DEPTH_TEST)
             for g in self._groups:
                 mat = self.scene.materials[g.material]
-                prog = self.programs.get("gbuffer.glsl", TEX_FLAGS=self._tex_flags(mat))
+                prog = self.programs.get("gbuffer.glsl", TEX_FLAGS=self._tex_flags(mat), CUTOUT=int(mat.has_cutout))
                 prog.set("u_view_proj", view_proj)
                 prog.set("u_view", view)
                 prog["u_eye"] = eye
