@@ -33,6 +33,7 @@ def test_render_writes_every_aov_and_timings(tmp_path, capsys):
     info = json.loads((out / "timings.json").read_text())
     assert info["scene"] == "box_on_plane" and info["width"] == 48 and info["warm"] is True
     assert {"gbuffer", "shadow_maps", "lighting", "ssao", "ao_blur", "composite", "total"} <= set(info["timings_ms"])
+    assert info["timings_ms"]["shadow_maps"] > 0  # the timed frame renders its shadow maps
     assert "technique = \"pcss\"" in (out / "settings.toml").read_text()
     text = capsys.readouterr().out
     assert "gbuffer" in text and "total" in text

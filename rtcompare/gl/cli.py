@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
         if not 1 <= v <= 8192:
             raise SettingsError(f"--{name}: must be in [1, 8192] (got {v})")
     scene = load_scene(args.scene)
-    with Renderer(scene) as renderer:
+    with Renderer(scene, cache_shadow_maps=False) as renderer:  # time a whole frame
         if not args.no_warmup:
             renderer.render(settings, args.width, args.height)
         result = renderer.render(settings, args.width, args.height)
