@@ -165,3 +165,13 @@ def test_point_triangle_distance_regions():
     brute = [np.linalg.norm(A[i] + (B[i] - A[i]) * uv[:, :1] + (C[i] - A[i]) * uv[:, 1:] - p, axis=1).min() for i in range(50)]
     got = maths.point_triangle_distance(p, A, B, C)
     assert (got <= np.array(brute) + 1e-9).all() and np.allclose(got, brute, atol=0.05)
+
+
+def test_blocker_search_kernel_is_denser_at_the_centre():
+    for kind in ("poisson", "rotated_disk"):
+        k = maths.blocker_search_kernel(kind, 32).astype(np.float64)
+        r = np.linalg.norm(k, axis=1)
+        assert (r <= 1.0 + 1e-6).all()
+        # taps within radius ρ grow ~linearly: a quarter of the radius holds ~ a quarter of the taps
+        assert (r < 0.25).sum() >= 6
+        assert (np.linalg.norm(maths.shadow_kernel(kind, 32), axis=1) < 0.25).sum() <= 4

@@ -172,6 +172,15 @@ def test_hard_shadow_umbra_is_black(ctx, sphere_map):
     assert res.aovs["direct"][inner].max() == 0.0 and res.aovs["shading"][inner].min() > 0.0
 
 
+def _crossing(x, v, level):
+    """First x where the non-decreasing profile v reaches ``level`` (linear between samples)."""
+    i = int(np.argmax(v >= level))
+    if i == 0:
+        return float(x[0])
+    t = (level - v[i - 1]) / max(v[i] - v[i - 1], 1e-12)
+    return float(x[i - 1] + t * (x[i] - x[i - 1]))
+
+
 def _edge_penumbra(ctx, light_radius, plate_height, technique="pcss", size=128):
     """10–90 % width of the penumbra of a plate's straight edge, metres along the ground."""
     H = 3.0
@@ -191,8 +200,7 @@ def _edge_penumbra(ctx, light_radius, plate_height, technique="pcss", size=128):
     x, v = x[ground_cols], v[ground_cols]
     order = np.argsort(x)
     x, v = x[order], np.maximum.accumulate(v[order])
-    x10, x90 = np.interp(0.1, v, x), np.interp(0.9, v, x)
-    return x90 - x10, x_edge
+    return _crossing(x, v, 0.9) - _crossing(x, v, 0.1), x_edge
 
 
 def test_pcss_penumbra_grows_with_blocker_distance_and_light_size(ctx):
@@ -427,3 +435,32 @@ def test_background_shows_the_dome_latlong(ctx):
         res = render(ctx, sc, **{"ao.technique": "none"}, size=16)
         assert res.aovs["mask"][8, 8, 0] == 0
         assert res.aovs["color"][8, 8, 0] == pytest.approx(column, abs=0.05)
+
+
+def _distant_edge_penumbra(ctx, angle, plate_height, size=128):
+    d = np.array([0.5, -1.0, 0.0])
+    d /= np.linalg.norm(d)
+    plate = box("/plate", 1.0, (-2.5, plate_height, 0.0), 1, sx=5.0, sy=0.01, sz=5.0)  # x in [-5, 0]
+    x_edge = plate_height * 0.5
+    cam = camera((x_edge, 2.0, 0.001), (x_edge, 0.0, 0.0), fov=12.0, up=(0.0, 0.0, -1.0))
+    sc = _plane_scene(DistantLight("/sun", d, angle, (5.0, 5.0, 5.0)), blockers=[plate], cam=cam)
+    s = RenderSettings().replace(**{"shadows.technique": "pcss", "ao.technique": "none", "pcss.filter_taps": 64})
+    res = render(ctx, sc, s, size=size)
+    p = world_positions(sc.camera, res.aovs["depth"])
+    rows = slice(size // 2 - 20, size // 2 + 20)
+    x = p[rows, :, 0].mean(axis=0)
+    v = np.maximum.accumulate(res.aovs["visibility"][rows, :, 0].mean(axis=0)[np.argsort(x)])
+    x = np.sort(x)
+    return _crossing(x, v, 0.9) - _crossing(x, v, 0.1)
+
+
+def test_distant_light_pcss_penumbra_follows_the_angular_diameter(ctx):
+    w1 = _distant_edge_penumbra(ctx, 4.0, 0.5)
+    w2 = _distant_edge_penumbra(ctx, 4.0, 1.0)
+    w3 = _distant_edge_penumbra(ctx, 8.0, 1.0)
+    assert w2 / w1 == pytest.approx(2.0, rel=0.3)
+    assert w3 / w2 == pytest.approx(2.0, rel=0.3)
+    # full width along the ray Δd·2·tan(θ/2), Δd = h / cos, stretched by 1/cos on the ground
+    cos = 1.0 / math.sqrt(1.25)
+    full = (1.0 / cos) * 2 * math.tan(math.radians(2.0)) / cos
+    assert 0.4 * full < w2 < 1.0 * full

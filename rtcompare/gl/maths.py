@@ -368,3 +368,16 @@ def point_triangle_distance(p, a, b, c) -> np.ndarray:
     closest = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, closest)
     closest = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, closest)
     return np.linalg.norm(closest - p, axis=1)
+
+
+def blocker_search_kernel(kind: str, n: int) -> np.ndarray:
+    """Taps of the PCSS blocker search: the shadow kernel with radii squared, (n, 2) float32.
+
+    A blocker only counts inside the receiver's cone to the light, whose radius
+    in the map shrinks as the blocker nears the receiver; the search region is
+    sized for the farthest possible blocker. Squaring the radii makes the tap
+    count within radius ρ of the centre grow like ρ instead of ρ², so contact
+    blockers (small cones) are still found.
+    """
+    k = shadow_kernel(kind, n).astype(np.float64)
+    return (k * np.linalg.norm(k, axis=1, keepdims=True)).astype(np.float32)

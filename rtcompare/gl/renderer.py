@@ -431,6 +431,8 @@ class Renderer:
         if key not in self._kernel_cache:
             if kind == "hemisphere":
                 self._kernel_cache[key] = maths.cosine_hemisphere_kernel(n)
+            elif kind.startswith("blocker:"):
+                self._kernel_cache[key] = maths.blocker_search_kernel(kind.split(":", 1)[1], n)
             else:
                 self._kernel_cache[key] = maths.shadow_kernel(kind, n)
         return self._kernel_cache[key]
@@ -811,7 +813,7 @@ class Renderer:
             if technique in ("pcf", "pcss"):
                 prog.set_array("u_filter_taps", self._kernel(sh.kernel, filter_taps))
             if technique == "pcss":
-                prog.set_array("u_blocker_taps", self._kernel(sh.kernel, blocker_taps))
+                prog.set_array("u_blocker_taps", self._kernel("blocker:" + sh.kernel, blocker_taps))
         self._fullscreen(prog)
 
     # ------------------------------------------------------------------ readback
