@@ -161,32 +161,48 @@ class AOSettings:
     technique : {"none", "ssao", "ssao_blur"}
     samples : int
         Hemisphere kernel size: cosine-distributed ray directions per pixel.
-        16 by default: with the 4×4 rotation tile and the blur that is 256
-        directions per neighbourhood, at a quarter of the cost of 32 × 4 taps.
+        32 by default: raw ``ssao`` (one kernel for all pixels) needs them to
+        beat no AO in SSIM on crevices and relief (16 did not).
     steps : int
-        Depth-buffer tests along each direction's ray (up to ``radius``).
+        Depth-buffer tests along each direction's ray (up to ``radius``; the
+        last at ``radius``). 3 by default: 2 left PSNR 3–6 dB lower against
+        the references (occluders between the steps are missed).
     radius : float, metres
         World-space sampling radius; the reference AO uses the same radius as
         the length of its occlusion rays.
     bias : float, metres
         Depth bias against self-occlusion.
+    thickness : float, metres
+        How far behind each visible surface the depth buffer counts as solid
+        (the range check); 0 means ``radius / 2``. Smaller values lose the
+        occlusion of thick objects' hidden sides, larger ones put halos
+        behind thin objects; R/2 gave blurred SSAO a higher SSIM than no AO
+        on all six built-in scenes against their references, R did not
+        (halos behind the thin poles of contact_shadows and distant_sun).
+    noise_size : int, pixels
+        Side of the tiled per-pixel rotation pattern (``ssao_blur`` only: raw
+        ``ssao`` uses one kernel for all pixels).
     blur_radius : int, pixels
         Half-width of the depth-aware blur (``ssao_blur``); 2 (5 taps) spans
         the 4-pixel noise tile without smearing the occlusion gradient.
     blur_depth_sigma : float
         Relative depth difference at which the bilateral weight falls to e^-½.
-    noise_size : int, pixels
-        Side of the tiled per-pixel rotation pattern.
     """
 
     technique: str = "ssao_blur"
-    samples: int = 16
-    steps: int = 2
+    samples: int = 32
+    steps: int = 3
     radius: float = 0.5
     bias: float = 0.01
+    thickness: float = 0.0
     blur_radius: int = 2
     blur_depth_sigma: float = 0.05
     noise_size: int = 4
+
+    @property
+    def effective_thickness(self) -> float:
+        """The range-check thickness in metres (``thickness``, or ``radius / 2`` when 0)."""
+        return self.thickness if self.thickness > 0.0 else 0.5 * self.radius
 
     def validate(self, prefix: str = "ao") -> None:
         _check(self.technique in AO_TECHNIQUES, f"{prefix}.technique", f"must be one of {', '.join(AO_TECHNIQUES)} (got {self.technique!r})")
@@ -194,6 +210,7 @@ class AOSettings:
         _check(1 <= self.steps <= 64, f"{prefix}.steps", f"must be in [1, 64] (got {self.steps})")
         _check(self.radius > 0.0 and math.isfinite(self.radius), f"{prefix}.radius", f"must be a positive number of metres (got {self.radius})")
         _check(self.bias >= 0.0, f"{prefix}.bias", f"must be >= 0 (got {self.bias})")
+        _check(self.thickness >= 0.0 and math.isfinite(self.thickness), f"{prefix}.thickness", f"must be >= 0 metres (got {self.thickness})")
         _check(0 <= self.blur_radius <= 32, f"{prefix}.blur_radius", f"must be in [0, 32] (got {self.blur_radius})")
         _check(self.blur_depth_sigma > 0.0, f"{prefix}.blur_depth_sigma", f"must be > 0 (got {self.blur_depth_sigma})")
         _check(1 <= self.noise_size <= 64, f"{prefix}.noise_size", f"must be in [1, 64] (got {self.noise_size})")

@@ -4,9 +4,9 @@
 // AO_SAMPLES cosine-distributed directions (maths.cosine_hemisphere_kernel)
 // around the smooth normal, rotated per pixel by a tiled noise; each
 // direction's ray is marched in AO_STEPS steps up to R. A step is blocked
-// when it lies behind the depth buffer *and* the surface in front of it is
-// within R of the receiver in depth (range check: a foreground object far
-// away does not occlude). The fraction of unblocked rays is the estimate. Everything
+// when it lies behind the depth buffer by less than R (range check: the
+// depth buffer is taken as solid for R behind each visible surface, so a
+// foreground object far in front of the receiver does not occlude it). The fraction of unblocked rays is the estimate. Everything
 // runs in view space, where projecting a point is two multiplies and a divide.
 // Output: (AO, view depth) for the bilateral blur.
 #include "common.glsl"
@@ -23,6 +23,7 @@ uniform vec3 u_kernel[AO_SAMPLES];
 uniform mat3 u_view_rotation;  // view-from-world rotation
 uniform float u_radius;
 uniform float u_bias;
+uniform float u_thickness;     // the depth buffer counts as solid this far behind each surface
 
 out vec2 o_ao;
 
@@ -59,7 +60,8 @@ void main() {
             ivec2 tp = ivec2(frag);
             float zq = texelFetch(g_depth, tp, 0).r;
             if (zq <= 0.0) continue;
-            if (-q.z > zq + u_bias && abs(zq - depth) < u_radius) { blocked = true; break; }
+            float behind = -q.z - zq;
+            if (behind > u_bias && behind < u_thickness) { blocked = true; break; }
         }
         open += blocked ? 0.0 : 1.0;
     }

@@ -559,12 +559,16 @@ class Renderer:
                 fbo.viewport = (0, 0, w, h)
                 prog.bind_sampler("g_depth", f["g_depth"], 0)
                 prog.bind_sampler("g_vnormal", f["g_vnormal"], 1)
-                prog.bind_sampler("u_noise", self._noise(ao.noise_size), 2)
+                # Raw SSAO uses one kernel for every pixel: without the blur,
+                # per-pixel rotation only turns banding into noise, which costs
+                # more SSIM against the reference than the banding does.
+                prog.bind_sampler("u_noise", self._noise(ao.noise_size if ao.technique == "ssao_blur" else 1), 2)
                 prog.set_array("u_kernel", self._kernel("hemisphere", ao.samples))
                 prog.set("u_view_rotation", view[:3, :3])
                 self._set_camera(prog, cam_uniforms)
                 prog["u_radius"] = ao.radius
                 prog["u_bias"] = ao.bias
+                prog["u_thickness"] = ao.effective_thickness
                 self._fullscreen(prog)
             ao_tex = f["ao_raw"]
             if ao.technique == "ssao_blur" and ao.blur_radius > 0:
