@@ -72,6 +72,13 @@ class ShadowSettings:
         Extra bias × tan(angle between normal and light), in texels.
     normal_offset : float
         Receiver offset along the normal, in texels.
+    denoise_radius : int, pixels
+        PCF and PCSS only: half-width of a separable depth-aware box blur of
+        each light's visibility before it is applied (0 = off). Per-pixel
+        kernel rotation trades banding for noise; SSIM against the smooth
+        reference punishes that noise, most in faint wide penumbrae.
+    denoise_depth_sigma : float
+        Relative depth difference at which the denoiser's weight falls to e^-½.
     kernel : {"poisson", "rotated_disk"}
         Tap pattern of PCF and PCSS (rotated per pixel). ``rotated_disk`` (a
         golden-angle spiral, evenly stratified) is the default: in a PCSS
@@ -86,6 +93,8 @@ class ShadowSettings:
     depth_bias: float = 1.0
     slope_bias: float = 2.0
     normal_offset: float = 1.0
+    denoise_radius: int = 2
+    denoise_depth_sigma: float = 0.05
     kernel: str = "rotated_disk"
 
     def validate(self, prefix: str = "shadows") -> None:
@@ -96,6 +105,8 @@ class ShadowSettings:
         for k in ("depth_bias", "slope_bias", "normal_offset"):
             _check(getattr(self, k) >= 0.0, f"{prefix}.{k}", f"must be >= 0 (got {getattr(self, k)})")
         _check(self.kernel in KERNELS, f"{prefix}.kernel", f"must be one of {', '.join(KERNELS)}")
+        _check(isinstance(self.denoise_radius, int) and 0 <= self.denoise_radius <= 32, f"{prefix}.denoise_radius", f"must be an integer in [0, 32] (got {self.denoise_radius})")
+        _check(self.denoise_depth_sigma > 0.0, f"{prefix}.denoise_depth_sigma", f"must be > 0 (got {self.denoise_depth_sigma})")
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,5 @@
 // Pass 4b: one direction of the separable depth-aware blur of the SSAO
-// estimate. Input and output are (AO, view depth) pairs, so each tap is one
+// estimate (also the shadow denoiser's, on a light's (V, depth) pairs). Input and output are (AO, view depth) pairs, so each tap is one
 // fetch. Spatial weights are a box (every pixel of the noise tile counts the
 // same, so the per-pixel rotation pattern averages out); the bilateral weight
 // keeps occlusion from bleeding across depth discontinuities.

@@ -13,6 +13,9 @@
 
 #default LIGHT_KIND LIGHT_SPHERE
 #default FRESNEL 1
+// SPLIT 1: write (radiance, w) and (V, view depth) unblended, so that V can be
+// denoised (ao_blur.glsl) before light_accumulate.glsl adds the light in.
+#default SPLIT 0
 
 #if defined(FRAGMENT_SHADER)
 #include "shadow_lookup.glsl"
@@ -79,7 +82,12 @@ void main() {
     float w = luminance(e) * cos_v;
     // Light behind the triangle's own plane: the surface shadows itself.
     float vis = dot(fn, l) > 0.0 ? shadow_visibility(p, fn, l, gl_FragCoord.xy) : 0.0;
+#if SPLIT
+    o_shading = vec4(radiance, w);
+    o_direct = vec4(vis, depth, 0.0, 0.0);
+#else
     o_shading = vec4(radiance, w);
     o_direct = vec4(radiance * vis, w * vis);
+#endif
 }
 #endif

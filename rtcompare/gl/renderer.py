@@ -55,7 +55,7 @@ from .context import create_context, describe
 from .shaders import ProgramCache
 
 AOV_NAMES = ("shading", "visibility", "direct", "ao", "color", "display", "depth", "normal", "albedo", "mask")
-PASS_NAMES = ("gbuffer", "shadow_maps", "lighting", "ssao", "ao_blur", "composite", "readback")
+PASS_NAMES = ("gbuffer", "shadow_maps", "lighting", "shadow_denoise", "ssao", "ao_blur", "composite", "readback")
 
 # Material input slots, in the order of the bits of u_tex_flags.
 SLOTS = ("diffuse", "metallic", "roughness", "normal", "opacity", "emissive", "specular")
@@ -322,6 +322,13 @@ class Renderer:
         f["l_shading"] = ctx.texture((w, h), 4, dtype="f4")
         f["l_direct"] = ctx.texture((w, h), 4, dtype="f4")
         f["fbo_l"] = ctx.framebuffer([f["l_shading"], f["l_direct"]])
+        # one light at a time, for the shadow denoiser: (radiance, w) and (V, depth)
+        f["ls_light"] = ctx.texture((w, h), 4, dtype="f4")
+        for n in ("ls_vis", "ls_vis_tmp", "ls_vis_blur"):
+            f[n] = ctx.texture((w, h), 2, dtype="f4")
+        f["fbo_ls"] = ctx.framebuffer([f["ls_light"], f["ls_vis"]])
+        f["fbo_ls_vis_tmp"] = ctx.framebuffer([f["ls_vis_tmp"]])
+        f["fbo_ls_vis_blur"] = ctx.framebuffer([f["ls_vis_blur"]])
         for n in ("ao_raw", "ao_tmp", "ao_blur"):
             f[n] = ctx.texture((w, h), 2, dtype="f4")  # (AO, view depth)
             f["fbo_" + n] = ctx.framebuffer([f[n]])
@@ -544,9 +551,43 @@ class Renderer:
             ctx.enable(moderngl.BLEND)
             ctx.blend_func = moderngl.ONE, moderngl.ONE
             ctx.blend_equation = moderngl.FUNC_ADD
+            denoise = settings.shadows.technique in ("pcf", "pcss") and settings.shadows.denoise_radius > 0
             for i, light in lights:
+                if denoise and maps.get(i) is not None:
+                    continue
                 self._light_pass(i, light, settings, maps.get(i), eye)
             ctx.disable(moderngl.BLEND)
+        if denoise:
+            for i, light in lights:
+                if maps.get(i) is None:
+                    continue
+                with timed("lighting"):
+                    fbo = f["fbo_ls"]
+                    fbo.use()
+                    fbo.viewport = (0, 0, w, h)
+                    fbo.clear(0.0, 0.0, 0.0, 0.0)
+                    self._light_pass(i, light, settings, maps[i], eye, split=True)
+                with timed("shadow_denoise"):
+                    prog = self.programs.get("ao_blur.glsl", BLUR_RADIUS=settings.shadows.denoise_radius)
+                    prog["u_depth_sigma"] = settings.shadows.denoise_depth_sigma
+                    for src, dst, step in (("ls_vis", "ls_vis_tmp", (1, 0)), ("ls_vis_tmp", "ls_vis_blur", (0, 1))):
+                        fbo = f["fbo_" + dst]
+                        fbo.use()
+                        fbo.viewport = (0, 0, w, h)
+                        prog.bind_sampler("u_ao", f[src], 0)
+                        prog["u_step"] = step
+                        self._fullscreen(prog)
+                with timed("lighting"):
+                    fbo = f["fbo_l"]
+                    fbo.use()
+                    fbo.viewport = (0, 0, w, h)
+                    ctx.enable(moderngl.BLEND)
+                    ctx.blend_func = moderngl.ONE, moderngl.ONE
+                    prog = self.programs.get("light_accumulate.glsl")
+                    prog.bind_sampler("u_light", f["ls_light"], 0)
+                    prog.bind_sampler("u_visibility", f["ls_vis_blur"], 1)
+                    self._fullscreen(prog)
+                    ctx.disable(moderngl.BLEND)
 
         # 4. SSAO
         ao_tex = self._white
@@ -743,7 +784,7 @@ class Renderer:
             return math.sqrt(light.area / math.pi)  # disk of the same area
         return 0.0
 
-    def _light_pass(self, index: int, light, settings: RenderSettings, smap: dict | None, eye) -> None:
+    def _light_pass(self, index: int, light, settings: RenderSettings, smap: dict | None, eye, split: bool = False) -> None:
         f = self._frame
         sh = settings.shadows
         technique = sh.technique if smap is not None else "none"
@@ -767,6 +808,7 @@ class Renderer:
             BLOCKER_TAPS=blocker_taps,
             FILTER_TAPS=filter_taps,
             FRESNEL=int(settings.shading.fresnel),
+            SPLIT=int(split),
         )
         self._set_camera(prog, self._cam_uniforms)
         for unit, name in enumerate(("depth", "normal", "kd", "f0", "fnormal", "vnormal")):
