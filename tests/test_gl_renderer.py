@@ -464,3 +464,22 @@ def test_distant_light_pcss_penumbra_follows_the_angular_diameter(ctx):
     cos = 1.0 / math.sqrt(1.25)
     full = (1.0 / cos) * 2 * math.tan(math.radians(2.0)) / cos
     assert 0.4 * full < w2 < 1.0 * full
+
+
+def test_shadow_denoiser_removes_rotation_noise_but_keeps_the_penumbra(ctx):
+    light = SphereLight("/l", (-1.0, 3.0, 0.0), 0.3, (10.0, 10.0, 10.0))
+    plate = box("/plate", 1.0, (-2.5, 1.5, 0.0), 1, sx=5.0, sy=0.01, sz=5.0)
+    x_edge = -1.0 + 3.0 / 1.5
+    cam = camera((x_edge, 2.0, 0.001), (x_edge, 0.0, 0.0), fov=50.0, up=(0.0, 0.0, -1.0))
+    sc = _plane_scene(light, blockers=[plate], cam=cam)
+    out = {}
+    for radius in (0, 2):
+        s = RenderSettings().replace(**{"shadows.technique": "pcss", "ao.technique": "none", "shadows.denoise_radius": radius})
+        v = render(ctx, sc, s, size=128).aovs["visibility"][:, :, 0].astype(np.float64)
+        rows = v[30:100]
+        mean = rows.mean(axis=0, keepdims=True)  # the edge runs along the rows
+        pen = (mean[0] > 0.1) & (mean[0] < 0.9)
+        out[radius] = (float((rows - mean)[:, pen].std()), mean[0], v)
+    assert out[2][0] < 0.5 * out[0][0]
+    np.testing.assert_allclose(out[2][1], out[0][1], atol=0.05)  # same penumbra profile
+    assert out[2][2].max() == 1.0 and out[2][2].min() == 0.0
