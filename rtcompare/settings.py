@@ -242,6 +242,12 @@ class ShadingSettings:
         Roughness below this is raised to it (a perfect mirror has no finite exponent).
     fresnel : bool
         Schlick's Fresnel on the specular lobe (F0 at normal incidence, 1 at grazing).
+    light_size_widening : bool
+        Widen α by half the light's angular radius before the exponent mapping
+        (Karis 2013, "Real Shading in Unreal Engine 4"), so that an area light's
+        highlight on a smooth surface has the size of its reflection instead of
+        a point's; the normalised lobe keeps the energy. False: n from
+        roughness alone.
     ambient : {"dome", "constant"}
         The ambient radiance is the scene's DomeLight average, or ``ambient_color``.
     ambient_color : (3,) float, W m⁻² sr⁻¹
@@ -255,6 +261,7 @@ class ShadingSettings:
     exponent_max: float = 16384.0
     roughness_floor: float = 0.02
     fresnel: bool = True
+    light_size_widening: bool = True
     ambient: str = "dome"
     ambient_color: tuple[float, float, float] = (0.0, 0.0, 0.0)
     exposure: float = 0.0

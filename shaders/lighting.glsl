@@ -33,6 +33,9 @@ uniform vec3 u_light_power;    // sphere/disk/rect: intensity W/sr (disk/rect: o
 uniform float u_exponent_min;
 uniform float u_exponent_max;
 uniform float u_roughness_floor;
+uniform float u_light_radius;      // metres (sphere/disk/rect), 0 for points
+uniform float u_light_tan_half;    // distant: tan of the angular radius
+uniform int u_widen;               // shading.light_size_widening
 
 layout(location = 0) out vec4 o_shading;
 layout(location = 1) out vec4 o_direct;
@@ -71,6 +74,15 @@ void main() {
     vec3 h = normalize(l + v);
     float r = max(kd_r.a, u_roughness_floor);
     float alpha = r * r;
+    // A point light's highlight is a dot; an area light's is its reflection.
+    // Widening alpha by half the light's angular radius (Karis 2013) gives the
+    // normalised lobe about the reflection's size, with the same energy.
+#if LIGHT_KIND == LIGHT_DISTANT
+    float ang = u_light_tan_half;
+#else
+    float ang = u_light_radius * inversesqrt(d2);
+#endif
+    if (u_widen != 0) alpha = min(alpha + 0.5 * ang, 1.0);
     float expo = clamp(2.0 / (alpha * alpha) - 2.0, u_exponent_min, u_exponent_max);
     float ndh = max(dot(n, h), 0.0);
     vec3 fres = f0;

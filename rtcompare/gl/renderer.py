@@ -818,6 +818,9 @@ class Renderer:
         prog["u_exponent_min"] = sd.exponent_min
         prog["u_exponent_max"] = sd.exponent_max
         prog["u_roughness_floor"] = sd.roughness_floor
+        prog["u_widen"] = int(sd.light_size_widening)
+        prog["u_light_radius"] = float(self._light_radius(light))
+        prog["u_light_tan_half"] = math.tan(light.half_angle) if isinstance(light, DistantLight) else 0.0
         if isinstance(light, DistantLight):
             prog["u_light_dir"] = light.direction
             prog["u_light_power"] = light.irradiance
