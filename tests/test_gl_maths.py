@@ -175,3 +175,14 @@ def test_blocker_search_kernel_is_denser_at_the_centre():
         # taps within radius ρ grow ~linearly: a quarter of the radius holds ~ a quarter of the taps
         assert (r < 0.25).sum() >= 6
         assert (np.linalg.norm(maths.shadow_kernel(kind, 32), axis=1) < 0.25).sum() <= 4
+
+
+def test_light_size_widening():
+    assert maths.widened_alpha(0.5, 0.0) == pytest.approx(0.25)
+    assert maths.widened_alpha(0.1, 0.1) == pytest.approx(0.01 + 0.05)
+    assert maths.widened_alpha(0.9, 1.0) == 1.0
+    # a smooth metal under a light of angular radius 0.1 gets a lobe ~ the reflection's width
+    a = maths.widened_alpha(0.0, 0.1, roughness_floor=0.0)
+    n = 2 / a**2 - 2
+    half_width = math.acos(0.5 ** (1 / n))  # N·H angle where the lobe halves
+    assert 0.02 < half_width < 0.1

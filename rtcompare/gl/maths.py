@@ -375,3 +375,17 @@ def blocker_search_kernel(kind: str, n: int) -> np.ndarray:
     """
     k = shadow_kernel(kind, n).astype(np.float64)
     return (k * np.linalg.norm(k, axis=1, keepdims=True)).astype(np.float32)
+
+
+def widened_alpha(roughness, angular_radius, *, roughness_floor: float = 0.02):
+    """GGX-style α = roughness² widened by half a light's angular radius, capped at 1.
+
+    Karis 2013 ("Real Shading in Unreal Engine 4"): a normalised lobe of width
+    α + θ/2 spreads a point light's energy over roughly the reflection of a
+    light of angular radius θ (radius/distance, or tan of a distant light's
+    half angle). The shader applies this before :func:`blinn_phong_exponent`'s
+    mapping n = 2/α² − 2 when ``shading.light_size_widening`` is on.
+    """
+    r = np.maximum(np.asarray(roughness, dtype=np.float64), roughness_floor)
+    out = np.minimum(r * r + 0.5 * np.asarray(angular_radius, dtype=np.float64), 1.0)
+    return float(out) if out.ndim == 0 else out
