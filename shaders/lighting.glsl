@@ -5,7 +5,8 @@
 // As in the reference, w uses the smooth (interpolated, not normal-mapped)
 // normal; the normal map only changes the shading.
 //
-// Units (DESIGN.md, "Radiometry"): sphere light I = L pi r^2 and E = I cos / d^2;
+// Units (DESIGN.md, "Radiometry"): sphere light I = L pi r^2 and E = I cos / d^2
+// (cos smoothed across the horizon while the light's disk straddles it);
 // disk/rect lights as points of intensity L A cos(theta_light); distant light E cos.
 // BRDF: kd / pi + F (n + 8) / (8 pi) (N.H)^n, n from roughness (maths.blinn_phong_exponent).
 #include "common.glsl"
@@ -37,6 +38,15 @@ uniform float u_light_radius;      // metres (sphere/disk/rect), 0 for points
 uniform float u_light_tan_half;    // distant: tan of the angular radius
 uniform int u_widen;               // shading.light_size_widening
 
+// Cosine factor of a light of angular radius asin(s) on a surface whose normal
+// is at cos c from its centre: c above the horizon, the smooth
+// (c + s)^2 / (4 s) while the light straddles it, 0 once it has set.
+float horizon_cos(float c, float s) {
+    if (c >= s) return c;
+    if (c <= -s) return 0.0;
+    return (c + s) * (c + s) / (4.0 * s);
+}
+
 layout(location = 0) out vec4 o_shading;
 layout(location = 1) out vec4 o_direct;
 
@@ -65,8 +75,18 @@ void main() {
 #endif
 #endif
     vec3 nv = texelFetch(g_vnormal, px, 0).xyz;
+#if LIGHT_KIND == LIGHT_DISTANT
+    float sin_a = u_light_tan_half / sqrt(1.0 + u_light_tan_half * u_light_tan_half);
+#else
+    float sin_a = min(u_light_radius * inversesqrt(d2), 1.0);
+#endif
     float cos_i = max(dot(n, l), 0.0);
     float cos_v = max(dot(nv, l), 0.0);
+    if (sin_a > 1e-4) {
+        // part of an area light above the horizon still lights the surface
+        cos_i = horizon_cos(dot(n, l), sin_a);
+        cos_v = horizon_cos(dot(nv, l), sin_a);
+    }
     if ((cos_i <= 0.0 && cos_v <= 0.0) || max(e.r, max(e.g, e.b)) <= 0.0) discard;
     vec3 irr = e * cos_i;
 
@@ -93,7 +113,7 @@ void main() {
     vec3 radiance = brdf * irr;
     float w = luminance(e) * cos_v;
     // Light behind the triangle's own plane: the surface shadows itself.
-    float vis = dot(fn, l) > 0.0 ? shadow_visibility(p, fn, l, gl_FragCoord.xy) : 0.0;
+    float vis = dot(fn, l) > -sin_a ? shadow_visibility(p, fn, l, gl_FragCoord.xy) : 0.0;
 #if SPLIT
     o_shading = vec4(radiance, w);
     o_direct = vec4(vis, depth, 0.0, 0.0);

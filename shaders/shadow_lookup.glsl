@@ -165,8 +165,11 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, vec2 px) {
     search = clamp(search, u_radius_min * u_texel, u_radius_max * u_texel);
     float c = cos(angle), s = sin(angle);
     mat2 rot = mat2(c, s, -s, c);
-    float sum = 0.0;
-    float count = 0.0;
+    // The receiver's own ray is always inside its cone: with it, a contact
+    // blocker (whose cone is a texel wide) cannot fall between the taps.
+    vec2 zc = tap(r, vec2(0.0));
+    float sum = zc.y < zc.x ? zc.y : 0.0;
+    float count = zc.y < zc.x ? 1.0 : 0.0;
     for (int i = 0; i < BLOCKER_TAPS; ++i) {
         vec2 o = rot * u_blocker_taps[i] * search;
         vec2 z = tap(r, o);
@@ -182,7 +185,7 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, vec2 px) {
     }
     if (count == 0.0) return 1.0;
     // Every tap blocked: the receiver is in the umbra (the filter would agree).
-    if (count == float(BLOCKER_TAPS)) return 0.0;
+    if (count == float(BLOCKER_TAPS + 1)) return 0.0;
     float d_blocker = sum / count;
     // PCSS 2: penumbra w = (d_r - d_b) W_light / d_b at the receiver, as a radius in the map.
 #if MAP_KIND == MAP_ORTHO

@@ -887,7 +887,11 @@ class Renderer:
         else:
             ao = read(ao_tex, 2)[:, :, :1]
         weight = sh[:, :, 3:4]
-        vis = np.where(weight > 1e-12, di[:, :, 3:4] / np.maximum(weight, 1e-30), 1.0).astype(np.float32)
+        # Geometry that no light reaches (facing away: an attached shadow) has
+        # visibility 0, as in the reference (shadowed / unshadowed := 0 there);
+        # pixels without geometry keep 1.
+        unreached = np.where(mask > 0.5, 0.0, 1.0)
+        vis = np.where(weight > 1e-12, di[:, :, 3:4] / np.maximum(weight, 1e-30), unreached).astype(np.float32)
         aovs = {
             "shading": sh[:, :, :3],
             "visibility": np.clip(vis, 0.0, 1.0),
@@ -904,7 +908,8 @@ class Renderer:
             wsum = _box_down(weight, k)
             vsum = _box_down(di[:, :, 3:4], k)
             aovs = {n: _box_down(a, k) for n, a in aovs.items()}
-            aovs["visibility"] = np.clip(np.where(wsum > 1e-12, vsum / np.maximum(wsum, 1e-30), 1.0), 0.0, 1.0).astype(np.float32)
+            unreached = np.where(aovs["mask"] > 0.5, 0.0, 1.0)
+            aovs["visibility"] = np.clip(np.where(wsum > 1e-12, vsum / np.maximum(wsum, 1e-30), unreached), 0.0, 1.0).astype(np.float32)
         sd = settings.shading
         aovs["display"] = _color.to_display(aovs["color"], exposure=self.scene.camera.exposure + sd.exposure, transfer=sd.transfer, gamma=sd.gamma)
         return {n: np.ascontiguousarray(aovs[n], dtype=np.float32) for n in AOV_NAMES}
