@@ -14,6 +14,7 @@
 #default TECHNIQUE SHADOW_PCSS
 #default BLOCKER_TAPS 16
 #default FILTER_TAPS 32
+#default MAX_SLOPE 50.0
 
 uniform sampler2D u_shadow_map;
 uniform int u_map_res;
@@ -123,7 +124,7 @@ vec2 tap(Receiver r, vec2 o) {
     // evaluated per tap, with this tap's own incidence (grazing taps of wide
     // kernels would otherwise shadow their own receiver).
     float c = max(-nd, 0.02);
-    float tan_theta = min(sqrt(max(1.0 - c * c, 0.0)) / c, 50.0);
+    float tan_theta = min(sqrt(max(1.0 - c * c, 0.0)) / c, MAX_SLOPE);
     if (nd < -0.02) t = min(dot(r.n, r.p - u_map_origin) / nd, 4.0 * r.dist);
     float bias = u_texel * t * (u_depth_bias + u_slope_bias * tan_theta);
     return vec2(t - bias, fetch_dir(d));
