@@ -41,7 +41,7 @@ def test_metal_rough_to_spec_gloss():
     np.testing.assert_allclose(d, 0.0)
     d, s, _ = maths.metal_rough_to_spec_gloss(base, 0.5, 0.3)
     np.testing.assert_allclose(s, 0.5 * 0.04 + 0.5 * base)
-    np.testing.assert_allclose(d, base * 0.96 * 0.5 / (1 - s.max()))
+    np.testing.assert_allclose(maths.effective_diffuse(d, s), base * 0.96 * 0.5)
     # vectorised over pixels
     d, s, g = maths.metal_rough_to_spec_gloss(np.ones((4, 5, 3)), np.zeros((4, 5)), np.zeros((4, 5)))
     assert d.shape == (4, 5, 3) and s.shape == (4, 5, 3) and g.shape == (4, 5)

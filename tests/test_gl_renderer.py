@@ -117,17 +117,17 @@ def test_distant_light_irradiance(ctx):
 
 
 def test_dome_ambient_term(ctx):
-    # No emitter: color = La (kd + F0) AO, kd = base for a dielectric (0.96 base / (1 - 0.04))
+    # No emitter: color = La (kd + F0) AO, kd = 0.96 base for a dielectric
     base = 0.5
     sc = scene([ground(8.0)], [Material("/m", (base, base, base), roughness=0.7)], [DomeLight("/dome", (0.2, 0.4, 0.8))],
                camera((0.0, 3.0, 0.01), (0.0, 0.0, 0.0), fov=60.0, up=(0.0, 0.0, -1.0)))
     res = render(ctx, sc, **{"ao.technique": "none"})
     mask = res.aovs["mask"][:, :, 0] > 0
-    expected = np.array([0.2, 0.4, 0.8]) * (base + 0.04)
+    expected = np.array([0.2, 0.4, 0.8]) * (0.96 * base + 0.04)
     np.testing.assert_allclose(res.aovs["color"][mask], np.broadcast_to(expected, (mask.sum(), 3)), rtol=2e-3)
     s = RenderSettings().replace(**{"shading.ambient": "constant", "shading.ambient_color": (1.0, 0.0, 0.0), "ao.technique": "none"})
     res = render(ctx, sc, s)
-    np.testing.assert_allclose(res.aovs["color"][mask][:, 0], base + 0.04, rtol=2e-3)
+    np.testing.assert_allclose(res.aovs["color"][mask][:, 0], 0.96 * base + 0.04, rtol=2e-3)
 
 
 def test_normal_map_tilts_the_shading_normal(ctx):

@@ -58,10 +58,9 @@ def metal_rough_to_spec_gloss(base_color, metallic, roughness):
     diffuse = base·(1 − 0.04)·(1 − metallic) / max(1 − max(F0), ε);
     glossiness = 1 − roughness.
 
-    The shader's diffuse term is ``diffuse / π`` (DESIGN.md, "Radiometry"): a
-    dielectric's albedo is its base colour, as in Mitsuba's principled BSDF
-    (measured: the extra spec/gloss factor 1 − max(F0) left box_on_plane's
-    ground 4 % darker than the reference).
+    The spec/gloss model reflects ``diffuse·(1 − max(F0))`` diffusely, so the
+    diffuse albedo the shader uses is :func:`effective_diffuse` of these values,
+    i.e. ``base·0.96·(1 − metallic)``.
 
     Parameters
     ----------
@@ -80,6 +79,13 @@ def metal_rough_to_spec_gloss(base_color, metallic, roughness):
     diffuse = base * (1.0 - DIELECTRIC_F0) * (1.0 - m) / np.maximum(1.0 - f0.max(axis=-1, keepdims=True), SPEC_GLOSS_EPS)
     gloss = 1.0 - np.asarray(roughness, dtype=np.float64)
     return diffuse, f0, gloss
+
+
+def effective_diffuse(diffuse, specular):
+    """Diffuse albedo of the spec/gloss model: diffuse·(1 − max(F0)), (..., 3)."""
+    d = np.asarray(diffuse, dtype=np.float64)
+    s = np.asarray(specular, dtype=np.float64)
+    return d * (1.0 - s.max(axis=-1, keepdims=True))
 
 
 # --------------------------------------------------------------------------- shadows
