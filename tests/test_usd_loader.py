@@ -368,3 +368,64 @@ def test_scene_name_is_the_file_stem(tmp_path):
     scene = load_scene(write_stage(tmp_path, TRIANGLE, name="my_scene"))
     assert scene.name == "my_scene"
     assert scene.source.endswith("my_scene.usda")
+
+
+def test_time_sampled_points_use_the_earliest_sample(tmp_path):
+    body = """
+def Mesh "Anim"
+{
+    int[] faceVertexCounts = [3]
+    int[] faceVertexIndices = [0, 1, 2]
+    point3f[] points.timeSamples = {
+        1: [(0, 0, 0), (1, 0, 0), (0, 1, 0)],
+        2: [(0, 0, 5), (1, 0, 5), (0, 1, 5)],
+    }
+    uniform token subdivisionScheme = "none"
+}
+"""
+    m = _only_mesh(load_scene(write_stage(tmp_path, body)))
+    assert np.allclose(m.positions[:, 2], 0)
+
+
+def test_mesh_lights_load_as_geometry_with_a_warning(tmp_path):
+    body = mesh("Glow", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [3], [0, 1, 2]).replace('def Mesh "Glow"', 'def Mesh "Glow" (prepend apiSchemas = ["MeshLightAPI"])')
+    scene = load_scene(write_stage(tmp_path, body))
+    assert _only_mesh(scene).name == "/Glow"
+    assert any("/Glow" in w and "mesh lights" in w for w in scene.warnings)
+
+
+def test_usd_warnings_become_scene_warnings_not_stderr(tmp_path, capfd):
+    body = 'def Xform "Ref" (references = @./not_there.usda@)\n{\n}\n' + TRIANGLE
+    scene = load_scene(write_stage(tmp_path, body))
+    assert any(w.startswith("USD: ") and "not_there.usda" in w for w in scene.warnings)
+    assert "not_there" not in capfd.readouterr().err
+
+
+def test_point_instancers_are_skipped_with_their_prototypes(tmp_path):
+    body = TRIANGLE + """
+def PointInstancer "Scatter"
+{
+    point3f[] positions = [(0, 0, 0), (5, 0, 0)]
+    int[] protoIndices = [0, 0]
+    rel prototypes = </Scatter/Protos/Tri>
+    def Scope "Protos"
+    {
+""" + mesh("Tri", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [3], [0, 1, 2]) + """
+    }
+}
+"""
+    scene = load_scene(write_stage(tmp_path, body))
+    assert [m.name for m in scene.meshes] == ["/Tri"]
+    assert any("/Scatter" in w and "PointInstancer" in w for w in scene.warnings)
+
+
+def test_hole_faces_are_dropped(tmp_path):
+    body = _two_quads("    int[] holeIndices = [0]")
+    m = _only_mesh(load_scene(write_stage(tmp_path, body)))
+    assert m.triangle_count == 2
+    assert m.bounds[0][0] == pytest.approx(1.0)
+
+
+def test_loading_is_deterministic():
+    a, b = load_scene("box_on_plane"), load_scene("box_on_plane")
+    assert a is not b and a.content_hash() == b.content_hash()
