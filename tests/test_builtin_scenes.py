@@ -176,9 +176,13 @@ def test_box_on_plane_materials_and_normal_map():
     assert 2.0 <= s.emitters[0].position[1] <= 3.0
 
 
-def test_contact_shadows_has_thin_tall_poles_some_leaning():
+def test_contact_shadows_has_poles_pens_boards_on_the_ground():
+    """Blockers that stand on the ground (contact) and rise well above it (widening penumbrae)."""
     s = scene("contact_shadows")
-    poles = [m for m in s.meshes if "Ground" not in m.name]
+    blockers = [m for m in s.meshes if "Ground" not in m.name]
+    names = {m.name.rsplit("/", 1)[-1] for m in blockers}
+    assert {"BoardUpright", "PanelLeaning"} <= names
+    poles = [m for m in blockers if "Pole" in m.name or "Pen" in m.name]
     assert len(poles) >= 5
     leaning = 0
     for m in poles:
@@ -186,13 +190,14 @@ def test_contact_shadows_has_thin_tall_poles_some_leaning():
         height = hi[1] - max(lo[1], 0.0)
         assert 0.4 <= height <= 1.5, m.name
         horizontal = max(hi[0] - lo[0], hi[2] - lo[2])
-        if horizontal > 0.1:
+        if horizontal > 0.15:
             leaning += 1
         else:
-            assert 0.0199 <= horizontal <= 0.061, m.name  # diameter of a 1-3 cm radius pole
-        assert lo[1] <= 0.001  # standing on the ground
+            assert 0.02 <= horizontal <= 0.101, m.name  # diameter of a 1-5 cm radius pole
+    for m in blockers:
+        assert m.bounds[0][1] <= 0.002, f"{m.name} does not touch the ground"
     assert leaning >= 2
-    assert s.emitters[0].radius == pytest.approx(0.5)
+    assert s.emitters[0].radius == pytest.approx(0.35)
 
 
 def test_crevices_has_boxes_corner_steps_and_a_torus_mesh():

@@ -390,18 +390,27 @@ def contact_shadows() -> _Author:
     _standard_ground(a, eye, target, fov)
     pole = a.material("PoleMat", (0.6, 0.6, 0.6), 0.5)
     pen = a.material("PenMat", (0.15, 0.25, 0.6), 0.35)
-    # (name, radius, height, base, lean)
+    board = a.material("BoardMat", (0.62, 0.5, 0.36), 0.7)
+    # Blockers whose shadows have an umbra at the contact and a penumbra that
+    # widens with the distance to the ground, so that hard shadows are right at
+    # the contact and wrong far from it (contact hardening, what PCSS models).
+    # Poles thick enough to keep an umbra over their lower part; two pens for
+    # the thin case. (name, radius, height, base, lean)
     for name, r, h, base, lean, mat in (
-        ("PoleTall", 0.03, 1.5, (-0.9, 0.0, -0.3), (0, 0, 0), pole),
-        ("PoleMid", 0.02, 1.0, (-0.3, 0.0, 0.2), (0, 0, -12), pole),
-        ("PoleLeanBack", 0.025, 1.2, (0.35, 0.0, -0.5), (-20, 0, 0), pole),
-        ("PoleShort", 0.015, 0.5, (0.8, 0.0, 0.3), (0, 0, 0), pole),
-        ("PenUpright", 0.01, 0.6, (0.15, 0.0, 0.75), (0, 0, 0), pen),
-        ("PenLeaning", 0.01, 0.7, (-0.65, 0.0, 0.8), (15, 0, 25), pen),
-        ("PoleLeanRight", 0.02, 1.3, (1.1, 0.0, -0.6), (0, 0, -25), pole),
+        ("PoleTall", 0.05, 1.5, (-0.9, 0.0, -0.3), (0, 0, 0), pole),
+        ("PoleMid", 0.04, 1.0, (-0.3, 0.0, 0.2), (0, 0, -12), pole),
+        ("PoleLeanBack", 0.045, 1.2, (0.35, 0.0, -0.5), (-20, 0, 0), pole),
+        ("PoleShort", 0.035, 0.5, (0.8, 0.0, 0.3), (0, 0, 0), pole),
+        ("PenUpright", 0.012, 0.6, (0.15, 0.0, 0.75), (0, 0, 0), pen),
+        ("PenLeaning", 0.012, 0.7, (-0.65, 0.0, 0.8), (15, 0, 25), pen),
+        ("PoleLeanRight", 0.04, 1.3, (1.1, 0.0, -0.6), (0, 0, -25), pole),
     ):
         a.pole(name, r, h, base, mat, lean=lean)
-    pos, radius = (-1.8, 3.0, -1.4), 0.5
+    # An upright board standing on its edge and a panel leaning at 35 degrees:
+    # wide shadows, hard along the contact line, soft at the far edge.
+    a.cube("BoardUpright", (0.7, 0.55, 0.03), (0.55, 0.275, 0.75), board, rotate=(0, -30, 0))
+    a.cube("PanelLeaning", (0.6, 0.02, 0.8), (-1.25, 0.23, 0.45), board, rotate=(35, 20, 0))
+    pos, radius = (-1.8, 3.0, -1.4), 0.35
     a.sphere_light("Key", pos, radius, sphere_light_radiance(direct_irradiance_target(dome), pos, radius, (0, 0, 0.3)))
     a.dome_light(dome)
     a.camera(eye, target, fov)
