@@ -58,7 +58,9 @@ class ShadowSettings:
     ----------
     technique : {"none", "hard", "pcf", "pcss"}
     resolution : int
-        Shadow-map size in texels (per cube face for sphere lights).
+        Shadow-map size in texels (per cube face for sphere lights). 1024 by
+        default: six 2048² faces cost llvmpipe more than the whole 60 ms frame
+        budget, and PCSS filters over the penumbra anyway.
     sphere_map : {"cube", "perspective"}
         Omnidirectional cube map, or one perspective map aimed at the scene's
         centre with ``perspective_fov``.
@@ -70,18 +72,30 @@ class ShadowSettings:
         Extra bias × tan(angle between normal and light), in texels.
     normal_offset : float
         Receiver offset along the normal, in texels.
+    denoise_radius : int, pixels
+        PCF and PCSS only: half-width of a separable depth-aware box blur of
+        each light's visibility before it is applied (0 = off). Per-pixel
+        kernel rotation trades banding for noise; SSIM against the smooth
+        reference punishes that noise, most in faint wide penumbrae.
+    denoise_depth_sigma : float
+        Relative depth difference at which the denoiser's weight falls to e^-½.
     kernel : {"poisson", "rotated_disk"}
-        Tap pattern of PCF and PCSS (rotated per pixel).
+        Tap pattern of PCF and PCSS (rotated per pixel). ``rotated_disk`` (a
+        golden-angle spiral, evenly stratified) is the default: in a PCSS
+        penumbra its per-pixel noise with 32 taps is that of 48 Poisson taps
+        (std 0.025 vs 0.033, measured on a straight edge).
     """
 
     technique: str = "pcss"
-    resolution: int = 2048
+    resolution: int = 1024
     sphere_map: str = "cube"
     perspective_fov: float = 120.0
     depth_bias: float = 1.0
     slope_bias: float = 2.0
     normal_offset: float = 1.0
-    kernel: str = "poisson"
+    denoise_radius: int = 2
+    denoise_depth_sigma: float = 0.05
+    kernel: str = "rotated_disk"
 
     def validate(self, prefix: str = "shadows") -> None:
         _check(self.technique in SHADOW_TECHNIQUES, f"{prefix}.technique", f"must be one of {', '.join(SHADOW_TECHNIQUES)} (got {self.technique!r})")
@@ -91,6 +105,8 @@ class ShadowSettings:
         for k in ("depth_bias", "slope_bias", "normal_offset"):
             _check(getattr(self, k) >= 0.0, f"{prefix}.{k}", f"must be >= 0 (got {getattr(self, k)})")
         _check(self.kernel in KERNELS, f"{prefix}.kernel", f"must be one of {', '.join(KERNELS)}")
+        _check(isinstance(self.denoise_radius, int) and 0 <= self.denoise_radius <= 32, f"{prefix}.denoise_radius", f"must be an integer in [0, 32] (got {self.denoise_radius})")
+        _check(self.denoise_depth_sigma > 0.0, f"{prefix}.denoise_depth_sigma", f"must be > 0 (got {self.denoise_depth_sigma})")
 
 
 @dataclass(frozen=True)
@@ -155,33 +171,57 @@ class AOSettings:
     ----------
     technique : {"none", "ssao", "ssao_blur"}
     samples : int
-        Hemisphere kernel size.
+        Hemisphere kernel size: cosine-distributed ray directions per pixel.
+        32 by default: raw ``ssao`` (one kernel for all pixels) needs them to
+        beat no AO in SSIM on crevices and relief (16 did not).
+    steps : int
+        Depth-buffer tests along each direction's ray (up to ``radius``; the
+        last at ``radius``). 3 by default: 2 left PSNR 3–6 dB lower against
+        the references (occluders between the steps are missed).
     radius : float, metres
         World-space sampling radius; the reference AO uses the same radius as
         the length of its occlusion rays.
     bias : float, metres
         Depth bias against self-occlusion.
+    thickness : float, metres
+        How far behind each visible surface the depth buffer counts as solid
+        (the range check); 0 means ``radius / 2``. Smaller values lose the
+        occlusion of thick objects' hidden sides, larger ones put halos
+        behind thin objects; R/2 gave blurred SSAO a higher SSIM than no AO
+        on all six built-in scenes against their references, R did not
+        (halos behind the thin poles of contact_shadows and distant_sun).
+    noise_size : int, pixels
+        Side of the tiled per-pixel rotation pattern (``ssao_blur`` only: raw
+        ``ssao`` uses one kernel for all pixels).
     blur_radius : int, pixels
-        Half-width of the depth-aware blur (``ssao_blur``).
+        Half-width of the depth-aware blur (``ssao_blur``); 2 (5 taps) spans
+        the 4-pixel noise tile without smearing the occlusion gradient.
     blur_depth_sigma : float
         Relative depth difference at which the bilateral weight falls to e^-½.
-    noise_size : int, pixels
-        Side of the tiled per-pixel rotation pattern.
     """
 
     technique: str = "ssao_blur"
     samples: int = 32
+    steps: int = 3
     radius: float = 0.5
     bias: float = 0.01
-    blur_radius: int = 4
+    thickness: float = 0.0
+    blur_radius: int = 2
     blur_depth_sigma: float = 0.05
     noise_size: int = 4
+
+    @property
+    def effective_thickness(self) -> float:
+        """The range-check thickness in metres (``thickness``, or ``radius / 2`` when 0)."""
+        return self.thickness if self.thickness > 0.0 else 0.5 * self.radius
 
     def validate(self, prefix: str = "ao") -> None:
         _check(self.technique in AO_TECHNIQUES, f"{prefix}.technique", f"must be one of {', '.join(AO_TECHNIQUES)} (got {self.technique!r})")
         _check(1 <= self.samples <= 512, f"{prefix}.samples", f"must be in [1, 512] (got {self.samples})")
+        _check(1 <= self.steps <= 64, f"{prefix}.steps", f"must be in [1, 64] (got {self.steps})")
         _check(self.radius > 0.0 and math.isfinite(self.radius), f"{prefix}.radius", f"must be a positive number of metres (got {self.radius})")
         _check(self.bias >= 0.0, f"{prefix}.bias", f"must be >= 0 (got {self.bias})")
+        _check(self.thickness >= 0.0 and math.isfinite(self.thickness), f"{prefix}.thickness", f"must be >= 0 metres (got {self.thickness})")
         _check(0 <= self.blur_radius <= 32, f"{prefix}.blur_radius", f"must be in [0, 32] (got {self.blur_radius})")
         _check(self.blur_depth_sigma > 0.0, f"{prefix}.blur_depth_sigma", f"must be > 0 (got {self.blur_depth_sigma})")
         _check(1 <= self.noise_size <= 64, f"{prefix}.noise_size", f"must be in [1, 64] (got {self.noise_size})")
@@ -200,6 +240,14 @@ class ShadingSettings:
     exponent_min, exponent_max : float
     roughness_floor : float
         Roughness below this is raised to it (a perfect mirror has no finite exponent).
+    fresnel : bool
+        Schlick's Fresnel on the specular lobe (F0 at normal incidence, 1 at grazing).
+    light_size_widening : bool
+        Widen α by half the light's angular radius before the exponent mapping
+        (Karis 2013, "Real Shading in Unreal Engine 4"), so that an area light's
+        highlight on a smooth surface has the size of its reflection instead of
+        a point's; the normalised lobe keeps the energy. False: n from
+        roughness alone.
     ambient : {"dome", "constant"}
         The ambient radiance is the scene's DomeLight average, or ``ambient_color``.
     ambient_color : (3,) float, W m⁻² sr⁻¹
@@ -212,6 +260,8 @@ class ShadingSettings:
     exponent_min: float = 1.0
     exponent_max: float = 16384.0
     roughness_floor: float = 0.02
+    fresnel: bool = True
+    light_size_widening: bool = True
     ambient: str = "dome"
     ambient_color: tuple[float, float, float] = (0.0, 0.0, 0.0)
     exposure: float = 0.0

@@ -1,0 +1,125 @@
+// Pass 3: direct lighting from one light, added (blended) into two targets:
+//   o_shading = (unshadowed radiance,  w)      w = luminance of the unshadowed irradiance
+//   o_direct  = (shadowed radiance,    w * V)  V = shadow visibility
+// so that visibility = sum(w V) / sum(w) is weighted by each light's contribution.
+// As in the reference, w uses the smooth (interpolated, not normal-mapped)
+// normal; the normal map only changes the shading.
+//
+// Units (DESIGN.md, "Radiometry"): sphere light I = L pi r^2 and E = I cos / d^2
+// (cos smoothed across the horizon while the light's disk straddles it);
+// disk/rect lights as points of intensity L A cos(theta_light); distant light E cos.
+// BRDF: kd / pi + F (n + 8) / (8 pi) (N.H)^n, n from roughness (maths.blinn_phong_exponent).
+#include "common.glsl"
+#include "fullscreen.glsl"
+
+#default LIGHT_KIND LIGHT_SPHERE
+#default FRESNEL 1
+// SPLIT 1: write (radiance, w) and (V, view depth) unblended, so that V can be
+// denoised (ao_blur.glsl) before light_accumulate.glsl adds the light in.
+#default SPLIT 0
+
+#if defined(FRAGMENT_SHADER)
+#include "shadow_lookup.glsl"
+
+uniform sampler2D g_depth;
+uniform sampler2D g_normal;
+uniform sampler2D g_kd;
+uniform sampler2D g_f0;
+uniform sampler2D g_fnormal;
+uniform sampler2D g_vnormal;
+uniform vec3 u_eye;
+uniform vec3 u_light_pos;
+uniform vec3 u_light_dir;      // distant: travel direction; disk/rect: emission normal
+uniform vec3 u_light_power;    // sphere/disk/rect: intensity W/sr (disk/rect: on-axis); distant: irradiance
+uniform float u_exponent_min;
+uniform float u_exponent_max;
+uniform float u_roughness_floor;
+uniform float u_light_radius;      // metres (sphere/disk/rect), 0 for points
+uniform float u_light_tan_half;    // distant: tan of the angular radius
+uniform int u_widen;               // shading.light_size_widening
+
+// Cosine factor of a light of angular radius asin(s) on a surface whose normal
+// is at cos c from its centre: c above the horizon, the smooth
+// (c + s)^2 / (4 s) while the light straddles it, 0 once it has set.
+float horizon_cos(float c, float s) {
+    if (c >= s) return c;
+    if (c <= -s) return 0.0;
+    return (c + s) * (c + s) / (4.0 * s);
+}
+
+layout(location = 0) out vec4 o_shading;
+layout(location = 1) out vec4 o_direct;
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    float depth = texelFetch(g_depth, px, 0).r;
+    if (depth <= 0.0) discard;
+    vec3 p = world_position(gl_FragCoord.xy, depth);
+    vec3 n = texelFetch(g_normal, px, 0).xyz;
+    vec3 fn = texelFetch(g_fnormal, px, 0).xyz;
+    vec4 kd_r = texelFetch(g_kd, px, 0);
+    vec3 f0 = texelFetch(g_f0, px, 0).rgb;
+
+    vec3 l;
+    vec3 e;  // irradiance on a surface facing the light, W/m^2
+#if LIGHT_KIND == LIGHT_DISTANT
+    l = -u_light_dir;
+    e = u_light_power;
+#else
+    vec3 lv = u_light_pos - p;
+    float d2 = max(dot(lv, lv), 1e-12);
+    l = lv * inversesqrt(d2);
+    e = u_light_power / d2;
+#if LIGHT_KIND == LIGHT_AREA
+    e *= max(dot(u_light_dir, -l), 0.0);
+#endif
+#endif
+    vec3 nv = texelFetch(g_vnormal, px, 0).xyz;
+#if LIGHT_KIND == LIGHT_DISTANT
+    float sin_a = u_light_tan_half / sqrt(1.0 + u_light_tan_half * u_light_tan_half);
+#else
+    float sin_a = min(u_light_radius * inversesqrt(d2), 1.0);
+#endif
+    float cos_i = max(dot(n, l), 0.0);
+    float cos_v = max(dot(nv, l), 0.0);
+    if (sin_a > 1e-4) {
+        // part of an area light above the horizon still lights the surface
+        cos_i = horizon_cos(dot(n, l), sin_a);
+        cos_v = horizon_cos(dot(nv, l), sin_a);
+    }
+    if ((cos_i <= 0.0 && cos_v <= 0.0) || max(e.r, max(e.g, e.b)) <= 0.0) discard;
+    vec3 irr = e * cos_i;
+
+    vec3 v = normalize(u_eye - p);
+    vec3 h = normalize(l + v);
+    float r = max(kd_r.a, u_roughness_floor);
+    float alpha = r * r;
+    // A point light's highlight is a dot; an area light's is its reflection.
+    // Widening alpha by half the light's angular radius (Karis 2013) gives the
+    // normalised lobe about the reflection's size, with the same energy.
+#if LIGHT_KIND == LIGHT_DISTANT
+    float ang = u_light_tan_half;
+#else
+    float ang = u_light_radius * inversesqrt(d2);
+#endif
+    if (u_widen != 0) alpha = min(alpha + 0.5 * ang, 1.0);
+    float expo = clamp(2.0 / (alpha * alpha) - 2.0, u_exponent_min, u_exponent_max);
+    float ndh = max(dot(n, h), 0.0);
+    vec3 fres = f0;
+#if FRESNEL
+    fres = f0 + (1.0 - f0) * pow(1.0 - max(dot(v, h), 0.0), 5.0);
+#endif
+    vec3 brdf = kd_r.rgb / PI + fres * ((expo + 8.0) / (8.0 * PI) * pow(ndh, expo));
+    vec3 radiance = brdf * irr;
+    float w = luminance(e) * cos_v;
+    // Light behind the triangle's own plane: the surface shadows itself.
+    float vis = dot(fn, l) > -sin_a ? shadow_visibility(p, fn, l, gl_FragCoord.xy) : 0.0;
+#if SPLIT
+    o_shading = vec4(radiance, w);
+    o_direct = vec4(vis, depth, 0.0, 0.0);
+#else
+    o_shading = vec4(radiance, w);
+    o_direct = vec4(radiance * vis, w * vis);
+#endif
+}
+#endif

@@ -1,0 +1,70 @@
+// Pass 4a: SSAO estimating the reference's quantity: cosine-weighted
+// hemisphere visibility within a world radius R (1 = open).
+//
+// AO_SAMPLES cosine-distributed directions (maths.cosine_hemisphere_kernel)
+// around the smooth normal, rotated per pixel by a tiled noise; each
+// direction's ray is marched in AO_STEPS steps up to R. A step is blocked
+// when it lies behind the depth buffer by less than R (range check: the
+// depth buffer is taken as solid for R behind each visible surface, so a
+// foreground object far in front of the receiver does not occlude it). The fraction of unblocked rays is the estimate. Everything
+// runs in view space, where projecting a point is two multiplies and a divide.
+// Output: (AO, view depth) for the bilateral blur.
+#include "common.glsl"
+#include "fullscreen.glsl"
+
+#default AO_SAMPLES 16
+#default AO_STEPS 4
+
+#if defined(FRAGMENT_SHADER)
+uniform sampler2D g_depth;
+uniform sampler2D g_vnormal;
+uniform sampler2D u_noise;     // (rotation, step jitter) in [0, 1), tiled
+uniform vec3 u_kernel[AO_SAMPLES];
+uniform mat3 u_view_rotation;  // view-from-world rotation
+uniform float u_radius;
+uniform float u_bias;
+uniform float u_thickness;     // the depth buffer counts as solid this far behind each surface
+
+out vec2 o_ao;
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    float depth = texelFetch(g_depth, px, 0).r;
+    if (depth <= 0.0) { o_ao = vec2(1.0, 0.0); return; }
+    vec3 p = view_position(gl_FragCoord.xy, depth);
+    vec3 n = u_view_rotation * texelFetch(g_vnormal, px, 0).xyz;
+    vec2 noise = texelFetch(u_noise, px % textureSize(u_noise, 0), 0).rg;
+    vec3 t, b;
+    basis(n, t, b);
+    float a = 6.28318530718 * noise.r;
+    float c = cos(a), s = sin(a);
+    vec3 rt = c * t + s * b;
+    vec3 rb = -s * t + c * b;
+    vec3 origin = p + n * u_bias;
+    vec2 half_size = 0.5 * u_frame_size;
+    float open = 0.0;
+    for (int i = 0; i < AO_SAMPLES; ++i) {
+        vec3 k = u_kernel[i];
+        vec3 dir = rt * k.x + rb * k.y + n * k.z;
+        bool blocked = false;
+        for (int j = 0; j < AO_STEPS; ++j) {
+            // Jittered steps R (j + 1 - h) / AO_STEPS, h in [0, 1), except the last,
+            // which is at R exactly: behind a thick occluder (a wall, the floor)
+            // the end point is hidden whatever the hit distance below R, so
+            // the estimate has no falloff; earlier steps catch thin occluders.
+            float dist = j == AO_STEPS - 1 ? u_radius : u_radius * (float(j) + 1.0 - noise.g) / float(AO_STEPS);
+            vec3 q = origin + dir * dist;
+            if (q.z >= 0.0) break;
+            vec2 frag = (q.xy * u_proj_scale / -q.z + 1.0) * half_size;
+            if (any(lessThan(frag, vec2(0.0))) || any(greaterThanEqual(frag, u_frame_size))) break;
+            ivec2 tp = ivec2(frag);
+            float zq = texelFetch(g_depth, tp, 0).r;
+            if (zq <= 0.0) continue;
+            float behind = -q.z - zq;
+            if (behind > u_bias && behind < u_thickness) { blocked = true; break; }
+        }
+        open += blocked ? 0.0 : 1.0;
+    }
+    o_ao = vec2(open / float(AO_SAMPLES), depth);
+}
+#endif
