@@ -102,7 +102,10 @@ class SceneReport:
 
     @property
     def all_warnings(self) -> list[tuple[str, str]]:
-        return [("scene", w) for w in self.warnings] + [("GL", w) for w in self.gl_warnings] + [("reference", w) for w in self.reference_warnings]
+        # The renderer repeats some loader warnings (an unsupported material input): show each text once.
+        seen = set(self.warnings)
+        gl = [w for w in dict.fromkeys(self.gl_warnings) if w not in seen]
+        return [("scene", w) for w in dict.fromkeys(self.warnings)] + [("GL", w) for w in gl] + [("reference", w) for w in self.reference_warnings]
 
 
 @dataclass
