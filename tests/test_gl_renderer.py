@@ -84,6 +84,23 @@ def test_render_is_deterministic(ctx):
         np.testing.assert_array_equal(a.aovs[name], c.aovs[name], err_msg=name)
 
 
+def test_renderers_with_their_own_contexts_can_interleave():
+    """Two open Renderers, each with its own EGL context, render alternately as if alone."""
+    sc1 = _plane_scene(blockers=[box("/b", 0.4, (0.2, 1.0, 0.0), 1)])
+    sc2 = _plane_scene()
+    s = RenderSettings()
+    with Renderer(sc1) as r1:
+        alone = r1.render(s, 48, 48)
+        with Renderer(sc2) as r2:
+            other = r2.render(s, 48, 48)
+            again = r1.render(s, 48, 48)
+            other_again = r2.render(s, 48, 48)
+    for name in AOV_NAMES:
+        np.testing.assert_array_equal(alone.aovs[name], again.aovs[name], err_msg=name)
+        np.testing.assert_array_equal(other.aovs[name], other_again.aovs[name], err_msg=name)
+    assert not np.array_equal(alone.aovs["visibility"], other.aovs["visibility"])
+
+
 # ---------------------------------------------------------------- radiometry
 
 

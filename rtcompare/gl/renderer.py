@@ -158,6 +158,7 @@ class Renderer:
         self.cache_shadow_maps = cache_shadow_maps
         self._own_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
+        self._make_current()  # a caller's context may not be the current one
         self.renderer_name = describe(self.ctx)
         self._software = any(k in self.renderer_name.lower() for k in ("llvmpipe", "softpipe", "swrast"))
         self.programs = ProgramCache(self.ctx, SHARED_CONSTANTS)
@@ -192,12 +193,23 @@ class Renderer:
         for sm in getattr(self, "_shadow_maps", {}).values():
             objs += [sm.fbo, sm.texture, sm.depth]
         objs += self._frame_objects()
+        self._make_current()
         for o in objs:
             if o is not None:
                 o.release()
         self.programs.release()
         if self._own_ctx:
             self.ctx.release()
+
+    def _make_current(self) -> None:
+        """Make this renderer's context current (and leave it so).
+
+        Several renderers (one per scene) may be open at once, each with its own
+        EGL context; without this the draws and readbacks of one would go to the
+        context created last. ``with ctx:`` is not used because on exit it
+        leaves no context current (glcontext's EGL backend, moderngl 5.13).
+        """
+        self.ctx.__enter__()
 
     def _warm_up_timer(self) -> None:
         # Mesa's first timer query on a context reports 2^32 - 1 ns: spend it here.
@@ -470,10 +482,14 @@ class Renderer:
         SettingsError
             A non-positive or too large image size.
         """
-        import moderngl
-
         if self._released:
             raise RuntimeError("Renderer.render called after release()")
+        self._make_current()
+        return self._render(settings, width, height)
+
+    def _render(self, settings: RenderSettings | None, width: int, height: int) -> GLResult:
+        import moderngl
+
         settings = RenderSettings() if settings is None else settings
         for name, v in (("width", width), ("height", height)):
             if not isinstance(v, (int, np.integer)) or not 1 <= int(v) <= 8192:
