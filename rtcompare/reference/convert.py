@@ -1,0 +1,400 @@
+"""Scene → Mitsuba 3: the same triangles, texels, lights and camera as the GL renderer sees.
+
+Three Mitsuba scenes are built from one :class:`~rtcompare.scene.model.Scene`, each for
+the estimators that need it (:class:`MitsubaScenes`):
+
+``geometry``
+    The meshes with their BSDFs and the camera; no emitters. Primary rays, AO rays and
+    shadow rays are traced here, so light geometry is never seen by the camera and never
+    occludes (the rasterizer draws no light geometry and its lights cast no shadow on
+    each other).
+``lights``
+    Only the scene's lights (sphere/disk/rect shapes with ``area`` emitters, ``point``,
+    ``directional``): the estimators sample them with
+    ``sample_emitter_direction(..., test_visibility=False)`` and find them along BSDF-sampled
+    directions, independently of what occludes them.
+``direct`` / ``full``
+    Geometry + lights (``direct``), plus the dome and emissive surfaces (``full``), for
+    Mitsuba's native ``direct`` and ``path`` integrators.
+
+Conventions (verified by the tests in ``tests/test_reference_convert.py``)
+------------------------------------------------------------------------
+- Meshes go through ``mi.Mesh`` + ``mi.traverse`` with the Scene's positions, shading
+  normals and uvs; nothing is re-tessellated or re-smoothed.
+- Textures become ``bitmap`` textures from the decoded float arrays (``raw``: float
+  bitmaps are never sRGB-decoded again). Mitsuba looks up row 0 at v = 0 while the
+  Scene's row 0 is the top of the image (st t = 1), so rows are flipped once here.
+- Materials: ``principled`` with base_color, metallic, roughness and
+  ``specular = F0 / 0.08`` (F0 from the material's ior, 0.04 for ior 1.5 ↔ specular 0.5);
+  the specular workflow maps the luminance of ``specular_color`` to ``specular`` with
+  metallic 0 (principled has no coloured dielectric F0). Normal maps: ``normalmap`` with the
+  tangent-space texture re-encoded to [0, 1]. Cut-outs: ``mask`` with a binary,
+  nearest-filtered opacity (opacity >= threshold), i.e. an alpha test, not a blend.
+  Every BSDF is ``twosided`` (both renderers shade back faces).
+- SphereLight → ``sphere`` + ``area`` (radiance as given; ``treat_as_point`` → ``point`` of
+  intensity L·π·r²); DiskLight → ``disk``; RectLight → ``rectangle``; DistantLight with an
+  angle → a far ``sphere`` emitter at distance D subtending the angle (radius D·sin(θ/2),
+  radiance E / (π·sin²(θ/2)), so the irradiance is E); angle 0 → ``directional``.
+  DomeLight → ``constant`` or ``envmap`` (``bitmap=`` texture × radiance, ``to_world`` =
+  the light's rotation; Mitsuba's latlong puts -Z at u = 0 and +X at u = 0.25, as Storm does).
+- Camera → ``perspective`` with ``fov_axis = 'y'`` and ``Camera.fov_y(width / height)``;
+  Mitsuba's camera frame is (+X left, +Y up, +Z forward), ours (+X right, +Y up, -Z forward).
+- ``mi.load_dict(..., optimize=False)``: shape merging can corrupt ``scene.bbox()`` and with it
+  the shadow rays of directional and environment emitters.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import SceneError
+from ..scene.model import (
+    Camera,
+    DiskLight,
+    DistantLight,
+    DomeLight,
+    Material,
+    RectLight,
+    Scene,
+    SphereLight,
+    Texture,
+)
+from .backend import init_mitsuba
+
+# F0 of the principled BSDF's dielectric layer per unit of its ``specular`` parameter.
+PRINCIPLED_F0_PER_SPECULAR = 0.08
+# Distance of the sphere that stands in for a DistantLight, in units of the scene's size.
+SUN_DISTANCE_FACTOR = 1.0e3
+MIN_SUN_DISTANCE = 1.0e3  # metres
+
+
+def specular_from_ior(ior: float) -> float:
+    """Principled ``specular`` giving the Fresnel F0 = ((ior − 1)/(ior + 1))² (ior 1.5 → 0.5)."""
+    f0 = ((ior - 1.0) / (ior + 1.0)) ** 2
+    return float(min(max(f0 / PRINCIPLED_F0_PER_SPECULAR, 0.0), 1.0))
+
+
+def sun_sphere(light: DistantLight, scene_center: np.ndarray, scene_radius: float) -> tuple[np.ndarray, float, float, np.ndarray]:
+    """Far sphere emitter equivalent to a DistantLight of non-zero angle.
+
+    Returns
+    -------
+    center : (3,) float64, metres
+    distance : float, metres (from ``scene_center``)
+    radius : float, metres, D·sin(θ/2)
+    radiance : (3,) float64, E / (π·sin²(θ/2))
+
+    Notes
+    -----
+    Seen from ``scene_center`` the sphere subtends a cone of half-angle θ/2, so a surface
+    facing it receives E = L·π·sin²(θ/2) exactly; elsewhere in the scene the error is of
+    order (scene radius / D)².
+    """
+    d = max(MIN_SUN_DISTANCE, SUN_DISTANCE_FACTOR * max(scene_radius, 1.0))
+    s = math.sin(light.half_angle)
+    center = np.asarray(scene_center, dtype=np.float64) - d * np.asarray(light.direction, dtype=np.float64)
+    return center, d, d * s, np.asarray(light.irradiance, dtype=np.float64) / (math.pi * s * s)
+
+
+def mitsuba_camera_to_world(camera: Camera) -> np.ndarray:
+    """(4, 4) Mitsuba ``to_world`` of the camera: our camera frame with X and Z negated."""
+    return np.asarray(camera.world_from_camera, dtype=np.float64) @ np.diag([-1.0, 1.0, -1.0, 1.0])
+
+
+def frame_to_world(position, z_axis, x_scale: float, y_scale: float, x_axis=None) -> np.ndarray:
+    """(4, 4) transform taking local +Z onto ``z_axis`` at ``position`` with local X/Y scaled."""
+    z = np.asarray(z_axis, dtype=np.float64)
+    z = z / np.linalg.norm(z)
+    if x_axis is None:
+        helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        x = np.cross(helper, z)
+    else:
+        x = np.asarray(x_axis, dtype=np.float64) - z * float(np.dot(x_axis, z))
+    x = x / np.linalg.norm(x)
+    y = np.cross(z, x)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x * x_scale, y * y_scale, z, position
+    return m
+
+
+@dataclass
+class MitsubaScenes:
+    """The Mitsuba scenes of one Scene at one resolution (see the module docstring).
+
+    Attributes
+    ----------
+    geometry, lights : mi.Scene
+    sensor : mi.Sensor
+        Perspective camera of ``geometry`` (film ``width`` × ``height``).
+    has_cutouts : bool
+        Some material is alpha-tested: rays must step through ``mask`` holes.
+    warnings : list of str
+        What the conversion approximated (one line each).
+    """
+
+    source: Scene
+    width: int
+    height: int
+    geometry: Any
+    lights: Any
+    sensor: Any
+    has_cutouts: bool
+    warnings: list[str]
+    _direct: Any = None
+    _full: Any = None
+
+    @property
+    def direct(self):
+        """Geometry + lights (no dome, no emission) for the native ``direct`` integrator."""
+        if self._direct is None:
+            self._direct = _Builder(self.source, self.width, self.height).load(lights=True)
+        return self._direct
+
+    @property
+    def full(self):
+        """Everything (lights, dome, emissive surfaces) for the native ``path`` integrator."""
+        if self._full is None:
+            self._full = _Builder(self.source, self.width, self.height).load(lights=True, dome=True, emission=True)
+        return self._full
+
+
+def to_mitsuba(scene: Scene, width: int, height: int) -> MitsubaScenes:
+    """Convert ``scene`` for rendering at ``width`` × ``height`` pixels."""
+    init_mitsuba()
+    b = _Builder(scene, width, height)
+    geometry = b.load()
+    lights = b.load(meshes=False, lights=True, camera=False)
+    if not any(not isinstance(l, DomeLight) for l in scene.lights):
+        b.warnings.append(f"{scene.name}: no light other than the dome: visibility, shading and direct are black")
+    return MitsubaScenes(scene, width, height, geometry, lights, geometry.sensors()[0], b.has_cutouts, b.warnings)
+
+
+class _Builder:
+    def __init__(self, scene: Scene, width: int, height: int) -> None:
+        import mitsuba as mi
+
+        self.mi = mi
+        self.scene = scene
+        self.width = int(width)
+        self.height = int(height)
+        self.warnings: list[str] = []
+        self._bitmaps: dict[tuple[int, str], Any] = {}
+        self.has_cutouts = any(m.has_cutout for m in scene.materials)
+        lo, hi = scene.bounds
+        self.center = (lo + hi) / 2.0
+        self.radius = float(np.linalg.norm(hi - lo)) / 2.0
+
+    # ------------------------------------------------------------------ textures
+
+    def _bitmap(self, tex: Texture, kind: str, channels: int):
+        """A mi.Bitmap of the texture's data prepared for ``kind`` (cached)."""
+        key = (id(tex), kind)
+        if key not in self._bitmaps:
+            data = np.asarray(tex.data, dtype=np.float32)
+            if channels == 3:
+                data = np.repeat(data[:, :, :1], 3, axis=2) if data.shape[2] < 3 else data[:, :, :3]
+            else:
+                data = data[:, :, :1]
+            if kind == "normal":
+                data = data * 0.5 + 0.5  # normalmap decodes 2x − 1
+            elif kind == "cutout":
+                raise AssertionError("cut-outs use _cutout_bitmap")
+            self._bitmaps[key] = self.mi.Bitmap(np.ascontiguousarray(data[::-1]))
+        return self._bitmaps[key]
+
+    def _wrap(self, tex: Texture) -> str:
+        if tex.wrap_s != tex.wrap_t:
+            self.warnings.append(f"{tex.source}: wrap modes {tex.wrap_s}/{tex.wrap_t} differ; Mitsuba uses {tex.wrap_s} for both")
+        if tex.wrap_s == "black":
+            self.warnings.append(f"{tex.source}: wrap mode 'black' is not supported by Mitsuba; using 'clamp'")
+            return "clamp"
+        return tex.wrap_s
+
+    def _texture(self, tex: Texture, kind: str, channels: int) -> dict:
+        return {
+            "type": "bitmap",
+            "bitmap": self._bitmap(tex, kind, channels),
+            "raw": True,
+            "wrap_mode": self._wrap(tex),
+            "filter_type": "bilinear",
+        }
+
+    def _color(self, value, kind: str = "color"):
+        if isinstance(value, Texture):
+            return self._texture(value, kind, 3)
+        return {"type": "rgb", "value": [float(x) for x in value]}
+
+    def _scalar(self, value, kind: str = "scalar"):
+        if isinstance(value, Texture):
+            return self._texture(value, kind, 1)
+        return float(value)
+
+    # ------------------------------------------------------------------ materials
+
+    def _bsdf(self, mat: Material) -> dict:
+        if mat.use_specular_workflow:
+            spec = mat.specular_color
+            if isinstance(spec, Texture):
+                f0 = float(np.dot(spec.mean[:3] if spec.mean.size >= 3 else np.repeat(spec.mean[:1], 3), [0.2126, 0.7152, 0.0722]))
+                self.warnings.append(f"{mat.name}: textured specularColor replaced by its mean luminance F0 = {f0:.3f}")
+            else:
+                f0 = float(np.dot(spec, [0.2126, 0.7152, 0.0722]))
+            specular = float(min(max(f0 / PRINCIPLED_F0_PER_SPECULAR, 0.0), 1.0))
+            metallic: Any = 0.0
+        else:
+            specular = specular_from_ior(mat.ior)
+            metallic = self._scalar(mat.metallic)
+        bsdf: dict = {
+            "type": "principled",
+            "base_color": self._color(mat.diffuse_color),
+            "metallic": metallic,
+            "roughness": self._scalar(mat.roughness),
+            "specular": specular,
+        }
+        if mat.normal is not None:
+            bsdf = {"type": "normalmap", "normalmap": self._texture(mat.normal, "normal", 3), "bsdf": bsdf}
+        bsdf = {"type": "twosided", "bsdf": bsdf}
+        if mat.opacity_threshold > 0.0:
+            if isinstance(mat.opacity, Texture):
+                data = (np.asarray(mat.opacity.data[:, :, :1], dtype=np.float32) >= mat.opacity_threshold).astype(np.float32)
+                opacity: Any = {
+                    "type": "bitmap",
+                    "bitmap": self.mi.Bitmap(np.ascontiguousarray(data[::-1])),
+                    "raw": True,
+                    "wrap_mode": self._wrap(mat.opacity),
+                    "filter_type": "nearest",
+                }
+                bsdf = {"type": "mask", "opacity": opacity, "bsdf": bsdf}
+            elif mat.opacity < mat.opacity_threshold:
+                bsdf = {"type": "mask", "opacity": 0.0, "bsdf": bsdf}
+        elif (isinstance(mat.opacity, Texture) or mat.opacity < 1.0):
+            self.warnings.append(f"{mat.name}: partial opacity without an opacityThreshold is rendered opaque")
+        return bsdf
+
+    def _emission(self, mat: Material):
+        e = mat.emissive_color
+        if isinstance(e, Texture):
+            return {"type": "area", "radiance": self._texture(e, "color", 3)}
+        if max(e) > 0.0:
+            return {"type": "area", "radiance": {"type": "rgb", "value": [float(x) for x in e]}}
+        return None
+
+    # ------------------------------------------------------------------ shapes
+
+    def _mesh(self, index: int, emission: bool):
+        mi = self.mi
+        m = self.scene.meshes[index]
+        mat = self.scene.materials[m.material]
+        props = mi.Properties()
+        props["bsdf"] = mi.load_dict(self._bsdf(mat))
+        if emission:
+            em = self._emission(mat)
+            if em is not None:
+                props["emitter"] = mi.load_dict(em)
+        has_uv = m.uvs is not None
+        mesh = mi.Mesh(
+            f"mesh{index}",
+            vertex_count=int(m.positions.shape[0]),
+            face_count=int(m.indices.shape[0]),
+            props=props,
+            has_vertex_normals=True,
+            has_vertex_texcoords=has_uv,
+        )
+        params = mi.traverse(mesh)
+        params["vertex_positions"] = mi.Float(np.ascontiguousarray(m.positions, dtype=np.float32).reshape(-1))
+        params["vertex_normals"] = mi.Float(np.ascontiguousarray(m.normals, dtype=np.float32).reshape(-1))
+        params["faces"] = mi.UInt32(np.ascontiguousarray(m.indices, dtype=np.uint32).reshape(-1))
+        if has_uv:
+            params["vertex_texcoords"] = mi.Float(np.ascontiguousarray(m.uvs, dtype=np.float32).reshape(-1))
+        params.update()
+        return mesh
+
+    def _lights(self) -> dict:
+        mi = self.mi
+        out: dict = {}
+        for i, light in enumerate(self.scene.lights):
+            key = f"light{i}"
+            if isinstance(light, SphereLight):
+                if light.treat_as_point or light.radius <= 0.0:
+                    out[key] = {"type": "point", "position": list(light.position), "intensity": _rgb(light.intensity)}
+                else:
+                    out[key] = {
+                        "type": "sphere",
+                        "center": list(light.position),
+                        "radius": light.radius,
+                        "emitter": {"type": "area", "radiance": _rgb(light.radiance)},
+                    }
+            elif isinstance(light, DistantLight):
+                if light.angle <= 0.0:
+                    out[key] = {"type": "directional", "direction": list(light.direction), "irradiance": _rgb(light.irradiance)}
+                else:
+                    if light.angle < 0.5:
+                        self.warnings.append(f"{light.name}: angle {light.angle}° < 0.5°: float32 cone sampling biases the irradiance (about +10 % at 0.1°)")
+                    c, _, r, radiance = sun_sphere(light, self.center, self.radius)
+                    out[key] = {"type": "sphere", "center": c.tolist(), "radius": r, "emitter": {"type": "area", "radiance": _rgb(radiance)}}
+            elif isinstance(light, DiskLight):
+                m = frame_to_world(light.position, light.normal, light.radius, light.radius)
+                out[key] = {"type": "disk", "to_world": mi.ScalarTransform4f(m.tolist()), "emitter": {"type": "area", "radiance": _rgb(light.radiance)}}
+            elif isinstance(light, RectLight):
+                u = np.asarray(light.u_axis)
+                v = np.asarray(light.v_axis)
+                n = light.normal
+                # Columns (-u/2, v/2, n) keep the determinant positive with +Z = the emission side.
+                m = np.eye(4)
+                m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = -u / 2.0, v / 2.0, n, light.position
+                out[key] = {"type": "rectangle", "to_world": mi.ScalarTransform4f(m.tolist()), "emitter": {"type": "area", "radiance": _rgb(light.radiance)}}
+            elif isinstance(light, DomeLight):
+                continue
+            else:  # pragma: no cover - the model has no other light types
+                raise SceneError(f"{self.scene.name}: unsupported light {type(light).__name__}")
+        return out
+
+    def _dome(self):
+        dome = self.scene.dome
+        if dome is None:
+            return None
+        if dome.texture is None:
+            return {"type": "constant", "radiance": _rgb(dome.radiance)}
+        data = np.asarray(dome.texture.data, dtype=np.float32)
+        data = np.repeat(data[:, :, :1], 3, axis=2) if data.shape[2] < 3 else data[:, :, :3]
+        data = data * np.asarray(dome.radiance, dtype=np.float32)
+        m = np.eye(4)
+        m[:3, :3] = dome.world_from_light
+        return {"type": "envmap", "bitmap": self.mi.Bitmap(np.ascontiguousarray(data)), "to_world": self.mi.ScalarTransform4f(m.tolist())}
+
+    def _sensor(self) -> dict:
+        cam = self.scene.camera
+        return {
+            "type": "perspective",
+            "to_world": self.mi.ScalarTransform4f(mitsuba_camera_to_world(cam).tolist()),
+            "fov": float(cam.fov_y(self.width / self.height)),
+            "fov_axis": "y",
+            "near_clip": float(cam.near),
+            "far_clip": float(cam.far),
+            "film": {"type": "hdrfilm", "width": self.width, "height": self.height, "rfilter": {"type": "box"}, "pixel_format": "rgb"},
+            "sampler": {"type": "independent", "sample_count": 1},
+        }
+
+    def load(self, *, meshes: bool = True, lights: bool = False, dome: bool = False, emission: bool = False, camera: bool = True):
+        d: dict = {"type": "scene"}
+        if camera:
+            d["sensor"] = self._sensor()
+        if meshes:
+            for i in range(len(self.scene.meshes)):
+                if self.scene.meshes[i].triangle_count:
+                    d[f"mesh{i}"] = self._mesh(i, emission)
+        if lights:
+            d.update(self._lights())
+        if dome:
+            env = self._dome()
+            if env is not None:
+                d["dome"] = env
+        return self.mi.load_dict(d, optimize=False)
+
+
+def _rgb(v) -> dict:
+    return {"type": "rgb", "value": [float(x) for x in np.asarray(v, dtype=np.float64).reshape(3)]}

@@ -1,0 +1,193 @@
+"""Per-sample estimators of the reference AOVs (Dr.Jit, vectorised over (pixel, sample) lanes).
+
+Every estimator receives the primary hit of its lane's pixel-centre ray in the
+``geometry`` scene (see :mod:`rtcompare.reference.convert`) and returns the values to
+accumulate for that lane; :mod:`rtcompare.reference.render` sums them per pixel.
+
+``visibility``
+    One light sample (``lights.sample_emitter_direction``, no visibility test) gives the
+    unshadowed irradiance contribution E = lum(weight)·max(0, n·ω); a shadow ray in the
+    geometry scene gives the shadowed one. The AOV is ΣE_shadowed / ΣE_unshadowed per
+    pixel (light-weighted over all lights), ``lit`` is ΣE_unshadowed > ε.
+``ao``
+    Cosine-weighted direction about the shading normal; occluded when a surface lies
+    within ``radius`` (or the direction is below the geometric surface). 1 = open.
+``shading``
+    Direct lighting with the real BSDF and the shadow test off: one light sample and one
+    BSDF sample against the lights alone, combined with the power heuristic (the BSDF
+    sample is what finds highlights of near-mirror materials).
+``direct`` / ``color``
+    Mitsuba's native ``direct`` and ``path`` integrators, called through ``sample()`` on a
+    ray that starts just in front of the primary hit (so light geometry between camera and
+    surface is skipped, as in the rasterizer); ``color`` of a pixel that hits nothing is
+    the dome's radiance in that direction.
+
+Normals: the interpolated shading normal (normal maps are the BSDF's business) turned
+to the side the camera sees, so back faces behave like front faces.
+
+Cut-outs (``mask`` BSDFs with a binary opacity) are stepped through by primary, shadow
+and AO rays alike (:func:`first_hit`, :func:`occluded`), up to :data:`MAX_CUTOUT_LAYERS`
+layers.
+"""
+
+from __future__ import annotations
+
+MAX_CUTOUT_LAYERS = 4
+# A primary ray handed to a native integrator starts this fraction of the hit distance
+# in front of the surface.
+NATIVE_START_OFFSET = 1.0e-3
+
+
+def _mi():
+    import drjit as dr
+    import mitsuba as mi
+
+    return mi, dr
+
+
+def _passes(si, active):
+    """Lanes whose hit is a hole of a cut-out (null transmission of a ``mask`` BSDF)."""
+    mi, dr = _mi()
+    bsdf = si.bsdf()
+    return active & si.is_valid() & (bsdf.eval_null_transmission(si, active)[0] > 0.5)
+
+
+def first_hit(scene, ray, has_cutouts: bool):
+    """First surface along ``ray`` that is not a cut-out hole (SurfaceInteraction3f)."""
+    mi, dr = _mi()
+    si = scene.ray_intersect(ray)
+    if not has_cutouts:
+        return si
+    # Unrolled (no early exit): evaluating a mask mid-kernel would materialise every lane's
+    # interaction in memory.
+    for _ in range(MAX_CUTOUT_LAYERS):
+        through = _passes(si, dr.full(mi.Bool, True, dr.width(si.t)))
+        nxt = scene.ray_intersect(si.spawn_ray(ray.d), through)
+        si = dr.select(through, nxt, si)
+    return si
+
+
+def occluded(scene, ray, has_cutouts: bool, active):
+    """Bool per lane: something opaque lies along ``ray`` before ``ray.maxt``."""
+    mi, dr = _mi()
+    if not has_cutouts:
+        return scene.ray_test(ray, active)
+    blocked = dr.full(mi.Bool, False, dr.width(active))
+    pending = mi.Bool(active)
+    r = mi.Ray3f(ray)
+    for _ in range(MAX_CUTOUT_LAYERS):
+        si = scene.ray_intersect(r, pending)
+        hit = pending & si.is_valid()
+        hole = _passes(si, hit)
+        blocked |= hit & ~hole
+        pending = hole
+        r = si.spawn_ray(ray.d)
+        r.maxt = dr.maximum(ray.maxt - dr.norm(si.p - ray.o), 0.0)
+    return blocked
+
+
+def oriented_normals(si, ray):
+    """(shading normal, geometric normal), both turned towards the camera side."""
+    mi, dr = _mi()
+    flip = dr.dot(si.n, ray.d) > 0
+    n_sh = dr.select(flip, -si.sh_frame.n, si.sh_frame.n)
+    n_g = dr.select(flip, -si.n, si.n)
+    return n_sh, n_g
+
+
+def _luminance(c):
+    return c[0] * 0.2126 + c[1] * 0.7152 + c[2] * 0.0722
+
+
+def _shadow_ray(si, ds):
+    mi, dr = _mi()
+    delta_dir = mi.has_flag(ds.emitter.flags(), mi.EmitterFlags.DeltaDirection)
+    r_to = si.spawn_ray_to(ds.p)
+    r_dir = si.spawn_ray(ds.d)
+    return dr.select(delta_dir, r_dir, r_to)
+
+
+def visibility(ms, si, ray, sampler, active):
+    """Returns {'shadowed': Float, 'unshadowed': Float} irradiance contributions (luminance)."""
+    mi, dr = _mi()
+    n_sh, _ = oriented_normals(si, ray)
+    ds, w = ms.lights.sample_emitter_direction(si, sampler.next_2d(active), False, active)
+    cos = dr.maximum(dr.dot(n_sh, ds.d), 0.0)
+    e = dr.select(active & (ds.pdf > 0), _luminance(w) * cos, 0.0)
+    occ = occluded(ms.geometry, _shadow_ray(si, ds), ms.has_cutouts, active & (e > 0))
+    return {"shadowed": dr.select(occ, 0.0, e), "unshadowed": e}
+
+
+def ao(ms, si, ray, sampler, active, radius: float):
+    """Returns {'ao': Float}: 1 when the cosine-sampled ray is open within ``radius``."""
+    mi, dr = _mi()
+    n_sh, n_g = oriented_normals(si, ray)
+    local = mi.warp.square_to_cosine_hemisphere(sampler.next_2d(active))
+    d = mi.Frame3f(n_sh).to_world(local)
+    below = dr.dot(d, n_g) <= 0.0
+    r = si.spawn_ray(d)
+    r.maxt = radius
+    occ = below | occluded(ms.geometry, r, ms.has_cutouts, active & ~below)
+    return {"ao": dr.select(active & ~occ, 1.0, 0.0)}
+
+
+def _power(a, b):
+    mi, dr = _mi()
+    a2 = a * a
+    return dr.detach(dr.select(a2 > 0, a2 / (a2 + b * b), 0.0))
+
+
+def shading(ms, si, ray, sampler, active):
+    """Returns {'shading': Color3f}: unshadowed direct radiance towards the camera (MIS)."""
+    mi, dr = _mi()
+    ctx = mi.BSDFContext()
+    bsdf = si.bsdf(ray)
+    lights = ms.lights
+
+    # Light sample.
+    ds, w_em = lights.sample_emitter_direction(si, sampler.next_2d(active), False, active)
+    active_e = active & (ds.pdf > 0)
+    wo = si.to_local(ds.d)
+    f, pdf_b = bsdf.eval_pdf(ctx, si, wo, active_e)
+    mis_e = dr.select(ds.delta, 1.0, _power(ds.pdf, pdf_b))
+    result = dr.select(active_e, f * w_em * mis_e, 0.0)
+
+    # BSDF sample, looking for the lights alone (no occluders).
+    bs, w_b = bsdf.sample(ctx, si, sampler.next_1d(active), sampler.next_2d(active), active)
+    active_b = active & (bs.pdf > 0) & dr.any(w_b != 0)
+    ray_b = si.spawn_ray(si.to_world(bs.wo))
+    si_l = lights.ray_intersect(ray_b, active_b)
+    emitter = si_l.emitter(lights, active_b)
+    active_l = active_b & (emitter != None)  # noqa: E711 - Dr.Jit pointer comparison
+    le = emitter.eval(si_l, active_l)
+    ds_b = mi.DirectionSample3f(lights, si_l, si)
+    delta_b = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
+    pdf_e = lights.pdf_emitter_direction(si, ds_b, active_l & ~delta_b)
+    mis_b = dr.select(delta_b, 1.0, _power(bs.pdf, pdf_e))
+    result += dr.select(active_l, w_b * le * mis_b, 0.0)
+    return {"shading": result}
+
+
+def native_ray(si, ray):
+    """A copy of the primary ray that starts just in front of its hit."""
+    mi, dr = _mi()
+    r = mi.Ray3f(ray)
+    back = dr.maximum(si.t * NATIVE_START_OFFSET, 1.0e-5)
+    r.o = dr.select(si.is_valid(), si.p - ray.d * back, ray.o)
+    return r
+
+
+def native(integrator, scene, si, ray, sampler, active, environment=None):
+    """Returns {'radiance': Color3f} from a native integrator's ``sample()``."""
+    mi, dr = _mi()
+    r = native_ray(si, ray)
+    hit = active & si.is_valid()
+    spec, _, _ = integrator.sample(scene, sampler, r, None, hit)
+    result = dr.select(hit, mi.Color3f(spec), 0.0)
+    if environment is not None:
+        miss = active & ~si.is_valid()
+        si_env = dr.zeros(mi.SurfaceInteraction3f)
+        si_env.wi = -ray.d
+        si_env.p = ray.o
+        result += dr.select(miss, mi.Color3f(environment.eval(si_env, miss)), 0.0)
+    return {"radiance": result}

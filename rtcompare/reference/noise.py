@@ -1,0 +1,102 @@
+"""Noise floor of a reference from two independent halves (pure numpy / scikit-image).
+
+A reference is the mean of two independent renders ("halves") of n samples each.
+If each half has per-pixel variance σ², the difference of the halves has variance
+2σ² while the full estimate has σ²/2, a quarter of it; so the PSNR of the full
+reference against the (unknown) converged image is
+
+    floor = PSNR(half₁, half₂) + 10·log10(4) ≈ PSNR(half₁, half₂) + 6.02 dB.
+
+The per-pixel variance of the full estimate is estimated, without bias and
+whatever the sampler's stratification, by (half₁ − half₂)² / 4. It has one degree
+of freedom per pixel: average it over a window before using it as a per-pixel σ².
+
+Notes
+-----
+PSNR = 10·log10(data_range² / MSE) over the masked pixels and all channels
+(identical images give ``inf``). SSIM follows Wang et al. (2004): gaussian weights,
+σ = 1.5, no sample-covariance correction, K1 = 0.01, K2 = 0.03, computed with
+``skimage.metrics.structural_similarity`` on the whole image and averaged over the
+mask. Both run on display values for colour AOVs (see :func:`metric_space`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+HALVES_GAIN_DB = 10.0 * math.log10(4.0)  # 6.02 dB
+
+
+def masked_psnr(a: np.ndarray, b: np.ndarray, *, mask: np.ndarray | None = None, data_range: float) -> float:
+    """PSNR in dB of (H, W, C) images over the pixels where ``mask`` ((H, W) or (H, W, 1)) is true."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    sel = _mask2d(mask, a.shape)
+    if not sel.any():
+        return float("nan")
+    mse = float(np.mean((a[sel] - b[sel]) ** 2))
+    if mse == 0.0:
+        return float("inf")
+    return 10.0 * math.log10(data_range * data_range / mse)
+
+
+def masked_ssim(a: np.ndarray, b: np.ndarray, *, mask: np.ndarray | None = None, data_range: float) -> float:
+    """Mean Wang et al. SSIM of (H, W, C) images over ``mask`` (see the module Notes)."""
+    from skimage.metrics import structural_similarity
+
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    sel = _mask2d(mask, a.shape)
+    if not sel.any():
+        return float("nan")
+    _, smap = structural_similarity(
+        a,
+        b,
+        data_range=data_range,
+        channel_axis=2,
+        gaussian_weights=True,
+        sigma=1.5,
+        use_sample_covariance=False,
+        full=True,
+    )
+    smap = smap.mean(axis=2) if smap.ndim == 3 else smap
+    return float(smap[sel].mean())
+
+
+def _mask2d(mask, shape) -> np.ndarray:
+    if mask is None:
+        return np.ones(shape[:2], dtype=bool)
+    m = np.asarray(mask)
+    if m.ndim == 3:
+        m = m[:, :, 0]
+    return m > 0.5
+
+
+def noise_floor(half1: np.ndarray, half2: np.ndarray, *, mask: np.ndarray | None, data_range: float = 1.0) -> tuple[float, float]:
+    """(floor PSNR in dB, SSIM between the halves) for values already in metric space."""
+    return (
+        masked_psnr(half1, half2, mask=mask, data_range=data_range) + HALVES_GAIN_DB,
+        masked_ssim(half1, half2, mask=mask, data_range=data_range),
+    )
+
+
+def variance_of_mean(half1: np.ndarray, half2: np.ndarray) -> np.ndarray:
+    """(H, W, C) float32 unbiased per-pixel variance of (half₁ + half₂)/2 (one degree of freedom)."""
+    d = np.asarray(half1, dtype=np.float64) - np.asarray(half2, dtype=np.float64)
+    return (d * d / 4.0).astype(np.float32)
+
+
+def spp_for_target(spp: int, floor_db: float, target_db: float, *, cap: int, minimum_step: int = 2) -> int:
+    """Samples predicted to reach ``target_db`` from a floor measured at ``spp``.
+
+    Assumes the Monte Carlo rate (MSE ∝ 1/spp, +3 dB per doubling), which is
+    conservative for stratified samplers; rounds up to a power of two, at least
+    ``minimum_step``·spp, at most ``cap``.
+    """
+    if not math.isfinite(floor_db):
+        return min(cap, spp * minimum_step)
+    want = spp * 10.0 ** ((target_db - floor_db) / 10.0)
+    want = max(want, spp * minimum_step)
+    return int(min(cap, 2 ** math.ceil(math.log2(want))))

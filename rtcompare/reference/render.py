@@ -1,0 +1,391 @@
+"""The pixel-centre render loop, the two-halves noise floor and adaptive sampling.
+
+One loop serves every AOV: lane ``i`` of a pass is sample ``i % n`` of pixel ``i // n``
+(n samples per pixel per pass, pixel-major so that ``dr.scatter_add(...,
+mode=Local)`` can reduce neighbouring lanes before the atomic add), its primary ray
+goes through the pixel centre exactly like the rasterizer's, and the samples buy
+effect samples only (light, hemisphere and BSDF directions). Passes keep each
+wavefront under :data:`MAX_LANES`; the sampler is seeded once for the total sample
+count and ``advance()``-d between passes, so a stratified sampler stratifies over
+all of a half's samples.
+
+A reference is two independent halves (seeds ``2·seed`` and ``2·seed + 1``): the
+image is their mean, the floor PSNR(half₁, half₂) + 6.02 dB, the variance
+(half₁ − half₂)²/4 (see :mod:`rtcompare.reference.noise`). Without an explicit
+``spp``, a pilot of :data:`PILOT_SPP` samples is measured and the count raised
+(predicted from the 1/spp rate, rounded up to a power of two) until the floor
+reaches :data:`TARGETS_DB` or :data:`MAX_SPP` / the time budget stops it; every
+attempt is recorded in :attr:`ReferenceResult.history`.
+
+Metric space for the floor: ``visibility`` and ``ao`` as they are (data range 1);
+``shading``, ``direct`` and ``color`` on display values
+(``rtcompare.color.to_display`` with the camera's exposure plus
+``settings.shading.exposure``), as the effects score them. Pixels: the effect's mask,
+i.e. coverage (``mask``), coverage ∧ ``lit`` for visibility, every pixel for color.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..color import to_display
+from ..errors import SettingsError
+from ..scene.model import Scene
+from ..settings import RenderSettings
+from . import estimators as est
+from .backend import init_mitsuba, mitsuba_version
+from .convert import MitsubaScenes, to_mitsuba
+from .noise import noise_floor, spp_for_target, variance_of_mean
+
+AOVS = ("visibility", "ao", "shading", "direct", "color")
+CHANNELS = {"visibility": 1, "ao": 1, "shading": 3, "direct": 3, "color": 3}
+DISPLAY_AOVS = frozenset({"shading", "direct", "color"})
+TARGETS_DB = {"visibility": 45.0, "ao": 45.0, "shading": 45.0, "direct": 45.0, "color": 42.0}
+# Total samples per pixel (both halves) at most, when chosen adaptively.
+MAX_SPP = {"visibility": 8192, "ao": 8192, "shading": 8192, "direct": 8192, "color": 2048}
+PILOT_SPP = 32  # total, both halves
+MAX_LANES = 1 << 22
+PATH_MAX_DEPTH = 8
+DEFAULT_SAMPLER = "multijitter"
+SAMPLERS = ("multijitter", "ldsampler", "stratified", "independent")
+# lit = unshadowed irradiance > LIT_EPSILON × its 99th percentile over the covered pixels.
+LIT_EPSILON = 1.0e-3
+
+
+@dataclass
+class ReferenceResult:
+    """A rendered reference AOV.
+
+    Attributes
+    ----------
+    aov : str
+    image : (H, W, C) float32
+        Linear (radiance for shading/direct/color, W m⁻² sr⁻¹; [0, 1] for visibility/ao).
+    variance : (H, W, C) float32
+        Unbiased per-pixel variance of ``image`` (one degree of freedom).
+    mask : (H, W, 1) float32
+        Geometry coverage of the pixel-centre rays (0 or 1).
+    lit : (H, W, 1) float32 or None
+        Unshadowed irradiance > ε (visibility only).
+    half1, half2 : (H, W, C) float32
+        The two independent halves (``image`` is their mean, or ΣS/ΣU for visibility).
+    floor_psnr : float, dB
+    floor_ssim : float
+    target_db : float
+    spp : int
+        Total samples per pixel (both halves).
+    seed : int
+    sampler : str
+    seconds : float
+        Wall time of every attempt together.
+    history : list of dict
+        One entry per attempt: spp, floor_psnr, floor_ssim, seconds.
+    integrator : dict
+        What produced the AOV (estimator, max depth, ...).
+    """
+
+    aov: str
+    image: np.ndarray
+    variance: np.ndarray
+    mask: np.ndarray
+    lit: np.ndarray | None
+    half1: np.ndarray
+    half2: np.ndarray
+    floor_psnr: float
+    floor_ssim: float
+    target_db: float
+    spp: int
+    seed: int
+    sampler: str
+    seconds: float
+    width: int
+    height: int
+    variant: str
+    mitsuba_version: str
+    history: list = field(default_factory=list)
+    integrator: dict = field(default_factory=dict)
+    warnings: tuple = ()
+
+    @property
+    def target_met(self) -> bool:
+        return bool(self.floor_psnr >= self.target_db)
+
+
+def _check_aov(aov: str) -> None:
+    if aov not in AOVS:
+        raise SettingsError(f"aov: unknown reference AOV {aov!r} (expected one of {', '.join(AOVS)})")
+
+
+def half_spp(sampler: str, want: int) -> int:
+    """Samples per pixel of one half that ``sampler`` accepts as they are, at least ``want``.
+
+    multijitter and stratified stratify a k×k grid (k a multiple of 4 here, so passes of
+    16 samples divide it); ldsampler needs a power of two; independent takes any count.
+    """
+    want = max(1, int(want))
+    if sampler in ("multijitter", "stratified"):
+        k = 4 * math.ceil(math.sqrt(want) / 4.0)
+        return k * k
+    if sampler == "ldsampler":
+        return 1 << math.ceil(math.log2(want))
+    return want
+
+
+def _spp_per_pass(spp_half: int, pixels: int) -> int:
+    limit = max(1, MAX_LANES // pixels)
+    best = 1
+    for k in range(1, min(spp_half, limit) + 1):
+        if spp_half % k == 0:
+            best = k
+    return best
+
+
+def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: RenderSettings, *, sampler: str = DEFAULT_SAMPLER, max_depth: int = PATH_MAX_DEPTH, on_pass: Callable[[int], None] | None = None) -> dict[str, np.ndarray]:
+    """One independent estimate with ``spp`` samples per pixel.
+
+    Returns
+    -------
+    dict of (H, W, C) float32 per-pixel means: ``mask`` and, by AOV, ``ao``;
+    ``shadowed`` + ``unshadowed`` (visibility); ``shading``; ``radiance`` (direct, color).
+    """
+    import drjit as dr
+    import mitsuba as mi
+
+    _check_aov(aov)
+    w, h = ms.width, ms.height
+    pixels = w * h
+    smp = mi.load_dict({"type": sampler, "sample_count": half_spp(sampler, spp)})
+    spp = int(smp.sample_count())
+    per_pass = _spp_per_pass(spp, pixels)
+    passes = spp // per_pass
+    lanes = pixels * per_pass
+    smp.set_samples_per_wavefront(per_pass)
+    smp.seed(seed, lanes)
+
+    integrator = environment = native_scene = None
+    if aov == "direct":
+        integrator = mi.load_dict({"type": "direct"})
+        native_scene = ms.direct
+    elif aov == "color":
+        integrator = mi.load_dict({"type": "path", "max_depth": int(max_depth)})
+        native_scene = ms.full
+        environment = native_scene.environment()
+
+    acc: dict[str, tuple[object, int]] = {}
+    idx = dr.arange(mi.UInt32, lanes)
+    pixel = idx // per_pass
+    pos = mi.Point2f((mi.Float(pixel % w) + 0.5) / w, (mi.Float(pixel // w) + 0.5) / h)
+    for p in range(passes):
+        ray, _ = ms.sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))
+        si = est.first_hit(ms.geometry, ray, ms.has_cutouts)
+        active = si.is_valid()
+        outs: dict = {"mask": dr.select(active, 1.0, 0.0)}
+        if aov == "visibility":
+            outs.update(est.visibility(ms, si, ray, smp, active))
+        elif aov == "ao":
+            outs.update(est.ao(ms, si, ray, smp, active, settings.ao.radius))
+        elif aov == "shading":
+            outs.update(est.shading(ms, si, ray, smp, active))
+        else:
+            outs.update(est.native(integrator, native_scene, si, ray, smp, dr.full(mi.Bool, True, lanes), environment))
+        for name, value in outs.items():
+            comps = [value] if isinstance(value, mi.Float) else [value[c] for c in range(3)]
+            if name not in acc:
+                acc[name] = (dr.zeros(mi.Float, pixels * len(comps)), len(comps))
+            target, nc = acc[name]
+            for c, comp in enumerate(comps):
+                dr.scatter_add(target, comp, pixel * nc + c, mode=dr.ReduceMode.Local)
+        smp.schedule_state()
+        dr.eval([a for a, _ in acc.values()])
+        smp.advance()
+        if on_pass is not None:
+            on_pass(per_pass)
+    return {name: (np.array(a, dtype=np.float32).reshape(h, w, nc) / spp) for name, (a, nc) in acc.items()}
+
+
+def display(image: np.ndarray, scene: Scene, settings: RenderSettings) -> np.ndarray:
+    """Display values of a linear colour AOV, as the effects score them."""
+    s = settings.shading
+    return to_display(image, exposure=scene.camera.exposure + s.exposure, transfer=s.transfer, gamma=s.gamma)
+
+
+def _lit(unshadowed: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    covered = unshadowed[mask[:, :, 0] > 0.5]
+    scale = float(np.percentile(covered, 99)) if covered.size else 0.0
+    eps = LIT_EPSILON * scale if scale > 0 else np.inf
+    return ((unshadowed > eps) & (mask > 0.5)).astype(np.float32)
+
+
+def _ratio(s: np.ndarray, u: np.ndarray, lit: np.ndarray) -> np.ndarray:
+    return np.where(lit > 0.5, s / np.where(u > 0, u, 1.0), 0.0).astype(np.float32)
+
+
+def combine_halves(aov: str, a: dict, b: dict, scene: Scene, settings: RenderSettings) -> dict:
+    """Image, halves, variance, mask, lit and floor from two independent half estimates."""
+    mask = a["mask"]
+    lit = None
+    if aov == "visibility":
+        lit = _lit((a["unshadowed"] + b["unshadowed"]) / 2, mask)
+        h1 = _ratio(a["shadowed"], a["unshadowed"], lit)
+        h2 = _ratio(b["shadowed"], b["unshadowed"], lit)
+        image = _ratio(a["shadowed"] + b["shadowed"], a["unshadowed"] + b["unshadowed"], lit)
+        floor_mask = lit
+    else:
+        key = {"ao": "ao", "shading": "shading"}.get(aov, "radiance")
+        h1, h2 = a[key], b[key]
+        image = ((h1 + h2) / 2).astype(np.float32)
+        floor_mask = None if aov == "color" else mask
+    if aov in DISPLAY_AOVS:
+        m1, m2 = display(h1, scene, settings), display(h2, scene, settings)
+    else:
+        m1, m2 = h1, h2
+    psnr, ssim = noise_floor(m1, m2, mask=floor_mask, data_range=1.0)
+    return {
+        "image": image,
+        "half1": h1,
+        "half2": h2,
+        "variance": variance_of_mean(h1, h2),
+        "mask": mask.astype(np.float32),
+        "lit": lit,
+        "floor_psnr": psnr,
+        "floor_ssim": ssim,
+    }
+
+
+def integrator_info(aov: str, max_depth: int) -> dict:
+    """What produced an AOV, for the manifest."""
+    if aov == "direct":
+        return {"estimator": "mitsuba direct", "emitter_samples": 1, "bsdf_samples": 1}
+    if aov == "color":
+        return {"estimator": "mitsuba path", "max_depth": int(max_depth)}
+    if aov == "shading":
+        return {"estimator": "unshadowed direct, light + BSDF sample, power heuristic"}
+    if aov == "visibility":
+        return {"estimator": "shadowed / unshadowed light-sampled irradiance", "lit_epsilon": LIT_EPSILON}
+    return {"estimator": "cosine-weighted hemisphere within ao.radius"}
+
+
+def render_reference(
+    scene: Scene,
+    aov: str,
+    width: int = 512,
+    height: int = 512,
+    settings: RenderSettings | None = None,
+    *,
+    spp: int | None = None,
+    seed: int = 0,
+    sampler: str = DEFAULT_SAMPLER,
+    max_depth: int = PATH_MAX_DEPTH,
+    target_db: float | None = None,
+    max_spp: int | None = None,
+    time_budget: float | None = None,
+    mitsuba_scenes: MitsubaScenes | None = None,
+    progress: Callable[[str, int], None] | None = None,
+) -> ReferenceResult:
+    """Render one reference AOV of ``scene`` with its noise floor.
+
+    Parameters
+    ----------
+    scene : Scene
+    aov : {"visibility", "ao", "shading", "direct", "color"}
+    width, height : int, pixels
+    settings : RenderSettings
+        Only ``settings.reference_key()`` (the AO radius) and the display transform
+        matter; defaults to ``RenderSettings()``.
+    spp : int, optional
+        Total samples per pixel (both halves). None: adaptive, until the floor reaches
+        ``target_db`` (default :data:`TARGETS_DB`) or ``max_spp`` / ``time_budget`` (s).
+    seed : int
+        The halves use seeds ``2·seed`` and ``2·seed + 1``.
+    sampler : {"multijitter", "ldsampler", "stratified", "independent"}
+    max_depth : int
+        Path length of ``color``.
+    mitsuba_scenes : MitsubaScenes, optional
+        A conversion of ``scene`` at this resolution to reuse across AOVs.
+    progress : callable(stage, samples), optional
+        Called after each pass with a label and the samples per pixel it added.
+    """
+    _check_aov(aov)
+    if sampler not in SAMPLERS:
+        raise SettingsError(f"sampler: unknown sampler {sampler!r} (expected one of {', '.join(SAMPLERS)})")
+    if spp is not None and spp < 2:
+        raise SettingsError(f"spp: must be >= 2 (two halves), got {spp}")
+    settings = settings or RenderSettings()
+    variant = init_mitsuba()
+    ms = mitsuba_scenes or to_mitsuba(scene, width, height)
+    if (ms.width, ms.height) != (width, height):
+        raise ValueError("mitsuba_scenes were converted for another resolution")
+    target = TARGETS_DB[aov] if target_db is None else float(target_db)
+    cap = max_spp or MAX_SPP[aov]
+    total = spp if spp is not None else min(PILOT_SPP, cap)
+    history: list[dict] = []
+    seconds = 0.0
+    while True:
+        half = half_spp(sampler, max(1, total // 2))
+        t0 = time.perf_counter()
+
+        def cb(n, label=f"{aov} {2 * half} spp"):
+            if progress is not None:
+                progress(label, n)
+
+        a = render_half(ms, aov, half, 2 * seed, settings, sampler=sampler, max_depth=max_depth, on_pass=cb)
+        b = render_half(ms, aov, half, 2 * seed + 1, settings, sampler=sampler, max_depth=max_depth, on_pass=cb)
+        out = combine_halves(aov, a, b, scene, settings)
+        dt = time.perf_counter() - t0
+        seconds += dt
+        history.append({"spp": 2 * half, "floor_psnr": _num(out["floor_psnr"]), "floor_ssim": _num(out["floor_ssim"]), "seconds": round(dt, 3)})
+        if spp is not None or out["floor_psnr"] >= target or 2 * half >= cap or math.isnan(out["floor_psnr"]):
+            break
+        nxt = spp_for_target(2 * half, out["floor_psnr"], target, cap=cap)
+        if 2 * half_spp(sampler, nxt // 2) > cap:
+            nxt = 2 * _largest_half_within(sampler, cap // 2)
+        if nxt <= 2 * half:
+            break
+        if time_budget is not None and seconds + dt * nxt / (2 * half) > time_budget:
+            break
+        total = nxt
+    return ReferenceResult(
+        aov=aov,
+        image=out["image"],
+        variance=out["variance"],
+        mask=out["mask"],
+        lit=out["lit"],
+        half1=out["half1"],
+        half2=out["half2"],
+        floor_psnr=out["floor_psnr"],
+        floor_ssim=out["floor_ssim"],
+        target_db=target,
+        spp=2 * half,
+        seed=seed,
+        sampler=sampler,
+        seconds=seconds,
+        width=width,
+        height=height,
+        variant=variant,
+        mitsuba_version=mitsuba_version(),
+        history=history,
+        integrator=integrator_info(aov, max_depth),
+        warnings=tuple(ms.warnings),
+    )
+
+
+def _largest_half_within(sampler: str, limit: int) -> int:
+    """Largest per-half count ``sampler`` accepts that does not exceed ``limit`` (at least 1)."""
+    best = half_spp(sampler, 1)
+    n = best
+    while True:
+        n = half_spp(sampler, n + 1)
+        if n > limit:
+            return best
+        best = n
+
+
+def _num(x: float):
+    """JSON-safe float (inf/nan become strings)."""
+    x = float(x)
+    return x if math.isfinite(x) else str(x)
