@@ -20,6 +20,7 @@ from .errors import RtcompareError
 # Modules that define ``register(subparsers)``; the order is the order of --help.
 COMMAND_MODULES = (
     # "rtcompare.scene.cli",
+    "rtcompare.reference.cli",
 )
 
 
