@@ -177,12 +177,18 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
         environment = native_scene.environment()
 
     acc: dict[str, tuple[object, int]] = {}
+    # Every sample of a pixel shares its pixel-centre primary ray: trace it once per pixel
+    # (full surface interactions cost more than the effect rays) and gather it per lane.
+    pix = dr.arange(mi.UInt32, pixels)
+    pos_pix = mi.Point2f((mi.Float(pix % w) + 0.5) / w, (mi.Float(pix // w) + 0.5) / h)
+    ray_pix, _ = ms.sensor.sample_ray(0.0, 0.5, pos_pix, mi.Point2f(0.5, 0.5))
+    si_pix = est.first_hit(ms.geometry, ray_pix, ms.has_cutouts)
+    dr.eval(ray_pix, si_pix)
     idx = dr.arange(mi.UInt32, lanes)
     pixel = idx // per_pass
-    pos = mi.Point2f((mi.Float(pixel % w) + 0.5) / w, (mi.Float(pixel // w) + 0.5) / h)
     for p in range(passes):
-        ray, _ = ms.sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))
-        si = est.first_hit(ms.geometry, ray, ms.has_cutouts)
+        ray = dr.gather(mi.Ray3f, ray_pix, pixel)
+        si = dr.gather(mi.SurfaceInteraction3f, si_pix, pixel)
         active = si.is_valid()
         outs: dict = {"mask": dr.select(active, 1.0, 0.0)}
         if aov == "visibility":
