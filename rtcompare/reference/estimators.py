@@ -191,3 +191,105 @@ def native(integrator, scene, si, ray, sampler, active, environment=None):
         si_env.p = ray.o
         result += dr.select(miss, mi.Color3f(environment.eval(si_env, miss)), 0.0)
     return {"radiance": result}
+
+
+def direct_custom(ms, si, ray, sampler, active):
+    """Returns {'radiance': Color3f}: shadowed direct lighting (light + BSDF sample, MIS).
+
+    Mitsuba's own shadow rays (``ray_test``) treat ``mask`` cut-outs as opaque, so scenes
+    with cut-outs use this estimator instead of the native ``direct`` (it is tested to
+    agree with it on scenes without cut-outs). Like ``direct``, it sees the scene's
+    lights only: no dome, no emissive surfaces.
+    """
+    mi, dr = _mi()
+    ctx = mi.BSDFContext()
+    bsdf = si.bsdf(ray)
+    lights = ms.lights
+
+    ds, w_em = lights.sample_emitter_direction(si, sampler.next_2d(active), False, active)
+    active_e = active & (ds.pdf > 0)
+    f, pdf_b = bsdf.eval_pdf(ctx, si, si.to_local(ds.d), active_e)
+    mis_e = dr.select(ds.delta, 1.0, _power(ds.pdf, pdf_b))
+    occ = occluded(ms.geometry, _shadow_ray(si, ds), ms.has_cutouts, active_e)
+    result = dr.select(active_e & ~occ, f * w_em * mis_e, 0.0)
+
+    bs, w_b = bsdf.sample(ctx, si, sampler.next_1d(active), sampler.next_2d(active), active)
+    active_b = active & (bs.pdf > 0) & dr.any(w_b != 0)
+    ray_b = si.spawn_ray(si.to_world(bs.wo))
+    si_l = lights.ray_intersect(ray_b, active_b)
+    emitter = si_l.emitter(lights, active_b)
+    active_l = active_b & (emitter != None)  # noqa: E711 - Dr.Jit pointer comparison
+    ray_b.maxt = si_l.t
+    occ_b = occluded(ms.geometry, ray_b, ms.has_cutouts, active_l)
+    active_l &= ~occ_b
+    le = emitter.eval(si_l, active_l)
+    ds_b = mi.DirectionSample3f(lights, si_l, si)
+    delta_b = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
+    pdf_e = lights.pdf_emitter_direction(si, ds_b, active_l & ~delta_b)
+    mis_b = dr.select(delta_b, 1.0, _power(bs.pdf, pdf_e))
+    result += dr.select(active_l, w_b * le * mis_b, 0.0)
+    return {"radiance": result}
+
+
+def path_custom(ms, si_geo, ray, sampler, active, max_depth: int, rr_depth: int = 5):
+    """Returns {'radiance': Color3f}: a unidirectional path tracer like Mitsuba's ``path``.
+
+    Next-event estimation and BSDF sampling with the power heuristic, Russian roulette
+    from ``rr_depth`` on, ``max_depth`` as in Mitsuba (1 = emitters seen directly, 2 =
+    direct lighting, ...). Its shadow and continuation rays step through cut-outs, which
+    Mitsuba's ``path`` does not do for shadow rays; scenes with cut-outs use it (tested
+    to agree with the native ``path`` on scenes without cut-outs). Runs in ``ms.full``.
+    """
+    mi, dr = _mi()
+    scene = ms.full
+    cut = ms.has_cutouts
+    ctx = mi.BSDFContext()
+    r = native_ray(si_geo, ray)
+    si = first_hit(scene, r, cut)
+    n = dr.width(si.t)
+    result = dr.zeros(mi.Color3f, n)
+    beta = dr.full(mi.Color3f, 1.0, n)
+    alive = mi.Bool(active)
+    prev_si = dr.zeros(mi.SurfaceInteraction3f, n)
+    prev_pdf = dr.full(mi.Float, 1.0, n)
+    prev_delta = dr.full(mi.Bool, True, n)
+    for depth in range(max_depth):
+        # Emission found by the previous BSDF sample (or seen directly at depth 0).
+        emitter = si.emitter(scene, alive)
+        has_e = alive & (emitter != None)  # noqa: E711
+        le = emitter.eval(si, has_e)
+        if depth == 0:
+            w_e = dr.full(mi.Float, 1.0, n)
+        else:
+            ds = mi.DirectionSample3f(scene, si, prev_si)
+            pdf_em = scene.pdf_emitter_direction(prev_si, ds, has_e & ~prev_delta)
+            w_e = dr.select(prev_delta, 1.0, _power(prev_pdf, pdf_em))
+        result += dr.select(has_e, beta * le * w_e, 0.0)
+        alive &= si.is_valid()
+        if depth + 1 >= max_depth:
+            break
+        bsdf = si.bsdf(r)
+
+        # Next-event estimation.
+        ds, w_em = scene.sample_emitter_direction(si, sampler.next_2d(alive), False, alive)
+        act_e = alive & (ds.pdf > 0)
+        f, pdf_b = bsdf.eval_pdf(ctx, si, si.to_local(ds.d), act_e)
+        occ = occluded(scene, _shadow_ray(si, ds), cut, act_e)
+        mis = dr.select(ds.delta, 1.0, _power(ds.pdf, pdf_b))
+        result += dr.select(act_e & ~occ, beta * f * w_em * mis, 0.0)
+
+        # Continue the path.
+        bs, w_b = bsdf.sample(ctx, si, sampler.next_1d(alive), sampler.next_2d(alive), alive)
+        beta *= w_b
+        alive &= (bs.pdf > 0) & dr.any(w_b != 0)
+        prev_si = si
+        prev_pdf = bs.pdf
+        prev_delta = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
+        if depth + 1 >= rr_depth:
+            q = dr.minimum(dr.max(beta), 0.95)
+            survive = sampler.next_1d(alive) < q
+            beta = dr.select(survive, beta / dr.maximum(q, 1e-8), 0.0)
+            alive &= survive
+        r = si.spawn_ray(si.to_world(bs.wo))
+        si = first_hit(scene, r, cut)
+    return {"radiance": result}

@@ -145,8 +145,11 @@ def _spp_per_pass(spp_half: int, pixels: int) -> int:
     return best
 
 
-def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: RenderSettings, *, sampler: str = DEFAULT_SAMPLER, max_depth: int = PATH_MAX_DEPTH, on_pass: Callable[[int], None] | None = None) -> dict[str, np.ndarray]:
+def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: RenderSettings, *, sampler: str = DEFAULT_SAMPLER, max_depth: int = PATH_MAX_DEPTH, on_pass: Callable[[int], None] | None = None, custom: bool | None = None) -> dict[str, np.ndarray]:
     """One independent estimate with ``spp`` samples per pixel.
+
+    ``custom`` selects our own ``direct`` / ``path`` estimators instead of Mitsuba's
+    (default: when the scene has cut-outs, whose shadows Mitsuba's shadow rays miss).
 
     Returns
     -------
@@ -167,8 +170,12 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
     smp.set_samples_per_wavefront(per_pass)
     smp.seed(seed, lanes)
 
+    if custom is None:
+        custom = ms.has_cutouts
     integrator = environment = native_scene = None
-    if aov == "direct":
+    if custom:
+        pass
+    elif aov == "direct":
         integrator = mi.load_dict({"type": "direct"})
         native_scene = ms.direct
     elif aov == "color":
@@ -197,6 +204,10 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
             outs.update(est.ao(ms, si, ray, smp, active, settings.ao.radius))
         elif aov == "shading":
             outs.update(est.shading(ms, si, ray, smp, active))
+        elif aov == "direct" and custom:
+            outs.update(est.direct_custom(ms, si, ray, smp, active))
+        elif aov == "color" and custom:
+            outs.update(est.path_custom(ms, si, ray, smp, dr.full(mi.Bool, True, lanes), max_depth))
         else:
             outs.update(est.native(integrator, native_scene, si, ray, smp, dr.full(mi.Bool, True, lanes), environment))
         for name, value in outs.items():
@@ -263,11 +274,15 @@ def combine_halves(aov: str, a: dict, b: dict, scene: Scene, settings: RenderSet
     }
 
 
-def integrator_info(aov: str, max_depth: int) -> dict:
+def integrator_info(aov: str, max_depth: int, custom: bool = False) -> dict:
     """What produced an AOV, for the manifest."""
     if aov == "direct":
+        if custom:
+            return {"estimator": "rtcompare direct (cut-outs: Mitsuba shadow rays ignore masks)", "emitter_samples": 1, "bsdf_samples": 1}
         return {"estimator": "mitsuba direct", "emitter_samples": 1, "bsdf_samples": 1}
     if aov == "color":
+        if custom:
+            return {"estimator": "rtcompare path (cut-outs: Mitsuba shadow rays ignore masks)", "max_depth": int(max_depth), "rr_depth": 5}
         return {"estimator": "mitsuba path", "max_depth": int(max_depth)}
     if aov == "shading":
         return {"estimator": "unshadowed direct, light + BSDF sample, power heuristic"}
@@ -375,7 +390,7 @@ def render_reference(
         variant=variant,
         mitsuba_version=mitsuba_version(),
         history=history,
-        integrator=integrator_info(aov, max_depth),
+        integrator=integrator_info(aov, max_depth, ms.has_cutouts),
         warnings=tuple(ms.warnings),
     )
 
