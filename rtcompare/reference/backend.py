@@ -39,10 +39,10 @@ def llvm_version(path: str | os.PathLike) -> int | None:
     return int(m.group(1)) if m else None
 
 
-def find_libllvm(dirs=LIB_DIRS, minimum: int = MIN_LLVM) -> Path | None:
+def find_libllvm(dirs=None, minimum: int = MIN_LLVM) -> Path | None:
     """The newest libLLVM shared library with major version >= ``minimum`` in ``dirs``, or None."""
     best: tuple[int, Path] | None = None
-    for d in dirs:
+    for d in LIB_DIRS if dirs is None else dirs:
         d = Path(d)
         if not d.is_dir():
             continue
@@ -53,12 +53,13 @@ def find_libllvm(dirs=LIB_DIRS, minimum: int = MIN_LLVM) -> Path | None:
     return None if best is None else best[1]
 
 
-def configure_llvm(environ=os.environ, dirs=LIB_DIRS) -> Path | None:
+def configure_llvm(environ=None, dirs=None) -> Path | None:
     """Make sure Dr.Jit will load a libLLVM >= 16; return its path (None if there is none).
 
     An explicit ``DRJIT_LIBLLVM_PATH`` is respected when it names a new enough
     library and rejected (MitsubaSetupError) when it names an older one.
     """
+    environ = os.environ if environ is None else environ
     explicit = environ.get("DRJIT_LIBLLVM_PATH")
     if explicit:
         v = llvm_version(explicit)

@@ -43,13 +43,16 @@ def masked_psnr(a: np.ndarray, b: np.ndarray, *, mask: np.ndarray | None = None,
 
 
 def masked_ssim(a: np.ndarray, b: np.ndarray, *, mask: np.ndarray | None = None, data_range: float) -> float:
-    """Mean Wang et al. SSIM of (H, W, C) images over ``mask`` (see the module Notes)."""
+    """Mean Wang et al. SSIM of (H, W, C) images over ``mask`` (see the module Notes).
+
+    NaN for images smaller than the 11×11 window or an empty mask.
+    """
     from skimage.metrics import structural_similarity
 
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     sel = _mask2d(mask, a.shape)
-    if not sel.any():
+    if not sel.any() or min(a.shape[:2]) < 11:  # the 11-tap gaussian window does not fit
         return float("nan")
     _, smap = structural_similarity(
         a,
@@ -88,15 +91,25 @@ def variance_of_mean(half1: np.ndarray, half2: np.ndarray) -> np.ndarray:
     return (d * d / 4.0).astype(np.float32)
 
 
-def spp_for_target(spp: int, floor_db: float, target_db: float, *, cap: int, minimum_step: int = 2) -> int:
+def spp_for_target(spp: int, floor_db: float, target_db: float, *, cap: int, db_per_doubling: float = 3.01, minimum_step: int = 2) -> int:
     """Samples predicted to reach ``target_db`` from a floor measured at ``spp``.
 
-    Assumes the Monte Carlo rate (MSE ∝ 1/spp, +3 dB per doubling), which is
-    conservative for stratified samplers; rounds up to a power of two, at least
-    ``minimum_step``·spp, at most ``cap``.
+    The floor is assumed to grow by ``db_per_doubling`` per doubling of spp (3.01 dB is
+    the Monte Carlo rate, MSE ∝ 1/spp; stratified samplers do better, see
+    :func:`convergence_rate`); the result is at least ``minimum_step``·spp, at most ``cap``.
     """
     if not math.isfinite(floor_db):
         return min(cap, spp * minimum_step)
-    want = spp * 10.0 ** ((target_db - floor_db) / 10.0)
+    want = spp * 2.0 ** ((target_db - floor_db) / max(db_per_doubling, 1e-3))
     want = max(want, spp * minimum_step)
-    return int(min(cap, 2 ** math.ceil(math.log2(want))))
+    return int(min(cap, math.ceil(want)))
+
+
+def convergence_rate(history: list[dict], *, default: float, lo: float = 3.01, hi: float = 6.0) -> float:
+    """dB per doubling of spp measured between the last two attempts (clamped to [lo, hi])."""
+    pts = [(h["spp"], h["floor_psnr"]) for h in history if isinstance(h.get("floor_psnr"), (int, float)) and math.isfinite(h["floor_psnr"])]
+    if len(pts) < 2 or pts[-1][0] == pts[-2][0]:
+        return default
+    (n0, f0), (n1, f1) = pts[-2], pts[-1]
+    rate = (f1 - f0) / math.log2(n1 / n0)
+    return float(min(max(rate, lo), hi))

@@ -40,7 +40,7 @@ from ..settings import RenderSettings
 from . import estimators as est
 from .backend import init_mitsuba, mitsuba_version
 from .convert import MitsubaScenes, to_mitsuba
-from .noise import noise_floor, spp_for_target, variance_of_mean
+from .noise import convergence_rate, noise_floor, spp_for_target, variance_of_mean
 
 AOVS = ("visibility", "ao", "shading", "direct", "color")
 CHANNELS = {"visibility": 1, "ao": 1, "shading": 3, "direct": 3, "color": 3}
@@ -49,6 +49,11 @@ TARGETS_DB = {"visibility": 45.0, "ao": 45.0, "shading": 45.0, "direct": 45.0, "
 # Total samples per pixel (both halves) at most, when chosen adaptively.
 MAX_SPP = {"visibility": 8192, "ao": 8192, "shading": 8192, "direct": 8192, "color": 2048}
 PILOT_SPP = 32  # total, both halves
+# Floor gain per doubling of spp assumed after the pilot (measured afterwards): stratified
+# samplers converge faster than 1/spp on the smooth parts of an image (the pilot-to-288 spp
+# step of a 512² AO gained 4.4 dB per doubling with multijitter).
+FIRST_RATE_DB = {"multijitter": 4.0, "stratified": 4.0, "ldsampler": 4.0, "independent": 3.01}
+TARGET_MARGIN_DB = 0.5
 MAX_LANES = 1 << 22
 PATH_MAX_DEPTH = 8
 DEFAULT_SAMPLER = "multijitter"
@@ -362,7 +367,9 @@ def render_reference(
         history.append({"spp": 2 * half, "floor_psnr": _num(out["floor_psnr"]), "floor_ssim": _num(out["floor_ssim"]), "seconds": round(dt, 3)})
         if spp is not None or out["floor_psnr"] >= target or 2 * half >= cap or math.isnan(out["floor_psnr"]):
             break
-        nxt = spp_for_target(2 * half, out["floor_psnr"], target, cap=cap)
+        rate = convergence_rate(history, default=FIRST_RATE_DB.get(sampler, 3.01))
+        # Aim a little past the target so that noise in the floor estimate does not cost a round.
+        nxt = spp_for_target(2 * half, out["floor_psnr"], target + TARGET_MARGIN_DB, cap=cap, db_per_doubling=rate)
         if 2 * half_spp(sampler, nxt // 2) > cap:
             nxt = 2 * _largest_half_within(sampler, cap // 2)
         if nxt <= 2 * half:
@@ -409,4 +416,4 @@ def _largest_half_within(sampler: str, limit: int) -> int:
 def _num(x: float):
     """JSON-safe float (inf/nan become strings)."""
     x = float(x)
-    return x if math.isfinite(x) else str(x)
+    return round(x, 6) if math.isfinite(x) else str(x)

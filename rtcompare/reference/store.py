@@ -115,9 +115,9 @@ def _float(x) -> float:
     return float(x)
 
 
-def _json_num(x: float):
+def _json_num(x: float, digits: int = 3):
     x = float(x)
-    return round(x, 4) if math.isfinite(x) else str(x)
+    return round(x, digits) if math.isfinite(x) else str(x)
 
 
 class ReferenceStore:
@@ -249,6 +249,15 @@ class ReferenceStore:
 
     # ------------------------------------------------------------------ save
 
+    def _source(self, source: str) -> str:
+        """The scene file relative to the store's parent (the repository), when it can be."""
+        if not source:
+            return ""
+        try:
+            return os.path.relpath(Path(source).resolve(), self.root.resolve().parent)
+        except ValueError:
+            return source
+
     def save(self, scene: Scene, result: ReferenceResult, settings: RenderSettings | None = None, *, force: bool = False) -> str:
         """Store ``result`` as the reference of ``scene``; return what happened.
 
@@ -302,7 +311,7 @@ class ReferenceStore:
             "seed": int(result.seed),
             "sampler": result.sampler,
             "floor_psnr": _json_num(result.floor_psnr),
-            "floor_ssim": _json_num(result.floor_ssim),
+            "floor_ssim": _json_num(result.floor_ssim, 6),
             "floor_space": "display" if aov in ("shading", "direct", "color") else "linear",
             "target_db": float(result.target_db),
             "target_met": bool(result.target_met),
@@ -319,7 +328,7 @@ class ReferenceStore:
             "format": FORMAT_VERSION,
             "scene": name,
             "scene_hash": scene.content_hash(),
-            "source": scene.source,
+            "source": self._source(scene.source),
             "resolution": [int(result.width), int(result.height)],
             "camera": {
                 "world_from_camera": np.asarray(cam.world_from_camera).round(9).tolist(),
