@@ -278,3 +278,13 @@ def test_no_usable_llvm_is_a_clear_error_not_an_abort(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert out.returncode == 3, out.stdout + out.stderr
     assert "libllvm19" in out.stdout
+
+
+def test_dome_only_scene_has_black_direct_aovs_and_a_warning():
+    scene = cf.open_plane_scene()
+    dome_only = M.Scene("dome_only", scene.meshes, scene.materials, (M.DomeLight("d", (0.5, 0.5, 0.5)),), scene.camera)
+    for aov in ("visibility", "shading", "direct"):
+        res = render_reference(dome_only, aov, 12, 12, spp=2)
+        assert res.image.max() == 0.0 and res.mask.max() == 1.0
+        assert any("no light other than the dome" in w for w in res.warnings)
+    assert render_reference(dome_only, "color", 12, 12, spp=2).image.min() > 0.0

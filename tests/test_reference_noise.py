@@ -68,7 +68,8 @@ def test_spp_prediction():
 
 def test_half_spp_matches_what_the_samplers_accept():
     assert half_spp("multijitter", 16) == 16
-    assert half_spp("multijitter", 17) == 64  # 8×8 grid
+    assert half_spp("multijitter", 17) == 25  # 5×5 grid
+    assert half_spp("multijitter", 1) == 1
     assert half_spp("ldsampler", 100) == 128
     assert half_spp("independent", 37) == 37
 

@@ -129,12 +129,12 @@ def _check_aov(aov: str) -> None:
 def half_spp(sampler: str, want: int) -> int:
     """Samples per pixel of one half that ``sampler`` accepts as they are, at least ``want``.
 
-    multijitter and stratified stratify a k×k grid (k a multiple of 4 here, so passes of
-    16 samples divide it); ldsampler needs a power of two; independent takes any count.
+    multijitter and stratified stratify a k×k grid; ldsampler needs a power of two;
+    independent takes any count.
     """
     want = max(1, int(want))
     if sampler in ("multijitter", "stratified"):
-        k = 4 * math.ceil(math.sqrt(want) / 4.0)
+        k = math.isqrt(want - 1) + 1
         return k * k
     if sampler == "ldsampler":
         return 1 << math.ceil(math.log2(want))
@@ -177,6 +177,8 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
 
     if custom is None:
         custom = ms.has_cutouts
+    # A scene lit by its dome alone has nothing for the light-sampling estimators to sample.
+    no_lights = len(ms.lights.emitters()) == 0
     integrator = environment = native_scene = None
     if custom:
         pass
@@ -203,7 +205,10 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
         si = dr.gather(mi.SurfaceInteraction3f, si_pix, pixel)
         active = si.is_valid()
         outs: dict = {"mask": dr.select(active, 1.0, 0.0)}
-        if aov == "visibility":
+        if no_lights and aov in ("visibility", "shading", "direct"):
+            zero = dr.zeros(mi.Float, lanes)
+            outs.update({"shadowed": zero, "unshadowed": zero} if aov == "visibility" else {"shading" if aov == "shading" else "radiance": mi.Color3f(zero)})
+        elif aov == "visibility":
             outs.update(est.visibility(ms, si, ray, smp, active))
         elif aov == "ao":
             outs.update(est.ao(ms, si, ray, smp, active, settings.ao.radius))
