@@ -211,11 +211,12 @@ def test_cutouts_let_light_and_rays_through():
     assert under_opaque.sum() > 5 and under_hole.sum() > 5
     vis = render_reference(scene, "visibility", w, w, spp=8).image[:, :, 0]
     assert np.all(vis[under_opaque] == 0.0) and np.all(vis[under_hole] == 1.0)
-    img = render_reference(scene, "direct", w, w, spp=8).image[:, :, 0]
-    assert img[under_opaque].max() < 1e-3 * img[under_hole].min()
-    # color adds light bounced off the occluder's underside into its shadow.
-    img = render_reference(scene, "color", w, w, spp=8).image[:, :, 0]
-    assert img[under_opaque].max() < 0.5 * img[under_hole].min()
+    direct = render_reference(scene, "direct", w, w, spp=8).image[:, :, 0]
+    assert direct[under_opaque].max() < 1e-3 * direct[under_hole].min()
+    # color adds light bounced off the occluder's underside into its shadow, but the
+    # difference between hole and shadow is the direct light that the holes let through.
+    color = render_reference(scene, "color", w, w, spp=32).image[:, :, 0]
+    assert color[under_hole].mean() - color[under_opaque].mean() > 0.8 * direct[under_hole].mean()
 
 
 def _bench_like_scene(with_dome: bool):
@@ -287,4 +288,7 @@ def test_dome_only_scene_has_black_direct_aovs_and_a_warning():
         res = render_reference(dome_only, aov, 12, 12, spp=2)
         assert res.image.max() == 0.0 and res.mask.max() == 1.0
         assert any("no light other than the dome" in w for w in res.warnings)
-    assert render_reference(dome_only, "color", 12, 12, spp=2).image.min() > 0.0
+    color = render_reference(dome_only, "color", 12, 12, spp=8)
+    sky = color.mask[:, :, 0] == 0
+    assert sky.any() and np.all(color.image[sky] == 0.5)
+    assert color.image[~sky].mean() > 0.1

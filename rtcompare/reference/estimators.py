@@ -52,16 +52,16 @@ def _passes(si, active):
     return active & si.is_valid() & (bsdf.eval_null_transmission(si, active)[0] > 0.5)
 
 
-def first_hit(scene, ray, has_cutouts: bool):
+def first_hit(scene, ray, has_cutouts: bool, active=True):
     """First surface along ``ray`` that is not a cut-out hole (SurfaceInteraction3f)."""
     mi, dr = _mi()
-    si = scene.ray_intersect(ray)
+    si = scene.ray_intersect(ray, active)
     if not has_cutouts:
         return si
     # Unrolled (no early exit): evaluating a mask mid-kernel would materialise every lane's
     # interaction in memory.
     for _ in range(MAX_CUTOUT_LAYERS):
-        through = _passes(si, dr.full(mi.Bool, True, dr.width(si.t)))
+        through = _passes(si, mi.Bool(active) & si.is_valid())
         nxt = scene.ray_intersect(si.spawn_ray(ray.d), through)
         si = dr.select(through, nxt, si)
     return si
@@ -238,36 +238,38 @@ def path_custom(ms, si_geo, ray, sampler, active, max_depth: int, rr_depth: int 
     from ``rr_depth`` on, ``max_depth`` as in Mitsuba (1 = emitters seen directly, 2 =
     direct lighting, ...). Its shadow and continuation rays step through cut-outs, which
     Mitsuba's ``path`` does not do for shadow rays; scenes with cut-outs use it (tested
-    to agree with the native ``path`` on scenes without cut-outs). Runs in ``ms.full``.
+    to agree with the native ``path`` on scenes without cut-outs). Runs in ``ms.full``,
+    as one symbolic loop over the bounces (compiled once, whatever ``max_depth``).
     """
     mi, dr = _mi()
     scene = ms.full
     cut = ms.has_cutouts
     ctx = mi.BSDFContext()
     r = native_ray(si_geo, ray)
-    si = first_hit(scene, r, cut)
+    alive = mi.Bool(active)
+    si = first_hit(scene, r, cut, alive)
     n = dr.width(si.t)
     result = dr.zeros(mi.Color3f, n)
     beta = dr.full(mi.Color3f, 1.0, n)
-    alive = mi.Bool(active)
     prev_si = dr.zeros(mi.SurfaceInteraction3f, n)
     prev_pdf = dr.full(mi.Float, 1.0, n)
     prev_delta = dr.full(mi.Bool, True, n)
-    for depth in range(max_depth):
+    depth = dr.zeros(mi.UInt32, n)
+
+    def cond(sampler, r, si, result, beta, alive, prev_si, prev_pdf, prev_delta, depth):
+        return alive
+
+    def body(sampler, r, si, result, beta, alive, prev_si, prev_pdf, prev_delta, depth):
         # Emission found by the previous BSDF sample (or seen directly at depth 0).
         emitter = si.emitter(scene, alive)
-        has_e = alive & (emitter != None)  # noqa: E711
+        has_e = alive & (emitter != None)  # noqa: E711 - Dr.Jit pointer comparison
         le = emitter.eval(si, has_e)
-        if depth == 0:
-            w_e = dr.full(mi.Float, 1.0, n)
-        else:
-            ds = mi.DirectionSample3f(scene, si, prev_si)
-            pdf_em = scene.pdf_emitter_direction(prev_si, ds, has_e & ~prev_delta)
-            w_e = dr.select(prev_delta, 1.0, _power(prev_pdf, pdf_em))
+        ds = mi.DirectionSample3f(scene, si, prev_si)
+        first = depth == 0
+        pdf_em = scene.pdf_emitter_direction(prev_si, ds, has_e & ~prev_delta & ~first)
+        w_e = dr.select(first | prev_delta, 1.0, _power(prev_pdf, pdf_em))
         result += dr.select(has_e, beta * le * w_e, 0.0)
-        alive &= si.is_valid()
-        if depth + 1 >= max_depth:
-            break
+        alive &= si.is_valid() & (depth + 1 < max_depth)
         bsdf = si.bsdf(r)
 
         # Next-event estimation.
@@ -280,16 +282,24 @@ def path_custom(ms, si_geo, ray, sampler, active, max_depth: int, rr_depth: int 
 
         # Continue the path.
         bs, w_b = bsdf.sample(ctx, si, sampler.next_1d(alive), sampler.next_2d(alive), alive)
-        beta *= w_b
+        beta = dr.select(alive, beta * w_b, beta)
         alive &= (bs.pdf > 0) & dr.any(w_b != 0)
         prev_si = si
         prev_pdf = bs.pdf
         prev_delta = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
-        if depth + 1 >= rr_depth:
-            q = dr.minimum(dr.max(beta), 0.95)
-            survive = sampler.next_1d(alive) < q
-            beta = dr.select(survive, beta / dr.maximum(q, 1e-8), 0.0)
-            alive &= survive
+        rr = alive & (depth + 1 >= rr_depth)
+        q = dr.minimum(dr.max(beta), 0.95)
+        survive = sampler.next_1d(rr) < q
+        beta = dr.select(rr, dr.select(survive, beta / dr.maximum(q, 1e-8), 0.0), beta)
+        alive &= ~rr | survive
         r = si.spawn_ray(si.to_world(bs.wo))
-        si = first_hit(scene, r, cut)
-    return {"radiance": result}
+        si = first_hit(scene, r, cut, alive)
+        return sampler, r, si, result, beta, alive, prev_si, prev_pdf, prev_delta, depth + 1
+
+    state = dr.while_loop(
+        state=(sampler, r, si, result, beta, alive, prev_si, prev_pdf, prev_delta, depth),
+        cond=cond,
+        body=body,
+        labels=("sampler", "ray", "si", "result", "beta", "alive", "prev_si", "prev_pdf", "prev_delta", "depth"),
+    )
+    return {"radiance": state[3]}
