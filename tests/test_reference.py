@@ -256,6 +256,8 @@ def test_adaptive_spp_reaches_the_target_and_records_it():
     assert res.floor_psnr >= 40.0 and res.target_met
     assert len(res.history) >= 2 and res.history[0]["spp"] < res.spp == res.history[-1]["spp"]
     assert res.history[-2]["floor_psnr"] < 40.0
+    # Batches are independent and all kept: the spp is their sum.
+    assert res.spp == sum(h["batch_spp"] for h in res.history)
     # The per-pixel variance predicts the spread of the halves.
     assert res.variance.shape == res.image.shape
     np.testing.assert_allclose(res.image, (res.half1 + res.half2) / 2, atol=1e-6)

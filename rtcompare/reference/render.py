@@ -12,10 +12,12 @@ all of a half's samples.
 A reference is two independent halves (seeds ``2·seed`` and ``2·seed + 1``): the
 image is their mean, the floor PSNR(half₁, half₂) + 6.02 dB, the variance
 (half₁ − half₂)²/4 (see :mod:`rtcompare.reference.noise`). Without an explicit
-``spp``, a pilot of :data:`PILOT_SPP` samples is measured and the count raised
-(predicted from the 1/spp rate, rounded up to a power of two) until the floor
-reaches :data:`TARGETS_DB` or :data:`MAX_SPP` / the time budget stops it; every
-attempt is recorded in :attr:`ReferenceResult.history`.
+``spp``, a pilot batch of :data:`PILOT_SPP` samples is measured and further
+independent batches (new seeds, :func:`batch_seed`) are added, each sized from the
+measured convergence rate, until the floor reaches :data:`TARGETS_DB` (and the spp
+:data:`MIN_SPP`), or :data:`MAX_SPP` or the time budget stops it. Every sample is
+kept: each half is the spp-weighted mean of its batches. Every batch is recorded in
+:attr:`ReferenceResult.history`.
 
 Metric space for the floor: ``visibility`` and ``ao`` as they are (data range 1);
 ``shading``, ``direct`` and ``color`` on display values
@@ -49,6 +51,12 @@ TARGETS_DB = {"visibility": 45.0, "ao": 45.0, "shading": 45.0, "direct": 45.0, "
 # Total samples per pixel (both halves) at most, when chosen adaptively.
 MAX_SPP = {"visibility": 8192, "ao": 8192, "shading": 8192, "direct": 8192, "color": 2048}
 PILOT_SPP = 32  # total, both halves
+# At least this many samples (total) even when the floor is met sooner: a colour reference
+# that meets 42 dB at 32 spp still shows visible noise (SSIM between halves ≈ 0.87).
+MIN_SPP = {"color": 128}
+# Adaptive sampling adds independent batches (new seeds) until the floor is reached and
+# keeps every sample: the reference is the spp-weighted mean of its batches.
+MAX_BATCHES = 16
 # Floor gain per doubling of spp assumed after the pilot (measured afterwards): stratified
 # samplers converge faster than 1/spp on the smooth parts of an image (the pilot-to-288 spp
 # step of a 512² AO gained 4.4 dB per doubling with multijitter).
@@ -353,35 +361,45 @@ def render_reference(
         raise ValueError("mitsuba_scenes were converted for another resolution")
     target = TARGETS_DB[aov] if target_db is None else float(target_db)
     cap = max_spp or MAX_SPP[aov]
-    total = spp if spp is not None else min(PILOT_SPP, cap)
+    min_total = spp if spp is not None else min(MIN_SPP.get(aov, PILOT_SPP), cap)
+    want_total = spp if spp is not None else min(PILOT_SPP, cap)
     history: list[dict] = []
     seconds = 0.0
-    while True:
-        half = half_spp(sampler, max(1, total // 2))
+    acc: list[dict] = [{}, {}]
+    done = 0  # samples per pixel per half so far
+    for batch in range(MAX_BATCHES):
+        n = half_spp(sampler, max(1, (want_total + 1) // 2 - done))
+        if spp is None and 2 * (done + n) > cap and done:
+            n = _largest_half_within(sampler, cap // 2 - done)
+            if n < 1 or 2 * (done + n) > cap:
+                break
         t0 = time.perf_counter()
 
-        def cb(n, label=f"{aov} {2 * half} spp"):
+        def cb(k, label=f"{aov} {2 * (done + n)} spp"):
             if progress is not None:
-                progress(label, n)
+                progress(label, k)
 
-        a = render_half(ms, aov, half, 2 * seed, settings, sampler=sampler, max_depth=max_depth, on_pass=cb)
-        b = render_half(ms, aov, half, 2 * seed + 1, settings, sampler=sampler, max_depth=max_depth, on_pass=cb)
-        out = combine_halves(aov, a, b, scene, settings)
+        for parity in (0, 1):
+            part = render_half(ms, aov, n, batch_seed(seed, batch, parity), settings, sampler=sampler, max_depth=max_depth, on_pass=cb)
+            acc[parity] = _merge(acc[parity], done, part, n)
+        done += n
+        out = combine_halves(aov, acc[0], acc[1], scene, settings)
         dt = time.perf_counter() - t0
         seconds += dt
-        history.append({"spp": 2 * half, "floor_psnr": _num(out["floor_psnr"]), "floor_ssim": _num(out["floor_ssim"]), "seconds": round(dt, 3)})
-        if spp is not None or out["floor_psnr"] >= target or 2 * half >= cap or math.isnan(out["floor_psnr"]):
+        history.append({"spp": 2 * done, "batch_spp": 2 * n, "floor_psnr": _num(out["floor_psnr"]), "floor_ssim": _num(out["floor_ssim"]), "seconds": round(dt, 3)})
+        if spp is not None or math.isnan(out["floor_psnr"]) or 2 * done >= cap:
+            break
+        if out["floor_psnr"] >= target and 2 * done >= min_total:
             break
         rate = convergence_rate(history, default=FIRST_RATE_DB.get(sampler, 3.01))
         # Aim a little past the target so that noise in the floor estimate does not cost a round.
-        nxt = spp_for_target(2 * half, out["floor_psnr"], target + TARGET_MARGIN_DB, cap=cap, db_per_doubling=rate)
-        if 2 * half_spp(sampler, nxt // 2) > cap:
-            nxt = 2 * _largest_half_within(sampler, cap // 2)
-        if nxt <= 2 * half:
-            break
-        if time_budget is not None and seconds + dt * nxt / (2 * half) > time_budget:
-            break
-        total = nxt
+        want_total = max(min_total, spp_for_target(2 * done, out["floor_psnr"], target + TARGET_MARGIN_DB, cap=cap, db_per_doubling=rate))
+        if time_budget is not None:
+            per_spp = dt / (2 * n)
+            affordable = 2 * done + int((time_budget - seconds) / per_spp)
+            if affordable < 2 * done * 1.25:  # not worth another batch
+                break
+            want_total = min(want_total, affordable)
     return ReferenceResult(
         aov=aov,
         image=out["image"],
@@ -393,7 +411,7 @@ def render_reference(
         floor_psnr=out["floor_psnr"],
         floor_ssim=out["floor_ssim"],
         target_db=target,
-        spp=2 * half,
+        spp=2 * done,
         seed=seed,
         sampler=sampler,
         seconds=seconds,
@@ -405,6 +423,27 @@ def render_reference(
         integrator=integrator_info(aov, max_depth, ms.has_cutouts),
         warnings=tuple(ms.warnings),
     )
+
+
+def batch_seed(seed: int, batch: int, parity: int) -> int:
+    """Seed of one half of one batch, distinct for every (seed, batch, half).
+
+    Batch 0 uses (2·seed, 2·seed + 1); later batches live above 2²⁰ so that they never
+    repeat another seed's first batch.
+    """
+    if batch == 0:
+        return 2 * seed + parity
+    return (1 << 20) + 2 * (seed * MAX_BATCHES + batch) + parity
+
+
+def _merge(acc: dict, n_acc: int, part: dict, n_part: int) -> dict:
+    """Sample-count-weighted mean of two independent estimates (per-pixel means)."""
+    if not acc:
+        return part
+    out = {}
+    for k, v in part.items():
+        out[k] = v if k == "mask" else ((acc[k].astype(np.float64) * n_acc + v * n_part) / (n_acc + n_part)).astype(np.float32)
+    return out
 
 
 def _largest_half_within(sampler: str, limit: int) -> int:
