@@ -225,3 +225,12 @@ def test_cli_bad_aov_is_one_line_exit_2(tmp_path, capsys):
     assert main(["references", "build", str(usd), "--root", str(tmp_path), "--aov", "bogus"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--aov" in err and "bogus" in err
+
+
+def test_variance_rounding_keeps_small_values_and_relative_precision():
+    from rtcompare.reference.store import round_mantissa
+
+    v = np.array([0.0, 1e-12, 3.3e-7, 0.0123, 1.0, 7.77], np.float32)
+    r = round_mantissa(v)
+    assert r[0] == 0.0 and np.all(r[1:] > 0)
+    np.testing.assert_allclose(r, v, rtol=2 ** -8)

@@ -5,7 +5,10 @@ Layout of ``<root>/<scene>/``
 ``<aov>.exr``
     The reference (linear; half float), for ``visibility, ao, shading, direct, color``.
 ``<aov>.var.exr``
-    Per-pixel variance of the reference (float32; see :mod:`rtcompare.reference.noise`).
+    Per-pixel variance of the reference (see :mod:`rtcompare.reference.noise`): float32
+    (half floats would flush the small variances of smooth regions to zero) rounded to
+    :data:`VARIANCE_MANTISSA_BITS` mantissa bits (relative error ≤ 0.4 %, far below the
+    spread of a one-degree-of-freedom estimate) so that it compresses under ~2 MB.
 ``mask.exr``, ``lit.exr``
     Geometry coverage of the pixel-centre rays, and unshadowed irradiance > ε (written
     with ``visibility``); (H, W, 1), 0 or 1.
@@ -44,6 +47,7 @@ from ..settings import RenderSettings
 from .render import AOVS, PATH_MAX_DEPTH, ReferenceResult
 
 MANIFEST = "manifest.json"
+VARIANCE_MANTISSA_BITS = 7
 FORMAT_VERSION = 1
 DEFAULT_ROOT = Path("references")
 
@@ -99,6 +103,14 @@ class StoredReference:
     floor_psnr: float
     floor_ssim: float
     manifest: dict
+
+
+def round_mantissa(x: np.ndarray, bits: int = VARIANCE_MANTISSA_BITS) -> np.ndarray:
+    """float32 values rounded to nearest with ``bits`` mantissa bits (finite, non-negative input)."""
+    u = np.ascontiguousarray(x, dtype=np.float32).view(np.uint32)
+    drop = 23 - bits
+    r = (u + np.uint32(1 << (drop - 1))) & np.uint32((0xFFFFFFFF << drop) & 0xFFFFFFFF)
+    return r.view(np.float32)
 
 
 def _sha256(path: Path) -> str:
@@ -279,7 +291,7 @@ class ReferenceStore:
         d.mkdir(parents=True, exist_ok=True)
         files = {
             f"{aov}.exr": (result.image, True),
-            f"{aov}.var.exr": (result.variance, False),
+            f"{aov}.var.exr": (round_mantissa(result.variance), False),
             "mask.exr": (result.mask, True),
         }
         if result.lit is not None:
