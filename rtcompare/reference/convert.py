@@ -170,7 +170,8 @@ def to_mitsuba(scene: Scene, width: int, height: int) -> MitsubaScenes:
     lights = b.load(meshes=False, lights=True, camera=False)
     if not any(not isinstance(l, DomeLight) for l in scene.lights):
         b.warnings.append(f"{scene.name}: no light other than the dome: visibility, shading and direct are black")
-    return MitsubaScenes(scene, width, height, geometry, lights, geometry.sensors()[0], b.has_cutouts, b.warnings)
+    warnings = list(dict.fromkeys(b.warnings))  # one line per texture, not per use
+    return MitsubaScenes(scene, width, height, geometry, lights, geometry.sensors()[0], b.has_cutouts, warnings)
 
 
 class _Builder:
