@@ -42,9 +42,11 @@ def test_open_plane_ao_and_visibility_are_one():
 def test_lambert_plane_under_a_sphere_light(aov):
     r, L, d, albedo = 0.1, 10.0, 1.0, 0.8
     scene, expected = cf.lambert_plane_under_sphere(r, L, d, albedo)
-    res = render_reference(scene, aov, 16, 16, spp=64)
-    want = expected(16, 16)
-    centre = res.image[7:9, 7:9, :].mean()
+    # 32²: pixel (24, 24) lies on the plane's diagonal edge, where a re-traced ray once slipped
+    # through the crack between the two triangles (the native integrators restart the primary ray).
+    res = render_reference(scene, aov, 32, 32, spp=32)
+    want = expected(32, 32)
+    centre = res.image[15:17, 15:17, :].mean()
     assert centre == pytest.approx(albedo * L * (r / d) ** 2, rel=0.01)
     # Every pixel, against the exact sphere irradiance at its own point.
     np.testing.assert_allclose(res.image, np.repeat(want, 3, axis=2), rtol=0.01)

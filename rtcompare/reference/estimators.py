@@ -168,19 +168,32 @@ def shading(ms, si, ray, sampler, active):
     return {"shading": result}
 
 
-def native_ray(si, ray):
-    """A copy of the primary ray that starts just in front of its hit."""
+def native_ray(si, ray, native_scene=None):
+    """A copy of the primary ray that starts just in front of its hit.
+
+    With ``native_scene``, the shortened ray is checked there: where it does not find the
+    same surface again (a ray started on the line shared by two triangles can slip
+    through the crack between them), the full camera ray is used instead.
+    """
     mi, dr = _mi()
     r = mi.Ray3f(ray)
     back = dr.maximum(si.t * NATIVE_START_OFFSET, 1.0e-5)
     r.o = dr.select(si.is_valid(), si.p - ray.d * back, ray.o)
-    return r
+    if native_scene is None:
+        return r
+    chk = native_scene.ray_intersect_preliminary(r, si.is_valid())
+    same = chk.is_valid() & (dr.abs(chk.t - back) < 0.5 * back + 1.0e-6)
+    return dr.select(same | ~si.is_valid(), r, ray)
 
 
-def native(integrator, scene, si, ray, sampler, active, environment=None):
-    """Returns {'radiance': Color3f} from a native integrator's ``sample()``."""
+def native(integrator, scene, si, ray, sampler, active, environment=None, start=None):
+    """Returns {'radiance': Color3f} from a native integrator's ``sample()``.
+
+    ``start`` is the ray handed to the integrator (default :func:`native_ray`); pixels
+    that hit nothing get the dome's radiance along the camera ray ``ray``.
+    """
     mi, dr = _mi()
-    r = native_ray(si, ray)
+    r = native_ray(si, ray) if start is None else start
     hit = active & si.is_valid()
     spec, _, _ = integrator.sample(scene, sampler, r, None, hit)
     result = dr.select(hit, mi.Color3f(spec), 0.0)

@@ -205,12 +205,14 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
     pos_pix = mi.Point2f((mi.Float(pix % w) + 0.5) / w, (mi.Float(pix // w) + 0.5) / h)
     ray_pix, _ = ms.sensor.sample_ray(0.0, 0.5, pos_pix, mi.Point2f(0.5, 0.5))
     si_pix = est.first_hit(ms.geometry, ray_pix, ms.has_cutouts)
-    dr.eval(ray_pix, si_pix)
+    start_pix = est.native_ray(si_pix, ray_pix, native_scene) if native_scene is not None else ray_pix
+    dr.eval(ray_pix, si_pix, start_pix)
     idx = dr.arange(mi.UInt32, lanes)
     pixel = idx // per_pass
     for p in range(passes):
         ray = dr.gather(mi.Ray3f, ray_pix, pixel)
         si = dr.gather(mi.SurfaceInteraction3f, si_pix, pixel)
+        start = dr.gather(mi.Ray3f, start_pix, pixel) if native_scene is not None else None
         active = si.is_valid()
         outs: dict = {"mask": dr.select(active, 1.0, 0.0)}
         if no_lights and aov in ("visibility", "shading", "direct"):
@@ -227,7 +229,7 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
         elif aov == "color" and custom:
             outs.update(est.path_custom(ms, si, ray, smp, dr.full(mi.Bool, True, lanes), max_depth))
         else:
-            outs.update(est.native(integrator, native_scene, si, ray, smp, dr.full(mi.Bool, True, lanes), environment))
+            outs.update(est.native(integrator, native_scene, si, ray, smp, dr.full(mi.Bool, True, lanes), environment, start))
         for name, value in outs.items():
             comps = [value] if isinstance(value, mi.Float) else [value[c] for c in range(3)]
             if name not in acc:
