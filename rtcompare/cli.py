@@ -21,6 +21,7 @@ from .errors import RtcompareError
 COMMAND_MODULES = (
     "rtcompare.scene.cli",
     "rtcompare.gl.cli",
+    "rtcompare.reference.cli",
 )
 
 
