@@ -80,8 +80,8 @@ void main() {
     } else {
         // glTF metal/rough -> spec/gloss (rtcompare.gl.maths.metal_rough_to_spec_gloss);
         // the diffuse albedo of the spec/gloss model is diffuse * (1 - max(F0)).
-        f0 = mix(vec3(DIELECTRIC_F0), base, metallic);
-        vec3 diffuse = base * (1.0 - DIELECTRIC_F0) * (1.0 - metallic) / max(1.0 - max(f0.r, max(f0.g, f0.b)), SPEC_GLOSS_EPS);
+        f0 = mix(vec3(u_dielectric_f0), base, metallic);
+        vec3 diffuse = base * (1.0 - u_dielectric_f0) * (1.0 - metallic) / max(1.0 - max(f0.r, max(f0.g, f0.b)), SPEC_GLOSS_EPS);
         kd = diffuse * (1.0 - max(f0.r, max(f0.g, f0.b)));
     }
     float view_depth = -(u_view * vec4(v_pos, 1.0)).z;

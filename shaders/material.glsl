@@ -9,6 +9,7 @@
 uniform ivec2 u_wrap[NUM_SLOTS];
 uniform vec3 u_diffuse;
 uniform float u_metallic;
+uniform float u_dielectric_f0;  // from the material's ior (rtcompare.gl.maths.dielectric_f0)
 uniform float u_roughness;
 uniform float u_opacity;
 uniform float u_opacity_threshold;

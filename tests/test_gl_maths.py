@@ -186,3 +186,12 @@ def test_light_size_widening():
     n = 2 / a**2 - 2
     half_width = math.acos(0.5 ** (1 / n))  # N·H angle where the lobe halves
     assert 0.02 < half_width < 0.1
+
+
+def test_dielectric_f0_from_ior():
+    assert maths.dielectric_f0(1.5) == pytest.approx(0.04)
+    assert maths.dielectric_f0(1.0) == 0.0
+    assert maths.dielectric_f0(1.33) == pytest.approx((0.33 / 2.33) ** 2)
+    d, s, _ = maths.metal_rough_to_spec_gloss(np.array([0.5, 0.5, 0.5]), 0.0, 0.5, f0_dielectric=0.0)
+    np.testing.assert_allclose(s, 0.0)
+    np.testing.assert_allclose(d, 0.5)

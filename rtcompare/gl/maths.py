@@ -12,8 +12,18 @@ import math
 
 import numpy as np
 
-#: F0 of a dielectric in the glTF metal/rough model.
+#: F0 of a dielectric in the glTF metal/rough model (ior 1.5).
 DIELECTRIC_F0 = 0.04
+
+
+def dielectric_f0(ior: float) -> float:
+    """Normal-incidence Fresnel reflectance ((ior − 1)/(ior + 1))² of a dielectric.
+
+    ior 1.5 gives 0.04, glTF's fixed value; KHR_materials_ior generalises the
+    metal/rough model this way, and the Mitsuba side derives ``principled``'s
+    ``specular`` from the same ior, so both renderers reflect the same F0.
+    """
+    return ((float(ior) - 1.0) / (float(ior) + 1.0)) ** 2
 #: Denominator floor of the glTF spec/gloss conversion.
 SPEC_GLOSS_EPS = 1e-6
 #: Rec. 709 luminance weights (same as :func:`rtcompare.color.luminance`), used to weight visibility.
@@ -51,7 +61,7 @@ def blinn_phong_lobe(n_dot_h, exponent):
     return (n + 8.0) / (8.0 * math.pi) * np.power(np.maximum(np.asarray(n_dot_h, dtype=np.float64), 0.0), n)
 
 
-def metal_rough_to_spec_gloss(base_color, metallic, roughness):
+def metal_rough_to_spec_gloss(base_color, metallic, roughness, f0_dielectric=DIELECTRIC_F0):
     """glTF metal/rough → spec/gloss conversion (KHR_materials_pbrSpecularGlossiness appendix).
 
     F0 = mix(0.04, base, metallic);
@@ -75,8 +85,8 @@ def metal_rough_to_spec_gloss(base_color, metallic, roughness):
     """
     base = np.asarray(base_color, dtype=np.float64)
     m = np.asarray(metallic, dtype=np.float64)[..., None]
-    f0 = DIELECTRIC_F0 * (1.0 - m) + base * m
-    diffuse = base * (1.0 - DIELECTRIC_F0) * (1.0 - m) / np.maximum(1.0 - f0.max(axis=-1, keepdims=True), SPEC_GLOSS_EPS)
+    f0 = f0_dielectric * (1.0 - m) + base * m
+    diffuse = base * (1.0 - f0_dielectric) * (1.0 - m) / np.maximum(1.0 - f0.max(axis=-1, keepdims=True), SPEC_GLOSS_EPS)
     gloss = 1.0 - np.asarray(roughness, dtype=np.float64)
     return diffuse, f0, gloss
 

@@ -71,7 +71,6 @@ SHARED_CONSTANTS = {
     "LUM_R": maths.LUMINANCE_WEIGHTS[0],
     "LUM_G": maths.LUMINANCE_WEIGHTS[1],
     "LUM_B": maths.LUMINANCE_WEIGHTS[2],
-    "DIELECTRIC_F0": maths.DIELECTRIC_F0,
     "SPEC_GLOSS_EPS": maths.SPEC_GLOSS_EPS,
     "NUM_SLOTS": len(SLOTS),
     **{f"SLOT_{s.upper()}": i for i, s in enumerate(SLOTS)},
@@ -438,6 +437,7 @@ class Renderer:
         prog.set("u_wrap", wraps)
         prog["u_diffuse"] = mat.diffuse_color if not isinstance(mat.diffuse_color, Texture) else (1.0, 1.0, 1.0)
         prog["u_metallic"] = mat.metallic if not isinstance(mat.metallic, Texture) else 0.0
+        prog["u_dielectric_f0"] = maths.dielectric_f0(mat.ior)
         prog["u_roughness"] = mat.roughness if not isinstance(mat.roughness, Texture) else 0.5
         prog["u_opacity"] = mat.opacity if not isinstance(mat.opacity, Texture) else 1.0
         prog["u_opacity_threshold"] = mat.opacity_threshold
