@@ -133,10 +133,15 @@ def _json_num(x: float, digits: int = 3):
 
 
 class ReferenceStore:
-    """Read and write references under ``root`` (default ``references/``)."""
+    """Read and write references under ``root``.
 
-    def __init__(self, root: str | os.PathLike = DEFAULT_ROOT) -> None:
-        self.root = Path(root)
+    The default is the checkout's committed ``references/``
+    (:func:`repository_references`), whatever the current directory, so that
+    ``ReferenceStore()`` in a user's test finds the ground truth.
+    """
+
+    def __init__(self, root: str | os.PathLike | None = None) -> None:
+        self.root = Path(root) if root is not None else repository_references()
 
     # ------------------------------------------------------------------ paths
 
