@@ -197,7 +197,7 @@ def test_contact_shadows_has_poles_pens_boards_on_the_ground():
     for m in blockers:
         assert m.bounds[0][1] <= 0.002, f"{m.name} does not touch the ground"
     assert leaning >= 2
-    assert s.emitters[0].radius == pytest.approx(0.35)
+    assert s.emitters[0].radius == pytest.approx(0.25)
 
 
 def test_crevices_has_boxes_corner_steps_and_a_torus_mesh():

@@ -410,7 +410,7 @@ def contact_shadows() -> _Author:
     # wide shadows, hard along the contact line, soft at the far edge.
     a.cube("BoardUpright", (0.7, 0.55, 0.03), (0.55, 0.275, 0.75), board, rotate=(0, -30, 0))
     a.cube("PanelLeaning", (0.6, 0.02, 0.8), (-1.25, 0.23, 0.45), board, rotate=(35, 20, 0))
-    pos, radius = (-1.8, 3.0, -1.4), 0.35
+    pos, radius = (-1.8, 3.0, -1.4), 0.25
     a.sphere_light("Key", pos, radius, sphere_light_radiance(direct_irradiance_target(dome), pos, radius, (0, 0, 0.3)))
     a.dome_light(dome)
     a.camera(eye, target, fov)
