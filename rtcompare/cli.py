@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "rtcompare.reference.cli",
     "rtcompare.score_cli",
     "rtcompare.report.cli",
+    "rtcompare.thresholds_cli",
 )
 
 
