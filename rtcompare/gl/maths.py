@@ -233,15 +233,10 @@ def _bayer(size: int) -> np.ndarray:
 
 
 def perspective(fov_y_degrees: float, aspect: float, near: float, far: float) -> np.ndarray:
-    """(4, 4) OpenGL clip-from-view perspective matrix."""
-    t = math.tan(math.radians(fov_y_degrees) / 2.0)
-    p = np.zeros((4, 4))
-    p[0, 0] = 1.0 / (t * aspect)
-    p[1, 1] = 1.0 / t
-    p[2, 2] = -(far + near) / (far - near)
-    p[2, 3] = -2.0 * far * near / (far - near)
-    p[3, 2] = -1.0
-    return p
+    """(4, 4) OpenGL clip-from-view perspective matrix: the camera's, :func:`rtcompare.scene.model.perspective_matrix`."""
+    from ..scene.model import perspective_matrix
+
+    return perspective_matrix(fov_y_degrees, aspect, near, far)
 
 
 def orthographic(left: float, right: float, bottom: float, top: float, near: float, far: float) -> np.ndarray:

@@ -37,6 +37,21 @@ Vec3 = tuple[float, float, float]
 WRAP_MODES = ("repeat", "clamp", "mirror", "black")
 
 
+def perspective_matrix(fov_y_degrees: float, aspect: float, near: float, far: float) -> np.ndarray:
+    """(4, 4) OpenGL clip-from-view perspective matrix (looks down −Z, depth to [−1, 1]).
+
+    Shared by the camera and the GL renderer's perspective shadow maps.
+    """
+    t = math.tan(math.radians(fov_y_degrees) / 2.0)
+    p = np.zeros((4, 4))
+    p[0, 0] = 1.0 / (t * aspect)
+    p[1, 1] = 1.0 / t
+    p[2, 2] = -(far + near) / (far - near)
+    p[2, 3] = -2.0 * far * near / (far - near)
+    p[3, 2] = -1.0
+    return p
+
+
 def _frozen_array(value, dtype, shape_tail: tuple[int, ...] | None, name: str) -> np.ndarray:
     """Return ``value`` as a read-only contiguous array, checking its trailing shape."""
     arr = np.ascontiguousarray(value, dtype=dtype)
@@ -572,15 +587,7 @@ class Camera:
     def projection_matrix(self, width: int, height: int) -> np.ndarray:
         """(4, 4) float64 OpenGL clip-from-camera for a ``width`` × ``height`` image."""
         aspect = width / height
-        t = math.tan(math.radians(self.fov_y(aspect)) / 2)
-        n, f = self.near, self.far
-        p = np.zeros((4, 4))
-        p[0, 0] = 1.0 / (t * aspect)
-        p[1, 1] = 1.0 / t
-        p[2, 2] = -(f + n) / (f - n)
-        p[2, 3] = -2.0 * f * n / (f - n)
-        p[3, 2] = -1.0
-        return p
+        return perspective_matrix(self.fov_y(aspect), aspect, self.near, self.far)
 
 
 # --------------------------------------------------------------------------- scene
