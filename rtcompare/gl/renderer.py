@@ -200,6 +200,19 @@ class Renderer:
         if self._own_ctx:
             self.ctx.release()
 
+    def _separable_blur(self, radius: int, depth_sigma: float, src: str, tmp: str, dst: str, w: int, h: int) -> None:
+        """Depth-aware (bilateral) blur of frame texture ``src`` into ``dst``: horizontal, then vertical."""
+        f = self._frame
+        prog = self.programs.get("ao_blur.glsl", BLUR_RADIUS=radius)
+        prog["u_depth_sigma"] = depth_sigma
+        for a, b, step in ((src, tmp, (1, 0)), (tmp, dst, (0, 1))):
+            fbo = f["fbo_" + b]
+            fbo.use()
+            fbo.viewport = (0, 0, w, h)
+            prog.bind_sampler("u_ao", f[a], 0)
+            prog["u_step"] = step
+            self._fullscreen(prog)
+
     def _make_current(self) -> None:
         """Make this renderer's context current (and leave it so).
 
@@ -584,15 +597,8 @@ class Renderer:
                     fbo.clear(0.0, 0.0, 0.0, 0.0)
                     self._light_pass(i, light, settings, maps[i], eye, split=True)
                 with timed("shadow_denoise"):
-                    prog = self.programs.get("ao_blur.glsl", BLUR_RADIUS=settings.shadows.denoise_radius)
-                    prog["u_depth_sigma"] = settings.shadows.denoise_depth_sigma
-                    for src, dst, step in (("ls_vis", "ls_vis_tmp", (1, 0)), ("ls_vis_tmp", "ls_vis_blur", (0, 1))):
-                        fbo = f["fbo_" + dst]
-                        fbo.use()
-                        fbo.viewport = (0, 0, w, h)
-                        prog.bind_sampler("u_ao", f[src], 0)
-                        prog["u_step"] = step
-                        self._fullscreen(prog)
+                    self._separable_blur(settings.shadows.denoise_radius, settings.shadows.denoise_depth_sigma,
+                                         "ls_vis", "ls_vis_tmp", "ls_vis_blur", w, h)
                 with timed("lighting"):
                     fbo = f["fbo_l"]
                     fbo.use()
@@ -630,15 +636,7 @@ class Renderer:
             ao_tex = f["ao_raw"]
             if ao.technique == "ssao_blur" and ao.blur_radius > 0:
                 with timed("ao_blur"):
-                    prog = self.programs.get("ao_blur.glsl", BLUR_RADIUS=ao.blur_radius)
-                    prog["u_depth_sigma"] = ao.blur_depth_sigma
-                    for src, dst, step in (("ao_raw", "ao_tmp", (1, 0)), ("ao_tmp", "ao_blur", (0, 1))):
-                        fbo = f["fbo_" + dst]
-                        fbo.use()
-                        fbo.viewport = (0, 0, w, h)
-                        prog.bind_sampler("u_ao", f[src], 0)
-                        prog["u_step"] = step
-                        self._fullscreen(prog)
+                    self._separable_blur(ao.blur_radius, ao.blur_depth_sigma, "ao_raw", "ao_tmp", "ao_blur", w, h)
                 ao_tex = f["ao_blur"]
 
         # 5. composite
