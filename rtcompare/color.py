@@ -8,6 +8,9 @@ these display values.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any
+
 import numpy as np
 
 # IEC 61966-2-1 constants of the piecewise sRGB curve.
@@ -63,3 +66,34 @@ def luminance(rgb: np.ndarray) -> np.ndarray:
     """Rec. 709 relative luminance of linear RGB, shape (..., 3) → (...)."""
     rgb = np.asarray(rgb, dtype=np.float64)
     return rgb[..., 0] * 0.2126 + rgb[..., 1] * 0.7152 + rgb[..., 2] * 0.0722
+
+
+@dataclass(frozen=True)
+class DisplayParams:
+    """The one display transform: GL's ``display`` AOV, the reference's colour floors and
+    both sides of every colour effect go through it.
+
+    Attributes
+    ----------
+    exposure : float, stops
+        Scene camera exposure + ``settings.shading.exposure``.
+    transfer : {"srgb", "gamma"}
+    gamma : float
+    """
+
+    exposure: float = 0.0
+    transfer: str = "srgb"
+    gamma: float = 2.2
+
+    @classmethod
+    def for_scene(cls, scene: Any, settings: Any) -> "DisplayParams":
+        """Camera exposure + profile exposure, the profile's transfer (DEVELOPERS.md)."""
+        return cls(
+            exposure=float(scene.camera.exposure) + float(settings.shading.exposure),
+            transfer=settings.shading.transfer,
+            gamma=float(settings.shading.gamma),
+        )
+
+    def apply(self, linear: np.ndarray) -> np.ndarray:
+        """Linear RGB ``(H, W, 3)`` → display values in [0, 1], float32."""
+        return to_display(linear, exposure=self.exposure, transfer=self.transfer, gamma=self.gamma)

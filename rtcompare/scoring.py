@@ -32,7 +32,7 @@ from typing import Any, Callable, Iterable, Mapping, Protocol, Sequence
 import numpy as np
 
 from . import metrics
-from .color import to_display
+from .color import DisplayParams
 from .effects import EFFECTS, MASK_ALL, MASK_GEOMETRY_LIT, SPACE_DISPLAY, Effect, Technique, get_effect
 from .errors import ReferenceStoreError, RtcompareError
 from .settings import RenderSettings
@@ -54,36 +54,6 @@ class ReferenceLike(Protocol):
     floor_psnr: float | None
     floor_ssim: float | None
     manifest: Mapping[str, Any]
-
-
-@dataclass(frozen=True)
-class DisplayParams:
-    """The display transform both sides of a colour effect go through.
-
-    Attributes
-    ----------
-    exposure : float, stops
-        Scene camera exposure + ``settings.shading.exposure``.
-    transfer : {"srgb", "gamma"}
-    gamma : float
-    """
-
-    exposure: float = 0.0
-    transfer: str = "srgb"
-    gamma: float = 2.2
-
-    @classmethod
-    def for_scene(cls, scene: Any, settings: RenderSettings) -> "DisplayParams":
-        """The parameters DEVELOPERS.md prescribes: camera exposure + profile exposure, profile transfer."""
-        return cls(
-            exposure=float(scene.camera.exposure) + float(settings.shading.exposure),
-            transfer=settings.shading.transfer,
-            gamma=float(settings.shading.gamma),
-        )
-
-    def apply(self, linear: np.ndarray) -> np.ndarray:
-        """Linear RGB ``(H, W, 3)`` → display values in [0, 1], float32."""
-        return to_display(linear, exposure=self.exposure, transfer=self.transfer, gamma=self.gamma)
 
 
 @dataclass(frozen=True, eq=False)

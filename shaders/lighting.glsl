@@ -112,12 +112,7 @@ void main() {
     vec3 brdf = kd_r.rgb / PI + fres * ((expo + 8.0) / (8.0 * PI) * pow(ndh, expo));
     vec3 radiance = brdf * irr;
     float w = luminance(e) * cos_v;
-#if TECHNIQUE == SHADOW_NONE
-    float vis = 1.0;  // no shadows at all: not even the triangle's own plane
-#else
-    // Light behind the triangle's own plane: the surface shadows itself.
-    float vis = dot(fn, l) > -sin_a ? shadow_visibility(p, fn, l, gl_FragCoord.xy) : 0.0;
-#endif
+    float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy);
 #if SPLIT
     o_shading = vec4(radiance, w);
     o_direct = vec4(vis, depth, 0.0, 0.0);

@@ -142,11 +142,15 @@ float pcf(Receiver r, float radius, float angle) {
     return lit / float(FILTER_TAPS);
 }
 
-// Visibility of the light from a receiver at p with face normal n.
-float shadow_visibility(vec3 p, vec3 n, vec3 to_light, vec2 px) {
+// Visibility of the light from a receiver at p with face normal n; sin_a is the
+// sine of the light's angular radius. Technique none shadows nothing, not even
+// the receiver's own triangle.
+float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px) {
 #if TECHNIQUE == SHADOW_NONE
     return 1.0;
 #else
+    // Light wholly behind the triangle's own plane: the surface shadows itself.
+    if (dot(n, to_light) <= -sin_a) return 0.0;
     Receiver r = make_receiver(p, n, to_light);
 #if TECHNIQUE == SHADOW_HARD
     vec2 z = tap(r, vec2(0.0));

@@ -924,8 +924,7 @@ class Renderer:
             aovs = {n: _box_down(a, k) for n, a in aovs.items()}
             unreached = np.where(aovs["mask"] > 0.5, 0.0, 1.0)
             aovs["visibility"] = np.clip(np.where(wsum > 1e-12, vsum / np.maximum(wsum, 1e-30), unreached), 0.0, 1.0).astype(np.float32)
-        sd = settings.shading
-        aovs["display"] = _color.to_display(aovs["color"], exposure=self.scene.camera.exposure + sd.exposure, transfer=sd.transfer, gamma=sd.gamma)
+        aovs["display"] = _color.DisplayParams.for_scene(self.scene, settings).apply(aovs["color"])
         return {n: np.ascontiguousarray(aovs[n], dtype=np.float32) for n in AOV_NAMES}
 
 

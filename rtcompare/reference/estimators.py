@@ -139,6 +139,15 @@ def _power(a, b):
 
 def shading(ms, si, ray, sampler, active):
     """Returns {'shading': Color3f}: unshadowed direct radiance towards the camera (MIS)."""
+    return {"shading": _mis_direct(ms, si, ray, sampler, active, shadows=False)}
+
+
+def _mis_direct(ms, si, ray, sampler, active, *, shadows: bool):
+    """Direct radiance from ``ms.lights``: one light and one BSDF sample, power-heuristic MIS.
+
+    ``shadows`` False: the lights alone, no occluder (``shading``); True: both samples
+    are tested against ``ms.geometry``, stepping through cut-outs (``direct_custom``).
+    """
     mi, dr = _mi()
     ctx = mi.BSDFContext()
     bsdf = si.bsdf(ray)
@@ -147,25 +156,28 @@ def shading(ms, si, ray, sampler, active):
     # Light sample.
     ds, w_em = lights.sample_emitter_direction(si, sampler.next_2d(active), False, active)
     active_e = active & (ds.pdf > 0)
-    wo = si.to_local(ds.d)
-    f, pdf_b = bsdf.eval_pdf(ctx, si, wo, active_e)
+    f, pdf_b = bsdf.eval_pdf(ctx, si, si.to_local(ds.d), active_e)
     mis_e = dr.select(ds.delta, 1.0, _power(ds.pdf, pdf_b))
+    if shadows:
+        active_e &= ~occluded(ms.geometry, _shadow_ray(si, ds), ms.has_cutouts, active_e)
     result = dr.select(active_e, f * w_em * mis_e, 0.0)
 
-    # BSDF sample, looking for the lights alone (no occluders).
+    # BSDF sample, looking for the lights.
     bs, w_b = bsdf.sample(ctx, si, sampler.next_1d(active), sampler.next_2d(active), active)
     active_b = active & (bs.pdf > 0) & dr.any(w_b != 0)
     ray_b = si.spawn_ray(si.to_world(bs.wo))
     si_l = lights.ray_intersect(ray_b, active_b)
     emitter = si_l.emitter(lights, active_b)
     active_l = active_b & (emitter != None)  # noqa: E711 - Dr.Jit pointer comparison
+    if shadows:
+        ray_b.maxt = si_l.t
+        active_l &= ~occluded(ms.geometry, ray_b, ms.has_cutouts, active_l)
     le = emitter.eval(si_l, active_l)
     ds_b = mi.DirectionSample3f(lights, si_l, si)
     delta_b = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
     pdf_e = lights.pdf_emitter_direction(si, ds_b, active_l & ~delta_b)
     mis_b = dr.select(delta_b, 1.0, _power(bs.pdf, pdf_e))
-    result += dr.select(active_l, w_b * le * mis_b, 0.0)
-    return {"shading": result}
+    return result + dr.select(active_l, w_b * le * mis_b, 0.0)
 
 
 def native_ray(si, ray, native_scene=None):
@@ -214,34 +226,7 @@ def direct_custom(ms, si, ray, sampler, active):
     agree with it on scenes without cut-outs). Like ``direct``, it sees the scene's
     lights only: no dome, no emissive surfaces.
     """
-    mi, dr = _mi()
-    ctx = mi.BSDFContext()
-    bsdf = si.bsdf(ray)
-    lights = ms.lights
-
-    ds, w_em = lights.sample_emitter_direction(si, sampler.next_2d(active), False, active)
-    active_e = active & (ds.pdf > 0)
-    f, pdf_b = bsdf.eval_pdf(ctx, si, si.to_local(ds.d), active_e)
-    mis_e = dr.select(ds.delta, 1.0, _power(ds.pdf, pdf_b))
-    occ = occluded(ms.geometry, _shadow_ray(si, ds), ms.has_cutouts, active_e)
-    result = dr.select(active_e & ~occ, f * w_em * mis_e, 0.0)
-
-    bs, w_b = bsdf.sample(ctx, si, sampler.next_1d(active), sampler.next_2d(active), active)
-    active_b = active & (bs.pdf > 0) & dr.any(w_b != 0)
-    ray_b = si.spawn_ray(si.to_world(bs.wo))
-    si_l = lights.ray_intersect(ray_b, active_b)
-    emitter = si_l.emitter(lights, active_b)
-    active_l = active_b & (emitter != None)  # noqa: E711 - Dr.Jit pointer comparison
-    ray_b.maxt = si_l.t
-    occ_b = occluded(ms.geometry, ray_b, ms.has_cutouts, active_l)
-    active_l &= ~occ_b
-    le = emitter.eval(si_l, active_l)
-    ds_b = mi.DirectionSample3f(lights, si_l, si)
-    delta_b = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
-    pdf_e = lights.pdf_emitter_direction(si, ds_b, active_l & ~delta_b)
-    mis_b = dr.select(delta_b, 1.0, _power(bs.pdf, pdf_e))
-    result += dr.select(active_l, w_b * le * mis_b, 0.0)
-    return {"radiance": result}
+    return {"radiance": _mis_direct(ms, si, ray, sampler, active, shadows=True)}
 
 
 def path_custom(ms, si_geo, ray, sampler, active, max_depth: int, rr_depth: int = 5):

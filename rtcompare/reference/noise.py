@@ -15,9 +15,8 @@ Notes
 -----
 PSNR = 10·log10(data_range² / MSE) over the masked pixels and all channels
 (identical images give ``inf``). SSIM follows Wang et al. (2004): gaussian weights,
-σ = 1.5, no sample-covariance correction, K1 = 0.01, K2 = 0.03, computed with
-``skimage.metrics.structural_similarity`` on the whole image and averaged over the
-mask. Both run on display values for colour AOVs (see :func:`metric_space`).
+σ = 1.5, no sample-covariance correction, K1 = 0.01, K2 = 0.03: the same
+:mod:`rtcompare.metrics` the scores use, on the whole image, averaged over the mask. Both run on display values for colour AOVs (see :func:`metric_space`).
 """
 
 from __future__ import annotations
@@ -30,42 +29,32 @@ HALVES_GAIN_DB = 10.0 * math.log10(4.0)  # 6.02 dB
 
 
 def masked_psnr(a: np.ndarray, b: np.ndarray, *, mask: np.ndarray | None = None, data_range: float) -> float:
-    """PSNR in dB of (H, W, C) images over the pixels where ``mask`` ((H, W) or (H, W, 1)) is true."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
+    """:func:`rtcompare.metrics.masked_psnr` of (H, W, C) images, NaN for an empty mask.
+
+    A noise floor is a measurement, not a score: an AOV with no pixel to measure
+    (an all-background view) gets NaN in its manifest instead of an error.
+    """
+    from .. import metrics
+
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     sel = _mask2d(mask, a.shape)
     if not sel.any():
         return float("nan")
-    mse = float(np.mean((a[sel] - b[sel]) ** 2))
-    if mse == 0.0:
-        return float("inf")
-    return 10.0 * math.log10(data_range * data_range / mse)
+    return metrics.masked_psnr(a, b, sel, data_range=data_range, channel_axis=-1)
 
 
 def masked_ssim(a: np.ndarray, b: np.ndarray, *, mask: np.ndarray | None = None, data_range: float) -> float:
-    """Mean Wang et al. SSIM of (H, W, C) images over ``mask`` (see the module Notes).
+    """:func:`rtcompare.metrics.masked_ssim` (Wang et al.) of (H, W, C) images over ``mask``.
 
     NaN for images smaller than the 11×11 window or an empty mask.
     """
-    from skimage.metrics import structural_similarity
+    from .. import metrics
 
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     sel = _mask2d(mask, a.shape)
     if not sel.any() or min(a.shape[:2]) < 11:  # the 11-tap gaussian window does not fit
         return float("nan")
-    _, smap = structural_similarity(
-        a,
-        b,
-        data_range=data_range,
-        channel_axis=2,
-        gaussian_weights=True,
-        sigma=1.5,
-        use_sample_covariance=False,
-        full=True,
-    )
-    smap = smap.mean(axis=2) if smap.ndim == 3 else smap
-    return float(smap[sel].mean())
+    return metrics.masked_ssim(a, b, sel, data_range=data_range, channel_axis=-1)
 
 
 def _mask2d(mask, shape) -> np.ndarray:

@@ -21,7 +21,7 @@ kept: each half is the spp-weighted mean of its batches. Every batch is recorded
 
 Metric space for the floor: ``visibility`` and ``ao`` as they are (data range 1);
 ``shading``, ``direct`` and ``color`` on display values
-(``rtcompare.color.to_display`` with the camera's exposure plus
+(``rtcompare.color.DisplayParams``: the camera's exposure plus
 ``settings.shading.exposure``), as the effects score them. Pixels: the effect's mask,
 i.e. coverage (``mask``), coverage ∧ ``lit`` for visibility, every pixel for color.
 """
@@ -35,7 +35,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..color import to_display
+from ..color import DisplayParams
 from ..errors import SettingsError
 from ..scene.model import Scene
 from ..settings import RenderSettings
@@ -247,8 +247,7 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
 
 def display(image: np.ndarray, scene: Scene, settings: RenderSettings) -> np.ndarray:
     """Display values of a linear colour AOV, as the effects score them."""
-    s = settings.shading
-    return to_display(image, exposure=scene.camera.exposure + s.exposure, transfer=s.transfer, gamma=s.gamma)
+    return DisplayParams.for_scene(scene, settings).apply(image)
 
 
 def _lit(unshadowed: np.ndarray, mask: np.ndarray) -> np.ndarray:
