@@ -33,7 +33,27 @@ class MitsubaSetupError(RtcompareError):
 
 
 class ReferenceStoreError(RtcompareError):
-    """A reference is missing, stale or unreadable."""
+    """A reference is missing, stale, corrupt or unreadable.
+
+    Attributes
+    ----------
+    status : str
+        ``"missing"``, ``"stale"``, ``"corrupt"`` or ``""`` (another store problem).
+    path : str
+        The file at fault ('' when none).
+    command : str
+        The command that rebuilds it ('' when none applies).
+    """
+
+    def __init__(self, message: str, *, status: str = "", path: str = "", command: str = "") -> None:
+        super().__init__(message)
+        self.status = status
+        self.path = str(path)
+        self.command = command
+
+
+class ReferenceLockedError(ReferenceStoreError):
+    """Another process is building the same scene's references."""
 
 
 class ImageFileError(RtcompareError):
