@@ -149,16 +149,13 @@ def test_a_crash_while_writing_leaves_the_old_reference_intact(tmp_path, monkeyp
         real_write(path, img, half=half)
 
     monkeypatch.setattr(store_mod, "write_exr", crashing_write)
-    with pytest.raises(OSError, match="simulated"):
+    with pytest.raises(ReferenceStoreError, match="simulated crash mid-write.*previous one is kept"):
         store.save(scene, _fake_result("ao", value=0.75), settings, force=True)
     after = {p.name: p.read_bytes() for p in d.iterdir()}
-    # No temporary file left, the variance and the manifest untouched...
-    assert set(after) == set(before)
-    assert after["ao.var.exr"] == before["ao.var.exr"] and after["manifest.json"] == before["manifest.json"]
-    # ...and the image that was replaced before the crash does not pass for the reference.
-    assert after["ao.exr"] != before["ao.exr"]
-    state, reason = store.check(scene, settings, "ao")
-    assert state == "stale" and "does not match its manifest" in reason
+    # No temporary or pending file left, and every byte as it was: the files of an update
+    # are moved into place only once all of them are complete.
+    assert after == before
+    assert store.check(scene, settings, "ao")[0] == "ok"
 
     # A crash while writing the image itself leaves every byte as it was.
     monkeypatch.setattr(store_mod, "write_exr", real_write)
@@ -174,7 +171,7 @@ def test_a_crash_while_writing_leaves_the_old_reference_intact(tmp_path, monkeyp
             raise OSError("simulated crash mid-write")
 
     monkeypatch.setattr(store_mod, "write_exr", crash_first)
-    with pytest.raises(OSError):
+    with pytest.raises(ReferenceStoreError):
         store.save(scene, _fake_result("ao", value=0.75), settings, force=True)
     assert {p.name: p.read_bytes() for p in d.iterdir()} == before
     assert store.status(scene, settings, "ao") == "ok"

@@ -5,9 +5,19 @@
     every built-in scene and the shared real scenes) and stores them. An up-to-date
     reference is kept unless ``--force``; a stale one is replaced, and the command says
     which and why.
+    Each scene is built under its lock (``<scene>/.lock``): a second build of the same
+    scene exits 2 naming the holder, or queues behind it with ``--wait``. Each AOV is
+    committed as soon as it is rendered, so a build that is interrupted (Ctrl-C, a kill)
+    keeps the previous images of the AOV it was on and every AOV it finished; running the
+    same command again resumes with what is still stale.
 ``check [SCENE...]``
-    Lists every reference as ok / stale / missing with its floor; exits with status 1
-    when any is stale or missing.
+    Lists every reference as ok / stale / corrupt / missing with its floor, and warns when
+    the running Mitsuba or usd-core differs from the one that built it; exits with status 1
+    when any is not ok.
+``rekey [SCENE...]``
+    Gives references whose images are still right the current key without re-rendering
+    (see :meth:`rtcompare.reference.store.ReferenceStore.rekey`): a format-1 manifest, or
+    a scene file re-saved without changing the scene.
 """
 
 from __future__ import annotations
@@ -36,10 +46,23 @@ def register(subparsers) -> None:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--sampler", default=None, help="multijitter (default), ldsampler, stratified or independent")
     b.add_argument("--time-budget", type=float, default=None, help="seconds per AOV after which the adaptive spp stops growing")
+    b.add_argument("--wait", action="store_true", help="when another process is building a scene, wait for it instead of exiting 2")
     b.set_defaults(func=_build)
 
-    c = sub.add_parser("check", parents=[common], help="list references as ok / stale / missing")
+    c = sub.add_parser("check", parents=[common], help="list references as ok / stale / corrupt / missing")
     c.set_defaults(func=_check)
+
+    r = sub.add_parser(
+        "rekey", parents=[common],
+        help="give references whose images are still right the current key (no re-render)",
+        description=(
+            "Re-key references without re-rendering them, when their files match their checksums and "
+            "the scene they were rendered for is the current one: for a format-1 manifest, its hash is "
+            "reproduced under one of the OpenBLAS kernels this CPU runs; for format 2, the stored "
+            "fingerprint of the derived scene matches within tolerance."
+        ),
+    )
+    r.set_defaults(func=_rekey)
 
 
 def _resolve(args) -> tuple[list, object, object]:
@@ -63,11 +86,8 @@ def _resolve(args) -> tuple[list, object, object]:
 
 
 def _build(args) -> int:
-    from tqdm import tqdm
-
     from ..errors import SettingsError
-    from .convert import to_mitsuba
-    from .render import AOVS, DEFAULT_SAMPLER, render_reference
+    from .render import AOVS
 
     aovs = args.aov or list(AOVS)
     for a in aovs:
@@ -77,49 +97,77 @@ def _build(args) -> int:
         raise SettingsError("--width/--height: must be positive")
     scenes, settings, store = _resolve(args)
     short = []
-    for scene in scenes:
-        for w in scene.warnings:
-            print(f"{scene.name}: warning: {w}", file=sys.stderr)
-        ms = None
-        for aov in aovs:
-            state, reason = store.check(scene, settings, aov, resolution=(args.width, args.height))
-            if state == "ok" and not args.force:
-                print(f"{scene.name}/{aov}: ok, kept ({reason}; --force replaces it)")
-                continue
-            if ms is None:
-                ms = to_mitsuba(scene, args.width, args.height)
-                for w in ms.warnings:
-                    print(f"{scene.name}: warning: {w}", file=sys.stderr)
-            with tqdm(desc=f"{scene.name}/{aov}", unit="spp", file=sys.stderr, leave=False, dynamic_ncols=True) as bar:
-
-                def progress(label, n, bar=bar):
-                    bar.set_postfix_str(label, refresh=False)
-                    bar.update(n)
-
-                res = render_reference(
-                    scene, aov, args.width, args.height, settings, spp=args.spp, seed=args.seed,
-                    sampler=args.sampler or DEFAULT_SAMPLER, time_budget=args.time_budget,
-                    mitsuba_scenes=ms, progress=progress,
-                )
-            what = store.save(scene, res, settings, force=True)
-            met = "" if res.target_met else f"  BELOW TARGET {res.target_db:.0f} dB"
-            print(f"{scene.name}/{aov}: {what}: {res.spp} spp, {res.seconds:.1f} s, floor {res.floor_psnr:.1f} dB, SSIM {res.floor_ssim:.5f}{met}")
-            if not res.target_met:
-                short.append(f"{scene.name}/{aov}")
+    try:
+        for scene in scenes:
+            with store.lock(scene.name, wait=args.wait):
+                _build_scene(args, scene, aovs, settings, store, short)
+    except KeyboardInterrupt:
+        print("rtcompare: interrupted; the AOVs finished so far are kept, the one in progress keeps its previous images; "
+              "run the same command again to resume", file=sys.stderr)
+        return 130
     if short:
         print(f"below their floor targets: {', '.join(short)}", file=sys.stderr)
     return 0
 
 
+def _build_scene(args, scene, aovs, settings, store, short) -> None:
+    from tqdm import tqdm
+
+    from .convert import to_mitsuba
+    from .render import DEFAULT_SAMPLER, render_reference
+
+    recovered = store.recover(scene.name)
+    if recovered:
+        print(f"{scene.name}: an interrupted update was {recovered}", file=sys.stderr)
+    for w in scene.warnings:
+        print(f"{scene.name}: warning: {w}", file=sys.stderr)
+    ms = None
+    for aov in aovs:
+        state, reason = store.check(scene, settings, aov, resolution=(args.width, args.height))
+        if state == "ok" and not args.force:
+            print(f"{scene.name}/{aov}: ok, kept ({reason}; --force replaces it)")
+            continue
+        if ms is None:
+            ms = to_mitsuba(scene, args.width, args.height)
+            for w in ms.warnings:
+                print(f"{scene.name}: warning: {w}", file=sys.stderr)
+        with tqdm(desc=f"{scene.name}/{aov}", unit="spp", file=sys.stderr, leave=False, dynamic_ncols=True) as bar:
+
+            def progress(label, n, bar=bar):
+                bar.set_postfix_str(label, refresh=False)
+                bar.update(n)
+
+            res = render_reference(
+                scene, aov, args.width, args.height, settings, spp=args.spp, seed=args.seed,
+                sampler=args.sampler or DEFAULT_SAMPLER, time_budget=args.time_budget,
+                mitsuba_scenes=ms, progress=progress,
+            )
+        what = store.save(scene, res, settings, force=True)
+        met = "" if res.target_met else f"  BELOW TARGET {res.target_db:.0f} dB"
+        print(f"{scene.name}/{aov}: {what}: {res.spp} spp, {res.seconds:.1f} s, floor {res.floor_psnr:.1f} dB, SSIM {res.floor_ssim:.5f}{met}")
+        if not res.target_met:
+            short.append(f"{scene.name}/{aov}")
+
+
 def _check(args) -> int:
+    from ..errors import ReferenceStoreError
     from .render import AOVS, TARGETS_DB
 
     scenes, settings, store = _resolve(args)
     bad = 0
+    warnings = []
     for scene in scenes:
-        man = store.manifest(scene.name).get("aovs", {})
+        recovered = store.recover(scene.name)
+        if recovered:
+            print(f"{scene.name}: an interrupted update was {recovered}", file=sys.stderr)
+        try:
+            man = store.manifest(scene.name).get("aovs", {})
+        except ReferenceStoreError:  # a corrupt manifest: check() reports it per AOV
+            man = {}
         for aov in AOVS:
             state, reason = store.check(scene, settings, aov)
+            if state != "missing" and man:
+                warnings.extend(store.version_warnings(scene.name, aov))
             entry = man.get(aov, {})
             floor = entry.get("floor_psnr")
             info = ""
@@ -128,6 +176,23 @@ def _check(args) -> int:
                 info = f"floor {float(floor):.1f} dB{below}, SSIM {float(entry.get('floor_ssim')):.5f}, {entry.get('spp')} spp"
             if state != "ok":
                 bad += 1
-                info = f"{reason}; rebuild: rtcompare references build {scene.name} --aov {aov}" + (f" ({info})" if info else "")
+                fix = f"rtcompare references build {scene.name} --aov {aov}" + (" --force" if state == "corrupt" else "")
+                info = f"{reason}; rebuild: {fix}" + (f" ({info})" if info else "")
             print(f"{state:8s} {scene.name}/{aov}  {info}")
+    for w in warnings:
+        print(f"warning: {w} (images may differ slightly; the floors say by how much it could matter)", file=sys.stderr)
     return 1 if bad else 0
+
+
+def _rekey(args) -> int:
+    from .migrate import legacy_hashes
+
+    scenes, settings, store = _resolve(args)
+    failed = 0
+    for scene in scenes:
+        man = store.manifest(scene.name)
+        legacy = legacy_hashes(scene.source) if man and int(man.get("format", 1)) < 2 and scene.source else {}
+        for aov, what, done in store.rekey(scene, settings, legacy_hashes=legacy):
+            print(f"{scene.name}/{aov}: {what}")
+            failed += what.startswith("not re-keyed")
+    return 1 if failed else 0

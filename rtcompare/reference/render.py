@@ -45,6 +45,10 @@ from .convert import MitsubaScenes, to_mitsuba
 from .noise import convergence_rate, noise_floor, spp_for_target, variance_of_mean
 
 AOVS = ("visibility", "ao", "shading", "direct", "color")
+# Version of each AOV's estimator, part of the reference key: bump one in the same commit as
+# a change to that estimator (or to the Scene -> Mitsuba conversion it uses) that alters its
+# images, and its references read as stale ("estimator 1 -> 2").
+ESTIMATOR_VERSIONS = {"visibility": 1, "ao": 1, "shading": 1, "direct": 1, "color": 1}
 CHANNELS = {"visibility": 1, "ao": 1, "shading": 3, "direct": 3, "color": 3}
 DISPLAY_AOVS = frozenset({"shading", "direct", "color"})
 TARGETS_DB = {"visibility": 45.0, "ao": 45.0, "shading": 45.0, "direct": 45.0, "color": 42.0}

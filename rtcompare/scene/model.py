@@ -615,6 +615,11 @@ class Scene:
         The stage's ``metersPerUnit`` (information only: data is in metres).
     up_axis : str
         The stage's ``upAxis`` (information only: data is Y-up).
+    provenance : tuple of (kind, name, digest)
+        What the scene was derived from, as authored and versioned: the loader's version,
+        every composed layer's and every resolved asset's SHA-256, with paths relative to
+        the root layer's folder (see :mod:`rtcompare.scene.provenance`). Empty for a scene
+        built in memory.
     """
 
     name: str
@@ -626,8 +631,10 @@ class Scene:
     warnings: tuple[str, ...] = ()
     meters_per_unit: float = 1.0
     up_axis: str = "Y"
+    provenance: tuple[tuple[str, str, str], ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "provenance", tuple(tuple(str(x) for x in p) for p in self.provenance))
         for f in ("meshes", "materials", "lights", "warnings"):
             object.__setattr__(self, f, tuple(getattr(self, f)))
         for mesh in self.meshes:
@@ -657,11 +664,32 @@ class Scene:
         return tuple(l for l in self.lights if not isinstance(l, DomeLight))
 
     def content_hash(self) -> str:
-        """SHA-256 over everything that affects a rendered image.
+        """SHA-256 key of everything that affects a rendered image, the same on every machine.
 
-        Covers geometry, materials (texture texels included), lights and camera;
-        not the name, source path or warnings, so moving a file does not make its
-        references stale while editing any value does.
+        For a loaded scene it hashes :attr:`provenance` — the bytes that were authored
+        (layers, textures) and the loader's version — never floats computed here: the
+        loader's float64 output depends on the CPU's BLAS kernel in its last bits
+        (OpenBLAS picks Haswell, SkylakeX, ... at run time), so hashing it made
+        references "stale" on another CPU. Derived data is compared with a tolerance
+        instead (:mod:`rtcompare.scene.fingerprint`).
+
+        A scene built in memory has no authored file; its key is :meth:`derived_hash`,
+        which is exact and so only stable on one machine (such scenes live in tests'
+        temporary stores, never in the committed one).
+        """
+        if not self.provenance:
+            return self.derived_hash()
+        h = hashlib.sha256(b"rtcompare-scene-provenance-v1\n")
+        for entry in sorted(self.provenance):
+            h.update(("\t".join(entry) + "\n").encode("utf-8"))
+        return h.hexdigest()
+
+    def derived_hash(self) -> str:
+        """Exact SHA-256 of the derived arrays (geometry, materials with texels, lights, camera).
+
+        Not the name, source path or warnings. Bit-exact, so machine-dependent for loaded
+        scenes: it is the key of in-memory scenes and of the format-1 manifests that
+        ``rtcompare references rekey`` migrates, nothing else.
         """
         h = hashlib.sha256()
         _hash_into(h, (self.meshes, self.materials, self.lights, self.camera))

@@ -72,6 +72,7 @@ from .model import (
     Texture,
 )
 from .textures import TextureCache
+from .provenance import stage_provenance
 
 # UsdPreviewSurface inputs → (Material field, kind, UsdPreviewSurface default).
 _SURFACE_INPUTS = {
@@ -132,6 +133,8 @@ class _Context:
     materials: dict[str, int] = field(default_factory=dict)
     material_prims: list = field(default_factory=list)  # (key, prim or display colour)
     double_sided: set[str] = field(default_factory=set)
+    assets: set[str] = field(default_factory=set)  # resolved texture files (for the key)
+    missing_assets: set[str] = field(default_factory=set)  # authored ones that did not resolve
 
     def warn(self, msg: str) -> None:
         if msg not in self.warnings:
@@ -266,6 +269,7 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
         warnings=tuple(ctx.warnings),
         meters_per_unit=mpu,
         up_axis=up,
+        provenance=stage_provenance(stage, path, ctx.assets, ctx.missing_assets),
     )
 
 
@@ -683,6 +687,10 @@ def _texture_input(ctx: _Context, pxr, key: str, name: str, kind: str, tex, outp
         ctx.warn(f"material {key}: input {name}: texture {tex.GetPath()} has no file; using fallback")
         return fallback()
     resolved = asset_path.resolvedPath
+    if resolved:
+        ctx.assets.add(resolved)
+    else:
+        ctx.missing_assets.add(asset_path.path)
     if not resolved:
         layer_dir = Path(ctx.path).parent
         ctx.warn(f"material {key}: input {name}: texture file {asset_path.path} not found (relative to {layer_dir}); using fallback")
