@@ -4,8 +4,11 @@ One argparse parser; each concept contributes its sub-commands from its own
 ``cli`` module (``register(subparsers)``), so this file only wires them up and
 owns the error policy: an :class:`~rtcompare.errors.RtcompareError` (bad input)
 is printed as one line and exits with status 2; ``--debug`` shows the traceback
-instead. Command modules import heavy packages (Mitsuba, moderngl, pxr) inside
-their handlers, so ``rtcompare --help`` stays fast.
+instead; argparse's own errors (an unknown option, a bad value) are one line too,
+still exit status 2. A command's ``--out`` folder is probed for writability before the
+command runs, so a path under a file or on a read-only file system fails in a second,
+not after the rendering. Command modules import heavy packages (Mitsuba, moderngl, pxr)
+inside their handlers, so ``rtcompare --help`` stays fast.
 """
 
 from __future__ import annotations
@@ -28,8 +31,21 @@ COMMAND_MODULES = (
 )
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the one-line error policy: ``rtcompare: error: ...``, exit status 2.
+
+    argparse's own form (the usage, then ``PROG: error: ...``) is two lines or more; the
+    usage is one ``--help`` away, and the line says so. Sub-command parsers inherit this
+    class (``add_subparsers`` uses the parent's class).
+    """
+
+    def error(self, message: str):
+        text = " ".join(message.split())
+        self.exit(2, f"rtcompare: error: {self.prog}: {text} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="rtcompare",
         description=(
             "Score real-time OpenGL effects (Blinn-Phong shading, shadow maps, SSAO) "
@@ -50,6 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        out = getattr(args, "out", None)
+        if out is not None:
+            # An unwritable --out must fail now, not after minutes of rendering.
+            from .fsutil import probe_output_dir
+
+            probe_output_dir(out, "--out")
         result = args.func(args)
     except RtcompareError as exc:
         if args.debug:

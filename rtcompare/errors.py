@@ -58,3 +58,7 @@ class ReferenceLockedError(ReferenceStoreError):
 
 class ImageFileError(RtcompareError):
     """An image file cannot be read or written."""
+
+
+class OutputError(RtcompareError):
+    """An output file or folder cannot be written (a file in the way, no permission, a full disk)."""

@@ -369,6 +369,8 @@ class RenderSettings:
                 if not isinstance(value, dict):
                     raise SettingsError(f"{origin}{key}: expected a table")
                 groups[key] = value
+            elif isinstance(value, dict):
+                raise SettingsError(f"{origin}{key}: unknown settings group (expected one of {', '.join(_GROUPS)})")
             else:
                 top[key] = value
         return _apply(cls(), groups, top, origin)
@@ -377,6 +379,8 @@ class RenderSettings:
     def load(cls, path: str | os.PathLike) -> "RenderSettings":
         """Read a TOML profile; missing keys keep their defaults."""
         path = Path(path)
+        if path.is_dir():
+            raise SettingsError(f"{path}: is a directory, not a settings file (TOML)")
         if not path.is_file():
             raise SettingsError(f"{path}: no such settings file")
         try:
@@ -384,7 +388,9 @@ class RenderSettings:
         except tomllib.TOMLDecodeError as exc:
             raise SettingsError(f"{path}: not valid TOML ({exc})") from None
         except UnicodeDecodeError:
-            raise SettingsError(f"{path}: not a text file") from None
+            raise SettingsError(f"{path}: not a text file (a settings profile is UTF-8 TOML)") from None
+        except OSError as exc:
+            raise SettingsError(f"{path}: cannot read the settings file ({exc.strerror or exc})") from None
         return cls.from_dict(data, origin=f"{path}: ")
 
 
@@ -401,6 +407,10 @@ def _coerce(value: Any, default: Any, key: str) -> Any:
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SettingsError(f"{key}: expected a number (got {value!r})")
+        # TOML has nan and inf; no setting means anything by them (an infinite
+        # radius or bias only turns into NaN pixels further down).
+        if not math.isfinite(value):
+            raise SettingsError(f"{key}: expected a finite number (got {value!r})")
         return float(value)
     if isinstance(default, str):
         if not isinstance(value, str):
@@ -435,7 +445,7 @@ def _apply(base: RenderSettings, groups: dict[str, dict[str, Any]], top: dict[st
         elif k == "supersample":
             kw_top[k] = _coerce(v, base.supersample, f"{origin}supersample")
         else:
-            raise SettingsError(f"{origin}{k}: unknown setting")
+            raise SettingsError(f"{origin}{k}: unknown setting (expected supersample or a group: {', '.join(_GROUPS)})")
     try:
         return dataclasses.replace(base, **new_groups, **kw_top)
     except SettingsError as exc:

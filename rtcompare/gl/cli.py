@@ -32,15 +32,47 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
+#: Largest image side ``rtcompare render`` accepts, in pixels (the renderer's own limit).
+MAX_SIDE = 8192
+#: Most pixels one render may hold, supersamples included: 4096² pixels are about 5 GB of
+#: float frame buffers on llvmpipe (~300 bytes per pixel: G-buffer, lighting, AO, AOVs).
+MAX_PIXELS = 4096 * 4096
+
+
+def check_size(width: int, height: int, supersample: int) -> None:
+    """Refuse an image size the renderer cannot hold, before anything is allocated.
+
+    Raises
+    ------
+    SettingsError
+        Naming the option (``--width``, ``--height``, ``--supersample``) and the maximum.
+    """
     from ..errors import SettingsError
-    from ..fsutil import write_text
+
+    for name, v in (("width", width), ("height", height)):
+        if not 1 <= v <= MAX_SIDE:
+            raise SettingsError(f"--{name} {v}: must be in [1, {MAX_SIDE}] pixels")
+    if not 1 <= supersample <= 8:
+        raise SettingsError(f"--supersample {supersample}: must be in [1, 8]")
+    pixels = width * height * supersample * supersample
+    if pixels > MAX_PIXELS:
+        ss = f" at --supersample {supersample}" if supersample > 1 else ""
+        fix = "lower --width/--height" + (" or --supersample" if supersample > 1 else "")
+        raise SettingsError(
+            f"--width/--height {width}x{height}{ss}: {pixels} rendered pixels, more than the maximum {MAX_PIXELS} "
+            f"(4096x4096, about 5 GB of frame buffers); {fix}"
+        )
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..fsutil import output_dir, write_text
     from ..imageio import write_exr, write_png
     from ..scene import load_scene
     from ..settings import RenderSettings
     from .renderer import AOV_NAMES, PASS_NAMES, Renderer
 
     settings = RenderSettings.load(args.profile) if args.profile else RenderSettings()
+    check_size(args.width, args.height, args.supersample if args.supersample is not None else settings.supersample)
     changes = {}
     if args.shadows:
         changes["shadows.technique"] = args.shadows
@@ -50,24 +82,22 @@ def run(args: argparse.Namespace) -> int:
         changes["supersample"] = args.supersample
     if changes:
         settings = settings.replace(**changes)
-    for name in ("width", "height"):
-        v = getattr(args, name)
-        if not 1 <= v <= 8192:
-            raise SettingsError(f"--{name}: must be in [1, 8192] (got {v})")
     scene = load_scene(args.scene)
-    with Renderer(scene, cache_shadow_maps=False) as renderer:  # time a whole frame
-        if not args.no_warmup:
-            renderer.render(settings, args.width, args.height)
-        result = renderer.render(settings, args.width, args.height)
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    for name in AOV_NAMES:
-        write_exr(out / f"{name}.exr", result.aovs[name])
-    write_png(out / "display.png", result.aovs["display"])
-    info = {"scene": scene.name, "source": scene.source, "width": args.width, "height": args.height,
-            "renderer": result.renderer, "warm": not args.no_warmup, "timings_ms": result.timings, "warnings": list(result.warnings)}
-    write_text(out / "timings.json", json.dumps(info, indent=2) + "\n")
-    settings.save(out / "settings.toml")
+    # Every file goes to a staging folder first and is renamed into --out only when all
+    # are written: a full disk half-way leaves the previous render's files as they were.
+    with output_dir(out, option="--out") as stage:
+        with Renderer(scene, cache_shadow_maps=False) as renderer:  # time a whole frame
+            if not args.no_warmup:
+                renderer.render(settings, args.width, args.height)
+            result = renderer.render(settings, args.width, args.height)
+        for name in AOV_NAMES:
+            write_exr(stage / f"{name}.exr", result.aovs[name])
+        write_png(stage / "display.png", result.aovs["display"])
+        info = {"scene": scene.name, "source": scene.source, "width": args.width, "height": args.height,
+                "renderer": result.renderer, "warm": not args.no_warmup, "timings_ms": result.timings, "warnings": list(result.warnings)}
+        write_text(stage / "timings.json", json.dumps(info, indent=2) + "\n")
+        settings.save(stage / "settings.toml")
     for w in result.warnings:
         print(f"warning: {w}")
     print(f"{scene.name}: {args.width}x{args.height}, {scene.triangle_count} triangles, {result.renderer}")

@@ -3,9 +3,19 @@
 On a machine without a GPU this is Mesa's llvmpipe; on an NVIDIA machine it is
 the GPU's EGL driver. Both give a core profile ≥ 3.3, which is all the shaders
 need (``#version 330 core``).
+
+When no context can be made (no libEGL, no Mesa driver, GL older than 3.3) the
+error is one :class:`~rtcompare.errors.GLContextError` naming the Debian packages
+to install. Mesa's libEGL prints its own loader warnings to stderr on the way
+("MESA-LOADER: failed to open swrast ..."); they would break the one-line error,
+so ``EGL_LOG_LEVEL`` defaults to ``fatal`` here (set it to ``debug`` to see them).
+The libraries come from glcontext, which honours ``GLCONTEXT_LINUX_LIBEGL`` and
+``GLCONTEXT_LINUX_LIBGL`` (how the tests stage a machine without EGL).
 """
 
 from __future__ import annotations
+
+import os
 
 from ..errors import GLContextError
 
@@ -35,6 +45,7 @@ def create_context():
         import moderngl
     except ImportError as exc:  # pragma: no cover - a dependency of the package
         raise GLContextError(f"moderngl is not installed ({exc}); pip install moderngl") from None
+    os.environ.setdefault("EGL_LOG_LEVEL", "fatal")
     try:
         ctx = moderngl.create_context(standalone=True, backend="egl", require=REQUIRED_GL_VERSION)
     except Exception as exc:  # moderngl/glcontext raise plain Exception subclasses
@@ -49,3 +60,31 @@ def create_context():
 def describe(ctx) -> str:
     """One line naming the renderer and version, e.g. ``llvmpipe (LLVM 15.0.6, 256 bits), 4.5 (Core Profile) Mesa 22.3.6``."""
     return f"{ctx.info.get('GL_RENDERER', '?')}, {ctx.info.get('GL_VERSION', '?')}"
+
+
+def context_info(ctx) -> dict[str, str]:
+    """``{"vendor", "renderer", "version"}`` of a moderngl context (GL_VENDOR, GL_RENDERER, GL_VERSION)."""
+    info = ctx.info
+    return {"vendor": str(info.get("GL_VENDOR", "")), "renderer": str(info.get("GL_RENDERER", "")),
+            "version": str(info.get("GL_VERSION", ""))}
+
+
+def gl_info() -> dict[str, str]:
+    """Vendor, renderer and version strings of the context this machine gives (made and released here).
+
+    Raises
+    ------
+    GLContextError
+        As :func:`create_context`.
+    """
+    ctx = create_context()
+    try:
+        return context_info(ctx)
+    finally:
+        ctx.release()
+
+
+def is_software(renderer: str) -> bool:
+    """Whether a GL_RENDERER string names a CPU rasterizer (llvmpipe, softpipe, swrast)."""
+    r = renderer.lower()
+    return any(k in r for k in ("llvmpipe", "softpipe", "swrast"))

@@ -7,8 +7,16 @@ imported we look for a libLLVM >= 16 ourselves and point ``DRJIT_LIBLLVM_PATH``
 at it; when there is none (and no CUDA GPU) we raise a
 :class:`~rtcompare.errors.MitsubaSetupError` saying what to install.
 
+A library is trusted only after it has been opened (``ctypes``, which runs no LLVM
+code) and asked for its version: ``LLVMGetVersion`` exists from LLVM 16 on, so a
+library without it is too old, and one without ``LLVMContextCreate`` is not LLVM at
+all (a stray file named ``libLLVM-19.so``). The file name's version is only used to
+skip libraries known to be too old without opening them.
+
 Variant: ``cuda_ad_rgb`` when a CUDA device is usable, else ``llvm_ad_rgb``;
-``$RTCOMPARE_MITSUBA_VARIANT`` overrides the choice.
+``$RTCOMPARE_MITSUBA_VARIANT`` overrides the choice. ``$RTCOMPARE_LLVM_DIRS``
+(``:``-separated folders) replaces the folders searched for libLLVM, which is how the
+tests stage a machine without LLVM >= 16.
 """
 
 from __future__ import annotations
@@ -28,6 +36,38 @@ LIB_DIRS = (
     "/usr/local/lib",
 )
 _INSTALL_HINT = "install Debian's libllvm19 (apt-get install libllvm19) or set DRJIT_LIBLLVM_PATH to a libLLVM >= 16"
+
+
+def search_dirs(environ=None) -> tuple[str, ...]:
+    """Folders searched for libLLVM: ``$RTCOMPARE_LLVM_DIRS`` when set, else :data:`LIB_DIRS`."""
+    environ = os.environ if environ is None else environ
+    env = environ.get("RTCOMPARE_LLVM_DIRS")
+    return tuple(d for d in env.split(os.pathsep) if d) if env is not None else LIB_DIRS
+
+
+def probe_libllvm(path: str | os.PathLike) -> int:
+    """Open ``path`` without running LLVM code and return its major version.
+
+    Raises
+    ------
+    MitsubaSetupError
+        The file cannot be loaded as a shared library, is not libLLVM, or is older than 16.
+    """
+    import ctypes
+
+    try:
+        lib = ctypes.CDLL(str(path), mode=ctypes.RTLD_LOCAL)
+    except OSError as exc:
+        raise MitsubaSetupError(f"{path}: cannot be loaded as a shared library ({exc}); {_INSTALL_HINT}") from None
+    if not hasattr(lib, "LLVMContextCreate"):
+        raise MitsubaSetupError(f"{path}: not libLLVM (it has no LLVMContextCreate); {_INSTALL_HINT}")
+    if not hasattr(lib, "LLVMGetVersion"):  # added in LLVM 16
+        raise MitsubaSetupError(f"{path}: LLVM older than {MIN_LLVM} (no LLVMGetVersion), which makes Dr.Jit abort; {_INSTALL_HINT}")
+    major, minor, patch = ctypes.c_uint(), ctypes.c_uint(), ctypes.c_uint()
+    lib.LLVMGetVersion(ctypes.byref(major), ctypes.byref(minor), ctypes.byref(patch))
+    if major.value < MIN_LLVM:
+        raise MitsubaSetupError(f"{path}: LLVM {major.value} makes Dr.Jit abort; {_INSTALL_HINT}")
+    return int(major.value)
 _VERSION_RE = re.compile(r"^libLLVM(?:-|\.so\.)(\d+)")
 
 _state: dict[str, str] = {}
@@ -40,9 +80,12 @@ def llvm_version(path: str | os.PathLike) -> int | None:
 
 
 def find_libllvm(dirs=None, minimum: int = MIN_LLVM) -> Path | None:
-    """The newest libLLVM shared library with major version >= ``minimum`` in ``dirs``, or None."""
+    """The newest libLLVM shared library with major version >= ``minimum`` in ``dirs``, or None.
+
+    ``dirs`` defaults to :func:`search_dirs`. Versions are read from the file names.
+    """
     best: tuple[int, Path] | None = None
-    for d in LIB_DIRS if dirs is None else dirs:
+    for d in search_dirs() if dirs is None else dirs:
         d = Path(d)
         if not d.is_dir():
             continue
@@ -67,9 +110,14 @@ def configure_llvm(environ=None, dirs=None) -> Path | None:
             raise MitsubaSetupError(f"DRJIT_LIBLLVM_PATH={explicit}: LLVM {v} makes Dr.Jit abort; {_INSTALL_HINT}")
         if not Path(explicit).is_file():
             raise MitsubaSetupError(f"DRJIT_LIBLLVM_PATH={explicit}: no such file; {_INSTALL_HINT}")
+        try:
+            probe_libllvm(explicit)
+        except MitsubaSetupError as exc:
+            raise MitsubaSetupError(f"DRJIT_LIBLLVM_PATH={exc}") from None
         return Path(explicit)
-    found = find_libllvm(dirs)
+    found = find_libllvm(search_dirs(environ) if dirs is None else dirs)
     if found is not None:
+        probe_libllvm(found)
         environ["DRJIT_LIBLLVM_PATH"] = str(found)
     return found
 
@@ -98,12 +146,16 @@ def init_mitsuba() -> str:
     elif llvm is not None:
         variant = "llvm_ad_rgb"
     else:
-        raise MitsubaSetupError(f"no libLLVM >= {MIN_LLVM} found in {', '.join(LIB_DIRS)} and no CUDA GPU: {_INSTALL_HINT}")
+        raise MitsubaSetupError(f"no libLLVM >= {MIN_LLVM} found in {', '.join(search_dirs())} and no CUDA GPU: {_INSTALL_HINT}")
     if variant.startswith("llvm") and llvm is None:
-        raise MitsubaSetupError(f"variant {variant} needs libLLVM >= {MIN_LLVM}: {_INSTALL_HINT}")
+        raise MitsubaSetupError(f"variant {variant} needs libLLVM >= {MIN_LLVM}, none found in {', '.join(search_dirs())}: {_INSTALL_HINT}")
     if variant not in mi.variants():
         raise MitsubaSetupError(f"RTCOMPARE_MITSUBA_VARIANT={variant}: not a variant of this Mitsuba build ({', '.join(mi.variants())})")
-    mi.set_variant(variant)
+    try:
+        mi.set_variant(variant)
+    except ImportError as exc:  # Dr.Jit could not start the backend (its message names what it looked for)
+        hint = _INSTALL_HINT if variant.startswith("llvm") else "check the NVIDIA driver and CUDA runtime"
+        raise MitsubaSetupError(f"Mitsuba variant {variant}: {' '.join(str(exc).split())}; {hint}") from None
     _state["variant"] = variant
     return variant
 

@@ -23,6 +23,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -82,11 +83,35 @@ def _resolve(args) -> tuple[list, object, object]:
             names = list(builtin.BUILTIN_SCENES) + list(shared)
     # Real scenes from ../shared are named by their stem (McUsd) as well as by path.
     scenes = [load_scene(shared.get(n, n)) for n in names]
+    for scene in scenes:
+        check_folder_name(scene, store.root)
     return scenes, settings, store
+
+
+def check_folder_name(scene, root) -> None:
+    """A scene's references live in ``ROOT/<scene.name>/``: the name must be one plain folder name.
+
+    A file called ``...usda`` is a scene named ``..`` (its stem), whose references would
+    land beside the store instead of in it.
+
+    Raises
+    ------
+    SceneError
+        The name is empty, ``.``/``..``, or holds a path separator or a NUL.
+    """
+    from ..errors import SceneError
+
+    name = scene.name
+    if name in ("", ".", "..") or "/" in name or os.sep in name or "\0" in name:
+        raise SceneError(
+            f"{scene.source or name}: scene name {name!r} (the file's stem) cannot name a reference folder "
+            f"under {root}; rename the file"
+        )
 
 
 def _build(args) -> int:
     from ..errors import SettingsError
+    from ..fsutil import probe_output_dir
     from .render import AOVS
 
     aovs = args.aov or list(AOVS)
@@ -96,6 +121,14 @@ def _build(args) -> int:
     if args.width < 1 or args.height < 1:
         raise SettingsError("--width/--height: must be positive")
     scenes, settings, store = _resolve(args)
+    probe_output_dir(store.root, "--root")  # before any rendering
+    if args.force or any(store.check(scene, settings, aov, resolution=(args.width, args.height))[0] != "ok"
+                         for scene in scenes for aov in aovs):
+        # Fail on a missing libLLVM or a bad variant now, before a scene's lock and
+        # folder are created for a build that cannot start.
+        from .backend import init_mitsuba
+
+        init_mitsuba()
     short = []
     try:
         for scene in scenes:

@@ -142,3 +142,82 @@ def unweld(indices: np.ndarray, *attributes: np.ndarray) -> tuple[np.ndarray, ..
     idx = np.asarray(indices, dtype=np.int64).reshape(-1)
     out = [a[idx] for a in attributes]
     return (np.arange(idx.size, dtype=np.uint32).reshape(-1, 3), *out)
+
+
+def has_area(positions: np.ndarray, indices: np.ndarray, rel_eps: float = 1e-12, chunk: int = 1 << 16) -> bool:
+    """Whether any triangle has non-zero area (relative to the mesh's extent).
+
+    Parameters
+    ----------
+    positions : (N, 3) float, metres
+    indices : (T, 3) int
+    rel_eps : float
+        A triangle counts as degenerate when twice its area is below
+        ``rel_eps · extent²`` (collinear or coincident corners).
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    idx = np.asarray(indices, dtype=np.int64).reshape(-1, 3)
+    if not len(idx) or not len(p):
+        return False
+    extent = float(np.ptp(p, axis=0).max())
+    limit = (rel_eps * extent * extent) ** 2
+    for start in range(0, len(idx), chunk):  # most meshes answer in the first chunk
+        tri = p[idx[start : start + chunk]]
+        c = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        if ((c * c).sum(axis=1) > limit).any():
+            return True
+    return False
+
+
+#: Directions of the rays :func:`encloses` casts: ±(three skew axes), none along a
+#: coordinate axis, so that rays do not run along the edges of axis-aligned boxes.
+_ENCLOSURE_RAYS = normalize(np.array([
+    [0.31, 0.89, 0.33], [-0.31, -0.89, -0.33],
+    [0.93, -0.22, 0.29], [-0.93, 0.22, -0.29],
+    [-0.19, 0.38, 0.90], [0.19, -0.38, -0.90],
+]))
+
+
+def encloses(positions: np.ndarray, indices: np.ndarray, point, chunk: int = 1 << 16) -> bool:
+    """Whether ``point`` is inside the mesh: every test ray from it first hits a back face.
+
+    A back face is one whose counter-clockwise (geometric) normal points away from the
+    ray's origin, so the point lies behind the surface in every direction tested, as
+    inside a closed solid. An open mesh, or an interior modelled with inward-facing
+    faces (a room), answers False.
+
+    Parameters
+    ----------
+    positions : (N, 3) float, metres
+    indices : (T, 3) int, counter-clockwise around the outward normal
+    point : (3,) float, metres
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    o = np.asarray(point, dtype=np.float64)
+    if not len(p) or not ((p.min(axis=0) < o).all() and (o < p.max(axis=0)).all()):
+        return False
+    idx = np.asarray(indices, dtype=np.int64).reshape(-1, 3)
+    dirs = _ENCLOSURE_RAYS
+    best_t = np.full(len(dirs), np.inf)
+    best_back = np.zeros(len(dirs), dtype=bool)
+    for start in range(0, len(idx), chunk):
+        tri = p[idx[start : start + chunk]]
+        v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+        n = np.cross(e1, e2)
+        s = o - v0
+        q = np.cross(s, e1)
+        for k, d in enumerate(dirs):  # Möller–Trumbore against every triangle of the chunk
+            pvec = np.cross(d, e2)
+            det = (e1 * pvec).sum(axis=1)
+            ok = np.abs(det) > 1e-300
+            inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+            u = (s * pvec).sum(axis=1) * inv
+            v = (q @ d) * inv
+            t = (q * e2).sum(axis=1) * inv
+            hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9)
+            if hit.any():
+                j = np.argmin(np.where(hit, t, np.inf))
+                if t[j] < best_t[k]:
+                    best_t[k] = t[j]
+                    best_back[k] = float(n[j] @ d) > 0.0
+    return bool(np.isfinite(best_t).all() and best_back.all())

@@ -13,6 +13,16 @@ a 2-channel image is (L, L, L, A), a 3-channel image is (R, G, B, 1).
 ``raw`` keeps the stored values; ``auto`` (and an unauthored value) means sRGB for
 8-bit images with three or four channels and raw otherwise (single-channel
 masks, 16-bit and float images), which is the rule Hydra's image loader applies.
+
+Size: a texture is held as float32 RGBA (16 bytes a texel, in the scene and again
+on the GPU), so an image with a side longer than :data:`MAX_TEXTURE_SIZE` is
+box-filtered down by the smallest integer factor that fits while it is decoded,
+on its stored 8/16-bit values (for sRGB images that is a filter in encoded
+space, which only differs from a linear one where the texture has detail the
+reduced size cannot show anyway); the loader warns. A 16384² PNG then costs about
+its 8-bit decode (805 MB for RGB) for a moment, not 6 GB of floats. Images above
+:data:`rtcompare.imageio.MAX_DECODE_PIXELS` are not read (a warning and the input's
+fallback, like any unreadable texture).
 """
 
 from __future__ import annotations
@@ -28,6 +38,9 @@ from .model import Texture
 
 CHANNEL_OUTPUTS = {"r": (0,), "g": (1,), "b": (2,), "a": (3,), "rgb": (0, 1, 2), "rgba": (0, 1, 2, 3)}
 COLOR_SPACES = ("auto", "raw", "sRGB")
+#: Longest texture side kept, in texels; larger images are reduced while decoded
+#: (4096² float32 RGBA is 256 MB; every built-in and shared texture is far smaller).
+MAX_TEXTURE_SIZE = 4096
 
 
 def expand_to_rgba(encoded: np.ndarray) -> np.ndarray:
@@ -57,18 +70,19 @@ def resolve_color_space(color_space: str, channels: int, eight_bit: bool) -> str
     return "sRGB" if channels >= 3 and eight_bit else "raw"
 
 
-def read_encoded(path: str) -> tuple[np.ndarray, bool]:
+def read_encoded(path: str, max_size: int | None = MAX_TEXTURE_SIZE) -> tuple[np.ndarray, bool]:
     """((H, W, C) float32 encoded values, is_8bit) of an image file or a USDZ package member.
 
     Package members (``archive.usdz[textures/a.png]``, as USD's resolver names
-    them) are read through USD's asset resolver.
+    them) are read through USD's asset resolver. Images with a side over
+    ``max_size`` are reduced while decoded (see the module docstring).
     """
     from ..imageio import read_image
 
     if "[" in path and path.endswith("]") and not Path(path).is_file():
-        return _read_packaged(path)
+        return _read_packaged(path, max_size)
     p = Path(path)
-    data = read_image(p)
+    data = read_image(p, max_size=max_size)
     return data, _file_is_8bit(p)
 
 
@@ -81,7 +95,7 @@ def _file_is_8bit(path: Path) -> bool:
         return im.mode in ("L", "LA", "RGB", "RGBA", "P", "PA", "1")
 
 
-def _read_packaged(path: str) -> tuple[np.ndarray, bool]:
+def _read_packaged(path: str, max_size: int | None = MAX_TEXTURE_SIZE) -> tuple[np.ndarray, bool]:
     import io
 
     from PIL import Image, UnidentifiedImageError
@@ -91,9 +105,16 @@ def _read_packaged(path: str) -> tuple[np.ndarray, bool]:
     if asset is None:
         raise ImageFileError(f"{path}: no such file in the package")
     data = bytes(asset.GetBuffer())
+    from ..imageio import MAX_DECODE_PIXELS, reduce_factor
+
     try:
         with Image.open(io.BytesIO(data)) as im:
+            if im.size[0] * im.size[1] > MAX_DECODE_PIXELS:
+                raise ImageFileError(f"{path}: {im.size[0]}x{im.size[1]} pixels is more than rtcompare decodes ({MAX_DECODE_PIXELS}); downscale the file")
             im.load()
+            factor = reduce_factor(*im.size, max_size) if max_size is not None else 1
+            if factor > 1 and im.mode in ("L", "LA", "RGB", "RGBA", "I", "F"):
+                im = im.reduce(factor)
             eight_bit = im.mode in ("L", "LA", "RGB", "RGBA", "P", "PA", "1")
             if im.mode not in ("L", "LA", "RGB", "RGBA", "I;16", "I", "F"):
                 im = im.convert("RGBA" if "A" in im.getbands() or im.mode == "P" else "RGB")
@@ -106,6 +127,10 @@ def _read_packaged(path: str) -> tuple[np.ndarray, bool]:
     return (arr / scale).astype(np.float32), eight_bit
 
 
+def _is_packaged(path: str) -> bool:
+    return "[" in path and path.endswith("]") and not Path(path).is_file()
+
+
 class TextureCache:
     """Decodes each image file once and hands out :class:`Texture` objects.
 
@@ -113,7 +138,10 @@ class TextureCache:
     (the loader turns them into a warning and the input's fallback value).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, max_size: int | None = MAX_TEXTURE_SIZE) -> None:
+        self.max_size = max_size
+        #: path → ((width, height) of the file, (width, height) kept) for every reduced image.
+        self.reduced: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {}
         self._encoded: dict[str, tuple[np.ndarray, bool]] = {}
         self._decoded: dict[tuple[str, str], np.ndarray] = {}
         self._textures: dict[tuple, Texture] = {}
@@ -126,8 +154,15 @@ class TextureCache:
         if color_space not in COLOR_SPACES:
             raise ValueError(f"unknown colour space {color_space!r}")
         if path not in self._encoded:
-            self._encoded[path] = read_encoded(path)
+            self._encoded[path] = read_encoded(path, self.max_size)
             self.decode_count += 1
+            data = self._encoded[path][0]
+            if self.max_size is not None and not _is_packaged(path):
+                from ..imageio import image_size
+
+                size, kept = image_size(path), (data.shape[1], data.shape[0])
+                if size != kept:
+                    self.reduced[path] = (size, kept)
         encoded, eight_bit = self._encoded[path]
         cs = resolve_color_space(color_space, encoded.shape[2], eight_bit)
         key = (path, cs)

@@ -11,7 +11,10 @@ Conventions and choices (what a user may want to know):
 - Units and axes: the stage's ``metersPerUnit`` scales and its ``upAxis = Z``
   rotates (-90° about X) every transform, so points, light sizes, clipping
   ranges and bounds come out in Y-up metres.
-- Meshes: polygons are fan-triangulated (faces in ``holeIndices`` dropped);
+- Meshes: polygons are fan-triangulated (faces in ``holeIndices`` dropped); a
+  mesh whose faces all have zero area is skipped (an error when nothing else is
+  left); out-of-range or negative indices, NaN/inf points, normals or
+  transforms are errors naming the prim;
   ``orientation = leftHanded`` and a
   negative-determinant world transform each reverse the winding (both cancel),
   so triangles are counter-clockwise around their geometric normals. Primvars
@@ -32,15 +35,25 @@ Conventions and choices (what a user may want to know):
   missing normal map means no normal map). Gprims without a material use their
   constant ``displayColor`` when authored, else the UsdPreviewSurface defaults.
   Material bindings on ``GeomSubset`` s split a mesh into one :class:`Mesh` per
-  material.
+  material. A NaN or infinite constant input is an error naming the material. A
+  texture with a side over 4096 texels is reduced while decoded, with a warning
+  (:data:`rtcompare.scene.textures.MAX_TEXTURE_SIZE`).
 - Lights: radiance = color × intensity × 2^exposure (× the blackbody colour
   when ``enableColorTemperature``), divided by the world-space area when
-  ``normalize`` is on. DistantLight irradiance is radiance × π·sin²(angle/2), or
+  ``normalize`` is on. A negative or non-finite intensity, colour or exposure is
+  an error, and so is a light of no size: a SphereLight or DiskLight of radius
+  <= 0, a RectLight of width or height <= 0. Their radiance is per unit area, so
+  a zero-size light emits nothing (I = L·π·r² for a sphere); turning it into a
+  point light would need a radius the author never gave (a point light is a small
+  radius with ``treatAsPoint``). DistantLight irradiance is radiance × π·sin²(angle/2), or
   the intensity itself when normalized (and, with a warning, for an
-  un-normalized light of angle 0). A second DomeLight, unknown light types,
+  un-normalized light of angle 0); the angle must be in [0°, 180°]. A second DomeLight, unknown light types,
   mesh lights (loaded as plain geometry) and shaping (cone < 180°) give warnings.
 - Camera: the one named by ``customLayerData.cameraSettings.boundCamera``, else
-  the first Camera prim, else a camera framing the scene's bounds (warning).
+  the first Camera prim, else a camera framing the scene's bounds (warning). A
+  camera inside a closed mesh (every ray from the eye hits a back face) is a
+  warning, not an error: an interior built as a closed box around the camera is a
+  legitimate scene, but a camera that slipped into a solid renders its dark inside.
   ``Camera.exposure`` is the camera's ``exposure`` attribute (stops) when
   authored, else 0; the photographic ``exposure:iso/time/fStop/responsivity``
   attributes are ignored with a warning.
@@ -246,8 +259,15 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
             "rendered as their polygonal cage"
         )
     meshes = [m for m in meshes if m.triangle_count > 0]
+    flat = [m.name for m in meshes if not geometry.has_area(m.positions, m.indices)]
+    if flat:
+        # Nothing to rasterize or hit; a mesh of only degenerate triangles is dropped.
+        meshes = [m for m in meshes if geometry.has_area(m.positions, m.indices)]
+        if meshes:
+            ctx.warn(f"prim {flat[0]}{f' and {len(flat) - 1} more' if len(flat) > 1 else ''}: every face has zero area; skipped")
     if not meshes:
-        raise SceneError(f"{path}: no renderable geometry (no visible Mesh or implicit prim with triangles)")
+        why = f"prim {flat[0]}: every face has zero area" if flat else "no visible Mesh or implicit prim with triangles"
+        raise SceneError(f"{path}: no renderable geometry ({why}); add a mesh with faces of non-zero area")
     domes = [l for l in lights if isinstance(l, DomeLight)]
     if len(domes) > 1:
         ctx.warn(f"{len(domes)} DomeLights; only {domes[0].name} is used")
@@ -259,6 +279,12 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
         ctx.warn(w)
     bounds = np.stack([np.min([m.bounds[0] for m in meshes], axis=0), np.max([m.bounds[1] for m in meshes], axis=0)])
     camera = _camera(ctx, pxr, cameras, bounds)
+    for m in meshes:
+        if geometry.encloses(m.positions, m.indices, camera.position):
+            ctx.warn(
+                f"camera {camera.name} is inside the closed mesh {m.name} (rays from the eye hit its back faces in every "
+                "direction): the image shows only its inside, and lights outside it are blocked"
+            )
     return Scene(
         name=name,
         meshes=tuple(meshes),
@@ -382,7 +408,9 @@ def _mesh(ctx: _Context, pxr, prim, subdiv: list[str]) -> list[Mesh]:
     counts = np.asarray(counts, dtype=np.int64)
     fvi = np.asarray(fvi, dtype=np.int64)
     _check_finite(ctx, prim, "points", points)
-    if counts.sum() != len(fvi) or (counts < 0).any():
+    if (counts < 0).any():
+        raise SceneError(f"{ctx.path}: prim {path}: faceVertexCounts has a negative count ({int(counts.min())}); every face needs >= 3 vertices")
+    if counts.sum() != len(fvi):
         raise SceneError(f"{ctx.path}: prim {path}: faceVertexCounts sum to {counts.sum()}, faceVertexIndices has {len(fvi)}")
     if len(fvi) and (fvi.min() < 0 or fvi.max() >= len(points)):
         raise SceneError(f"{ctx.path}: prim {path}: faceVertexIndices out of range for {len(points)} points")
@@ -396,6 +424,8 @@ def _mesh(ctx: _Context, pxr, prim, subdiv: list[str]) -> list[Mesh]:
     if ctx.get(mesh.GetOrientationAttr(), "rightHanded") == "leftHanded":
         corners = corners[:, [0, 2, 1]]
     world = ctx.world(prim)
+    if not np.isfinite(world).all():
+        raise SceneError(f"{ctx.path}: prim {path}: transform contains NaN or inf")
     if np.linalg.det(world[:3, :3]) < 0:
         corners = corners[:, [0, 2, 1]]
     n_points, n_faces, n_corners = len(points), len(counts), len(fvi)
@@ -586,6 +616,9 @@ def _material(ctx: _Context, pxr, key: str, prim, double_sided: bool) -> Materia
         if not inp:
             continue
         value = _surface_input(ctx, pxr, key, usd_name, kind, inp, default)
+        if value is not None and not isinstance(value, Texture) and not np.isfinite(np.asarray(value, dtype=np.float64)).all():
+            shown = ", ".join(f"{v:g}" for v in np.atleast_1d(np.asarray(value, dtype=np.float64)))
+            raise SceneError(f"{ctx.path}: material {key}: inputs:{usd_name} is ({shown}); it must be finite")
         if value is not None:
             kw[field_name] = value
     for usd_name, field_name in (("opacityThreshold", "opacity_threshold"), ("ior", "ior")):
@@ -622,6 +655,14 @@ def _surface_input(ctx: _Context, pxr, key: str, name: str, kind: str, inp, defa
         ctx.warn(f"material {key}: input {name} is connected to {tex_id or 'an unknown node'}; using its constant value")
         return None if authored is None or kind == "normal" else _as_kind(authored, kind)
     return _texture_input(ctx, pxr, key, name, kind, tex_shader, output, authored)
+
+
+def _warn_reduced(ctx: _Context, where: str, resolved: str) -> None:
+    reduced = ctx.textures.reduced.get(str(resolved))
+    if reduced:
+        (w, h), (kw, kh) = reduced
+        ctx.warn(f"{where}: texture {resolved} is {w}x{h}; reduced to {kw}x{kh} (textures are held as float32 RGBA, "
+                 f"at most {ctx.textures.max_size} texels a side)")
 
 
 def _as_kind(value, kind: str):
@@ -709,6 +750,7 @@ def _texture_input(ctx: _Context, pxr, key: str, name: str, kind: str, tex, outp
     except ImageFileError as exc:
         ctx.warn(f"material {key}: input {name}: {exc}; using fallback")
         return fallback()
+    _warn_reduced(ctx, f"material {key}: input {name}", resolved)
     if kind in ("color", "normal") and texture.shape[2] == 1:
         texture = Texture(
             np.repeat(texture.data, 3, axis=2),
@@ -733,16 +775,38 @@ def _is_light(pxr, prim) -> bool:
     return prim.HasAPI(UsdLux.LightAPI) or prim.IsA(UsdLux.BoundableLightBase) or prim.IsA(UsdLux.NonboundableLightBase)
 
 
+def _bad_light(ctx: _Context, prim, attr: str, value, rule: str) -> SceneError:
+    shown = value if isinstance(value, str) else f"{value:g}" if isinstance(value, float) else str(value)
+    return SceneError(f"{ctx.path}: light {prim.GetPath()}: {attr} is {shown}; it must be {rule}")
+
+
 def _light_radiance(ctx: _Context, pxr, prim) -> np.ndarray:
-    """(3,) color × intensity × 2^exposure (× blackbody colour), before normalization."""
+    """(3,) color × intensity × 2^exposure (× blackbody colour), before normalization.
+
+    A negative or non-finite intensity, colour or exposure is a SceneError: neither
+    renderer has negative light, and a NaN would turn every lit pixel into NaN.
+    """
     api = pxr.UsdLux.LightAPI(prim)
     color = np.asarray(ctx.get(api.GetColorAttr(), (1.0, 1.0, 1.0)), dtype=np.float64)
     intensity = float(ctx.get(api.GetIntensityAttr(), 1.0))
     exposure = float(ctx.get(api.GetExposureAttr(), 0.0))
+    if not (math.isfinite(intensity) and intensity >= 0.0):
+        raise _bad_light(ctx, prim, "inputs:intensity", intensity, "a finite number >= 0")
+    if not math.isfinite(exposure):
+        raise _bad_light(ctx, prim, "inputs:exposure", exposure, "a finite number of stops")
+    if not (np.isfinite(color).all() and (color >= 0.0).all()):
+        raise _bad_light(ctx, prim, "inputs:color", "(" + ", ".join(f"{c:g}" for c in color) + ")", "three finite numbers >= 0")
     if ctx.get(api.GetEnableColorTemperatureAttr(), False):
         temp = float(ctx.get(api.GetColorTemperatureAttr(), 6500.0))
+        if not (math.isfinite(temp) and temp > 0.0):
+            raise _bad_light(ctx, prim, "inputs:colorTemperature", temp, "a finite number of kelvin > 0")
         color = color * np.asarray(pxr.UsdLux.BlackbodyTemperatureAsRgb(temp), dtype=np.float64)
-    return color * intensity * 2.0**exposure
+    with np.errstate(over="ignore"):
+        radiance = color * intensity * np.power(2.0, exposure)
+        overflow = not np.isfinite(radiance.astype(np.float32)).all()
+    if overflow:
+        raise SceneError(f"{ctx.path}: light {prim.GetPath()}: color × intensity × 2^exposure overflows 32-bit floats; lower inputs:intensity or inputs:exposure")
+    return radiance
 
 
 def _axis_scales(world: np.ndarray) -> np.ndarray:
@@ -771,6 +835,15 @@ def _light(ctx: _Context, pxr, prim):
     if type_name == "SphereLight":
         light = UsdLux.SphereLight(prim)
         r_local = float(ctx.get(light.GetRadiusAttr(), 0.5))
+        if not (math.isfinite(r_local) and r_local > 0.0):
+            # Radiance is per unit area: a point is I = L·π·r², so radius 0 would emit
+            # nothing (and with normalize on, divide by zero). Guessing a radius would put
+            # a light in the scene that the author never sized; say so instead.
+            raise _bad_light(
+                ctx, prim, "inputs:radius", r_local,
+                "> 0 metres: a SphereLight's radiance is per unit area, so a zero-size sphere emits nothing "
+                "(for a point light keep a small radius, e.g. 0.01, and set treatAsPoint = true)",
+            )
         if scales.max() - scales.min() > 1e-6 * scales.max():
             ctx.warn(f"light {path}: non-uniform scale; radius uses the mean axis scale")
         radius = r_local * float(scales.mean())
@@ -781,6 +854,8 @@ def _light(ctx: _Context, pxr, prim):
     if type_name == "DistantLight":
         light = UsdLux.DistantLight(prim)
         angle = float(ctx.get(light.GetAngleAttr(), 0.53))
+        if not (math.isfinite(angle) and 0.0 <= angle <= 180.0):
+            raise _bad_light(ctx, prim, "inputs:angle", angle, "an angular diameter in [0, 180] degrees")
         direction = -world[:3, 2]
         if normalize:
             irradiance = radiance
@@ -793,7 +868,10 @@ def _light(ctx: _Context, pxr, prim):
         return DistantLight(path, direction, angle, irradiance)
     if type_name == "DiskLight":
         light = UsdLux.DiskLight(prim)
-        radius = float(ctx.get(light.GetRadiusAttr(), 0.5)) * float(scales[:2].mean())
+        r_local = float(ctx.get(light.GetRadiusAttr(), 0.5))
+        if not (math.isfinite(r_local) and r_local > 0.0):
+            raise _bad_light(ctx, prim, "inputs:radius", r_local, "> 0 metres (a disk of no area emits nothing)")
+        radius = r_local * float(scales[:2].mean())
         if normalize and radius > 0:
             radiance = radiance / (math.pi * radius**2)
         return DiskLight(path, position, -world[:3, 2], radius, radiance)
@@ -801,6 +879,9 @@ def _light(ctx: _Context, pxr, prim):
         light = UsdLux.RectLight(prim)
         width = float(ctx.get(light.GetWidthAttr(), 1.0))
         height = float(ctx.get(light.GetHeightAttr(), 1.0))
+        for attr, v in (("inputs:width", width), ("inputs:height", height)):
+            if not (math.isfinite(v) and v > 0.0):
+                raise _bad_light(ctx, prim, attr, v, "> 0 metres (a rectangle of no area emits nothing)")
         if ctx.get(light.GetTextureFileAttr()) is not None and ctx.get(light.GetTextureFileAttr()).path:
             ctx.warn(f"light {path}: RectLight texture is not supported; using its colour")
         u = world[:3, 0] * width
@@ -825,6 +906,8 @@ def _light(ctx: _Context, pxr, prim):
                 texture = ctx.textures.texture(asset.resolvedPath, channels="rgb", color_space="auto", wrap_t="clamp")
             except ImageFileError as exc:
                 ctx.warn(f"light {path}: {exc}; using its colour only")
+            else:
+                _warn_reduced(ctx, f"light {path}", asset.resolvedPath)
     return DomeLight(path, radiance, texture=texture, world_from_light=rot)
 
 
@@ -858,7 +941,7 @@ def _camera(ctx: _Context, pxr, cameras: list, bounds: np.ndarray) -> Camera:
     focal = float(ctx.get(cam.GetFocalLengthAttr(), 50.0))
     h_ap = float(ctx.get(cam.GetHorizontalApertureAttr(), 20.955))
     v_ap = float(ctx.get(cam.GetVerticalApertureAttr(), 15.2908))
-    if not (focal > 0 and h_ap > 0 and v_ap > 0):
+    if not (focal > 0 and h_ap > 0 and v_ap > 0 and math.isfinite(focal + h_ap + v_ap)):
         raise SceneError(f"{ctx.path}: camera {path}: focal length and apertures must be positive")
     if ctx.get(cam.GetProjectionAttr(), "perspective") != "perspective":
         ctx.warn(f"camera {path}: orthographic projection is not supported; rendered as perspective")
@@ -866,7 +949,9 @@ def _camera(ctx: _Context, pxr, cameras: list, bounds: np.ndarray) -> Camera:
         if float(ctx.get(attr, 0.0)) != 0.0:
             ctx.warn(f"camera {path}: aperture offsets are ignored")
             break
-    near, far = ctx.get(cam.GetClippingRangeAttr(), (1.0, 1000000.0))
+    near, far = (float(x) for x in ctx.get(cam.GetClippingRangeAttr(), (1.0, 1000000.0)))
+    if not (math.isfinite(near) and math.isfinite(far) and 0.0 < near < far):
+        raise SceneError(f"{ctx.path}: camera {path}: clippingRange is ({near:g}, {far:g}); it must be (near, far) with 0 < near < far")
     world = ctx.world(prim)
     if not np.isfinite(world).all():
         raise SceneError(f"{ctx.path}: prim {path}: transform contains NaN or inf")
