@@ -145,14 +145,15 @@ def image_size(path: str | os.PathLike) -> tuple[int, int]:
     if path.suffix.lower() == ".exr":
         return exr_size(path)
     try:
-        with _no_bomb_check(), Image.open(path) as im:
+        with pillow_without_pixel_limit(), Image.open(path) as im:
             return im.size
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
         raise ImageFileError(f"{path}: not a readable image ({exc.__class__.__name__}: {exc})") from None
 
 
-class _no_bomb_check:
-    """Pillow's decompression-bomb guard off for one call: :func:`read_image` has its own limit."""
+class pillow_without_pixel_limit:
+    """Pillow's decompression-bomb guard off inside the block: :func:`read_image` has its own limit
+    (:data:`MAX_DECODE_PIXELS`), checked from the header before anything is decoded."""
 
     def __enter__(self):
         from PIL import Image
@@ -197,7 +198,7 @@ def read_image(path: str | os.PathLike, *, max_size: int | None = None) -> np.nd
     if path.suffix.lower() == ".exr":
         return read_exr(path, max_size=max_size)
     try:
-        with _no_bomb_check(), Image.open(path) as src:
+        with pillow_without_pixel_limit(), Image.open(path) as src:
             w, h = src.size
             if w * h > MAX_DECODE_PIXELS:
                 raise ImageFileError(f"{path}: {w}x{h} pixels is more than rtcompare decodes ({MAX_DECODE_PIXELS}, 16384x16384); downscale the file")

@@ -49,7 +49,8 @@ def failures_dir() -> Path:
 
 
 def _slug(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-") or "image"
+    """A folder name for ``name``: no separators, and never ``.`` or ``..`` (which would leave the failures folder)."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-.") or "image"
 
 
 def write_failure_images(name: str, image: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None,

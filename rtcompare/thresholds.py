@@ -199,6 +199,39 @@ def match(key: Key, pattern: str) -> bool:
     return all(p == "*" or p == k for p, k in zip(parts, key))
 
 
+# --------------------------------------------------------------------- where they hold
+
+#: The GL renderer the committed thresholds were derived on (a substring of GL_RENDERER).
+DERIVED_ON = "llvmpipe"
+#: Environment variable that holds any GL renderer to the thresholds.
+ANY_GL_ENV = "RTCOMPARE_ANY_GL"
+
+
+def renderer_skip_reason(renderer: str, environ: Mapping[str, str] | None = None) -> str | None:
+    """Why the threshold tests should not judge this GL renderer, or None when they should.
+
+    The thresholds were derived from renders on Mesa llvmpipe, the software
+    rasterizer; a GPU rasterizes, filters and rounds differently (coverage rules,
+    texture filtering, float precision), so its scores may sit a little above or
+    below them without anything being wrong. ``$RTCOMPARE_ANY_GL=1`` judges any
+    renderer anyway.
+
+    Parameters
+    ----------
+    renderer : str
+        The context's GL_RENDERER, e.g. ``"llvmpipe (LLVM 15.0.6, 256 bits)"``.
+    environ : mapping, optional
+        Defaults to ``os.environ``.
+    """
+    environ = os.environ if environ is None else environ
+    if environ.get(ANY_GL_ENV, "").strip() not in ("", "0"):
+        return None
+    if DERIVED_ON in renderer.lower():
+        return None
+    return (f"GL renderer {renderer!r} is not Mesa {DERIVED_ON}: the thresholds were derived on the software "
+            f"rasterizer and do not transfer to other rasterizers; set {ANY_GL_ENV}=1 to apply them anyway")
+
+
 # --------------------------------------------------------------------- file I/O
 
 

@@ -3,6 +3,11 @@
 ``shared_scenes``: the folder of real third-party scenes (``../shared/scenes``
 next to the checkout, or ``$RTCOMPARE_SHARED_SCENES``); tests that need it skip,
 saying why, when it is absent.
+
+``gl_renderer``: the GL_RENDERER string of the context this machine gives (skips
+without one). ``thresholds_renderer``: skips unless that renderer is the one the
+regression thresholds were derived on, Mesa llvmpipe, or ``$RTCOMPARE_ANY_GL=1``
+(see :func:`rtcompare.thresholds.renderer_skip_reason`).
 """
 
 from __future__ import annotations
@@ -34,3 +39,24 @@ def mcusd_path(shared_scenes) -> Path:
     if not path.is_file():
         pytest.skip(f"McUsd not found at {path}")
     return path
+
+
+@pytest.fixture(scope="session")
+def gl_renderer() -> str:
+    from rtcompare.errors import GLContextError
+    from rtcompare.gl.context import gl_info
+
+    try:
+        return gl_info()["renderer"]
+    except GLContextError as exc:
+        pytest.skip(str(exc))
+
+
+@pytest.fixture
+def thresholds_renderer(gl_renderer) -> str:
+    from rtcompare.thresholds import renderer_skip_reason
+
+    reason = renderer_skip_reason(gl_renderer)
+    if reason:
+        pytest.skip(reason)
+    return gl_renderer

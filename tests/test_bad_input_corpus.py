@@ -194,7 +194,8 @@ def test_million_triangle_mesh_renders(tmp_path, record_property):
     from rtcompare.imageio import read_exr
 
     mask = read_exr(tmp_path / "out" / "mask.exr")
-    assert 0.2 < mask.mean() < 1.0
+    shading = read_exr(tmp_path / "out" / "shading.exr")
+    assert mask.mean() > 0.5 and np.isfinite(shading).all() and shading.std() > 0  # the lit, rippled grid
     record_property("peak_rss_mib", rss)
     print(f"1M-triangle render: peak RSS {rss:.0f} MiB")
     assert rss < 4096, f"peak RSS {rss:.0f} MiB"
@@ -235,10 +236,11 @@ def Mesh "Quad" (
 
 
 def test_16k_texture_loads_downscaled_with_bounded_memory(tmp_path, record_property):
-    """A 16384² PNG (a 0.8 MB file, 805 MB of pixels) is decoded once at 8 bits and reduced to 4096².
+    """A 16384² PNG (a 0.8 MB file, 805 MB of pixels) is decoded once at 8 bits and reduced to 2048².
 
     Decoded naively it would be 6 GiB of float64 on the way to float32 RGBA; the peak
-    RSS of the whole ``scenes info`` process stays under 1.5 GiB.
+    RSS of the whole ``scenes info`` process stays under 1.75 GiB (Pillow's own decode,
+    4 bytes a pixel, is 1 GiB of it).
     """
     tex = png_solid(tmp_path / "huge.png", 16384, 16384, rgb=(200, 80, 40))
     assert tex.stat().st_size < 2 << 20
@@ -246,10 +248,10 @@ def test_16k_texture_loads_downscaled_with_bounded_memory(tmp_path, record_prope
     rc, stdout, stderr, rss = run_cli(["scenes", "info", str(scene), "--json"], cwd=tmp_path, timeout=300)
     assert rc == 0, stderr
     info = json.loads(stdout)
-    assert any("huge.png" in w and "16384x16384" in w and "4096x4096" in w for w in info["warnings"]), info["warnings"]
+    assert any("huge.png" in w and "16384x16384" in w and "2048x2048" in w for w in info["warnings"]), info["warnings"]
     record_property("peak_rss_mib", rss)
     print(f"16k texture: peak RSS {rss:.0f} MiB")
-    assert rss < 1536, f"peak RSS {rss:.0f} MiB"
+    assert rss < 1792, f"peak RSS {rss:.0f} MiB"
 
 
 def test_16k_texture_colour_survives_the_downscale(tmp_path):
@@ -259,7 +261,7 @@ def test_16k_texture_colour_survives_the_downscale(tmp_path):
     tex = png_solid(tmp_path / "huge.png", 16384, 8192, rgb=(200, 80, 40))
     scene = load_scene(_textured_quad(tmp_path, tex))
     data = scene.materials[0].diffuse_color.data
-    assert data.shape == (2048, 4096, 3)
+    assert data.shape == (1024, 2048, 3)
     np.testing.assert_allclose(data[0, 0], srgb_decode(np.array([200, 80, 40]) / 255.0), rtol=1e-5)
 
 

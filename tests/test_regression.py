@@ -13,6 +13,10 @@ monotonicity in sample counts, consistency, determinism.
 
 Each distinct (scene, settings) is rendered once per session (``_Session``),
 so the ~120 threshold tests cost about as many GL renders as the report.
+
+The threshold tests run on Mesa llvmpipe only, where the thresholds were derived;
+on any other GL renderer (a GPU) they skip saying so, unless ``RTCOMPARE_ANY_GL=1``
+(fixture ``thresholds_renderer`` in ``conftest.py``). The property tests run anywhere.
 """
 
 from __future__ import annotations
@@ -101,7 +105,7 @@ def table():
 
 @pytest.mark.parametrize("scene_name", _scene_ids())
 @pytest.mark.parametrize("effect,technique", _pairs())
-def test_threshold(session, table, scene_name, effect, technique, tmp_path_factory):
+def test_threshold(thresholds_renderer, session, table, scene_name, effect, technique, tmp_path_factory):
     from rtcompare.testing import assert_effect
 
     scene = session.scene(scene_name)

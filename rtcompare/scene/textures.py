@@ -38,9 +38,11 @@ from .model import Texture
 
 CHANNEL_OUTPUTS = {"r": (0,), "g": (1,), "b": (2,), "a": (3,), "rgb": (0, 1, 2), "rgba": (0, 1, 2, 3)}
 COLOR_SPACES = ("auto", "raw", "sRGB")
-#: Longest texture side kept, in texels; larger images are reduced while decoded
-#: (4096² float32 RGBA is 256 MB; every built-in and shared texture is far smaller).
-MAX_TEXTURE_SIZE = 4096
+#: Longest texture side kept, in texels; larger images are reduced while decoded.
+#: Images are scored at 512², so 2048 texels a side is 4× more than a texture filling
+#: the frame can show; 2048² float32 RGBA is 64 MB (4096² would be 256 MB, and 4 s of
+#: sRGB decoding on this 2-core machine). Every built-in and shared texture is far smaller.
+MAX_TEXTURE_SIZE = 2048
 
 
 def expand_to_rgba(encoded: np.ndarray) -> np.ndarray:
@@ -91,7 +93,9 @@ def _file_is_8bit(path: Path) -> bool:
         return False
     from PIL import Image
 
-    with Image.open(path) as im:
+    from ..imageio import pillow_without_pixel_limit
+
+    with pillow_without_pixel_limit(), Image.open(path) as im:
         return im.mode in ("L", "LA", "RGB", "RGBA", "P", "PA", "1")
 
 

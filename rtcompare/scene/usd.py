@@ -36,7 +36,7 @@ Conventions and choices (what a user may want to know):
   constant ``displayColor`` when authored, else the UsdPreviewSurface defaults.
   Material bindings on ``GeomSubset`` s split a mesh into one :class:`Mesh` per
   material. A NaN or infinite constant input is an error naming the material. A
-  texture with a side over 4096 texels is reduced while decoded, with a warning
+  texture with a side over 2048 texels is reduced while decoded, with a warning
   (:data:`rtcompare.scene.textures.MAX_TEXTURE_SIZE`).
 - Lights: radiance = color × intensity × 2^exposure (× the blackbody colour
   when ``enableColorTemperature``), divided by the world-space area when

@@ -184,33 +184,32 @@ def _need_mesa(d: Path) -> str | None:
 
 
 def png_solid(path: Path, width: int, height: int, rgb=(200, 80, 40)) -> Path:
-    """Write a solid-colour 8-bit RGB PNG without holding the image in memory.
+    """Write a solid-colour 8-bit RGB PNG of any size in a fraction of a second.
 
-    The rows are identical, so they are compressed one at a time; a 16384² image is a
-    file of about 0.8 MB and needs a few megabytes to write.
+    The rows are identical, so a band of rows is deflated once, ending on a full
+    flush (which resets the compressor's history), and that block is repeated: the
+    file is a valid zlib stream of about ``width·height·3 / 1000`` bytes (0.8 MB for
+    16384²) whose pixels were never held in memory.
     """
     import struct
 
     def chunk(tag: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
 
-    row = b"\x00" + bytes(rgb) * width
-    comp = zlib.compressobj(9)
+    row = b"\x00" + bytes(rgb) * width  # filter type 0, then the pixels
+    band_rows = max(1, min(height, (4 << 20) // len(row)))
+    bands, rest = divmod(height, band_rows)
+    raw = zlib.compressobj(9, zlib.DEFLATED, -15)
+    band = raw.compress(row * band_rows) + raw.flush(zlib.Z_FULL_FLUSH)
+    tail = raw.compress(row * rest) + raw.flush(zlib.Z_FINISH)
+    adler = 1
+    for _ in range(bands):
+        adler = zlib.adler32(row * band_rows, adler)
+    adler = zlib.adler32(row * rest, adler)
     with open(path, "wb") as f:
         f.write(b"\x89PNG\r\n\x1a\n")
         f.write(chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)))
-        parts = []
-        size = 0
-        for _ in range(height):
-            out = comp.compress(row)
-            if out:
-                parts.append(out)
-                size += len(out)
-            if size > (1 << 20):
-                f.write(chunk(b"IDAT", b"".join(parts)))
-                parts, size = [], 0
-        parts.append(comp.flush())
-        f.write(chunk(b"IDAT", b"".join(parts)))
+        f.write(chunk(b"IDAT", b"\x78\xda" + band * bands + tail + struct.pack(">I", adler & 0xFFFFFFFF)))
         f.write(chunk(b"IEND", b""))
     return path
 
