@@ -43,6 +43,10 @@ class MetricError(RtcompareError):
     """Images and mask do not fit together (shape mismatch, empty mask)."""
 
 
+class EmptyMaskError(MetricError):
+    """The mask selects no pixel: the score is undefined (e.g. ``shadows`` on a stage with no light)."""
+
+
 def _as_hwc(image: np.ndarray, name: str) -> np.ndarray:
     # float32 stays float32 (half the time of SSIM's Gaussian filters on 512² AOVs,
     # errors ~1e-6); everything else is computed in float64.
@@ -65,7 +69,7 @@ def _as_mask(mask: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
         raise MetricError(f"mask: expected shape {shape} (or {shape + (1,)}), got {np.asarray(mask).shape}")
     m = m > 0.5 if m.dtype != bool else m
     if not m.any():
-        raise MetricError("mask: no pixel is selected, so the score is undefined (empty mask)")
+        raise EmptyMaskError("mask: no pixel is selected, so the score is undefined (empty mask)")
     return m
 
 

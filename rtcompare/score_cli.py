@@ -16,8 +16,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Render SCENE with the GL renderer for every technique of every effect (or the ones chosen), "
             "score each against the committed reference (masked SSIM / PSNR) and print the scores with "
-            "the reference's noise floor beside them. A stale or missing reference is an error that names "
-            "the command rebuilding it."
+            "the reference's noise floor beside them. What cannot be scored (a missing, stale or corrupt "
+            "reference; an effect with no pixel to score, e.g. shadows on a stage with no light) is skipped: "
+            "its row says so and stderr gives the reason and the command that rebuilds the reference. "
+            "Exit status 0 when everything was scored, 1 when something was skipped, 2 for bad input."
         ),
     )
     p.add_argument("scene", metavar="SCENE", help="built-in scene name or USD file")
@@ -39,32 +41,59 @@ def run(args: argparse.Namespace) -> int:
     scene = scoring.default_scene_loader()(args.scene)
     store = scoring.store_at(args.references) if args.references else scoring.default_store()
     scorer = SceneScorer(scene, None, store)
-    for job in plan(pairs, profile):  # every reference checked before a GL context is made
-        for eff, _ in job.pairs:
-            scorer.reference(eff.ref_aov, job.settings)
-    with scoring.default_renderer_factory()(scene) as renderer:
-        scorer.renderer = renderer
-        scores = scorer.score_pairs(pairs, profile)
+    # Every reference is checked before a GL context is made; none is made when nothing can be scored.
+    renderable = [ok for ok, _ in (scorer.usable(job) for job in plan(pairs, profile)) if ok is not None]
+    gl_info = None
+    if renderable:
+        with scoring.default_renderer_factory()(scene) as renderer:
+            scorer.renderer = renderer
+            gl_info = dict(getattr(renderer, "gl_info", None) or {}) or None
+            scores, skipped = scorer.score_available(pairs, profile)
+    else:
+        scores, skipped = scorer.score_available(pairs, profile)
+    backends = scoring.reference_backends(scorer.loaded_references)
     warnings = list(scene.warnings) + scorer.gl_warnings + sorted({w for s in scores for w in s.warnings})
     if args.json:
-        print(json.dumps({"scene": scene.name, "profile": args.profile or "defaults", "scores": [s.to_dict() for s in scores], "warnings": warnings}, indent=1, allow_nan=False))
-        return 0
-    print(format_table(scene.name, scores, args.profile or "defaults"))
-    for w in warnings:
-        print(f"warning: {w}", file=sys.stderr)
+        print(json.dumps({
+            "scene": scene.name,
+            "profile": args.profile or "defaults",
+            "gl": gl_info,
+            "reference_backend": backends,
+            "scores": [s.to_dict() for s in scores],
+            "skipped": [sk.to_dict() for sk in skipped],
+            "warnings": warnings,
+        }, indent=1, allow_nan=False))
+    else:
+        from .report.html import fmt_backends, fmt_gl
+
+        title = f"{scene.name} (profile {args.profile or 'defaults'}; GL {fmt_gl(gl_info)}; references {fmt_backends(backends)})"
+        print(format_table(title, scores, skipped=skipped, order=[(e.name, t.name) for e, t in pairs]))
+        for w in warnings:
+            print(f"warning: {w}", file=sys.stderr)
+    if skipped:
+        for line in scoring.summary_lines(skipped, len(scores), what="score"):
+            print(line, file=sys.stderr)
+        return 1
     return 0
 
 
-def format_table(scene_name: str, scores, profile: str) -> str:
+def format_table(title: str, scores, *, skipped=(), order=None) -> str:
+    """The score table; a skipped (effect, technique) is a row saying ``skipped`` (its reason goes to stderr)."""
     from .report.html import fmt_ms, fmt_psnr, fmt_ssim
 
     head = ("effect", "technique", "SSIM", "PSNR dB", "floor SSIM", "floor PSNR", "settings", "GL ms")
-    rows = [
-        (s.effect, s.technique, fmt_ssim(s.ssim), fmt_psnr(s.psnr), fmt_ssim(s.floor_ssim), fmt_psnr(s.floor_psnr), s.settings_digest, fmt_ms(s.gl_timings.get("total")))
+    rows = {
+        (s.effect, s.technique): (s.effect, s.technique, fmt_ssim(s.ssim), fmt_psnr(s.psnr), fmt_ssim(s.floor_ssim), fmt_psnr(s.floor_psnr), s.settings_digest, fmt_ms(s.gl_timings.get("total")))
         for s in scores
-    ]
-    widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]
+    }
+    for sk in skipped:
+        rows[(sk.effect, sk.technique)] = (sk.effect, sk.technique, "skipped", "–", "–", "–", sk.status, "–")
+    keys = [k for k in order if k in rows] if order is not None else list(rows)
+    body = [rows[k] for k in keys]
+    widths = [max(len(str(r[i])) for r in [head, *body]) for i in range(len(head))]
+
     def line(r):
         return "  ".join(str(c).ljust(w) if i < 2 else str(c).rjust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip()
-    out = [f"{scene_name} (profile {profile})", line(head)] + [line(r) for r in rows]
+
+    out = [title, line(head)] + [line(r) for r in body]
     return "\n".join(out)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shlex
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -297,13 +298,13 @@ def score_images(
     Raises
     ------
     ScoringError, rtcompare.metrics.MetricError
-        Missing AOV, size mismatch, empty mask.
+        Missing AOV, size mismatch; :class:`rtcompare.metrics.EmptyMaskError` (a MetricError) for an empty mask.
     """
     eff = get_effect(effect) if isinstance(effect, str) else effect
     t0 = time.perf_counter()
     a, b, mask = comparison_images(gl_aovs, reference, eff, display_params)
     if not mask.any():
-        raise metrics.MetricError(f"{scene or 'scene'}: effect {eff.name!r} has no pixel to score (its mask is empty)")
+        raise metrics.EmptyMaskError(f"{scene or 'scene'}: effect {eff.name!r} has no pixel to score (its mask is empty)")
     filled = a if eff.mask == MASK_ALL else np.where(mask[:, :, None], a, b)
     ssim, smap = metrics.masked_ssim(filled, b, mask, data_range=eff.data_range, channel_axis=eff.channel_axis, full=True)
     psnr = metrics.masked_psnr(a, b, mask, data_range=eff.data_range, channel_axis=eff.channel_axis)
@@ -474,12 +475,61 @@ def default_scene_loader() -> Callable[[Any], Any]:
     return load_scene
 
 
-def rebuild_command(scene_name: str, aov: str) -> str:
-    return f"rtcompare references build {scene_name} --aov {aov}"
+def rebuild_command(scene: Any, aov: str | None = None, *, force: bool = False, root: str | Path | None = None) -> str:
+    """The command that (re)builds ``aov`` of ``scene``: ``rtcompare references build SCENE --aov AOV``.
+
+    Parameters
+    ----------
+    scene : Scene or str
+        A scene (a built-in or ../shared scene is named, any other by its file's
+        path, which ``references build`` needs) or a name as it is.
+    aov : str, optional
+        None: every AOV.
+    force : bool
+        Add ``--force`` (a corrupt file: ``references build`` keeps what its manifest calls up to date).
+    root : path, optional
+        A store other than the repository's ``references/``: add ``--root ROOT``.
+    """
+    cmd = f"rtcompare references build {_scene_arg(scene)}"
+    if aov:
+        cmd += f" --aov {aov}"
+    if force:
+        cmd += " --force"
+    if root is not None and not _is_default_root(root):
+        cmd += f" --root {shlex.quote(str(root))}"
+    return cmd
+
+
+def _scene_arg(scene: Any) -> str:
+    if isinstance(scene, str):
+        return shlex.quote(scene)
+    from .scene.builtin import BUILTIN_SCENES, shared_scene_paths
+
+    name, source = scene.name, str(getattr(scene, "source", "") or "")
+    if name in BUILTIN_SCENES or not source or name in shared_scene_paths():
+        return shlex.quote(name)
+    return shlex.quote(source)  # `references build` finds a user's file only by its path
+
+
+def _is_default_root(root: str | Path) -> bool:
+    from .reference.store import repository_references
+
+    try:
+        return Path(root).resolve() == repository_references().resolve()
+    except OSError:
+        return False
 
 
 def check_reference(store: Any, scene: Any, settings: RenderSettings, aov: str) -> None:
-    """Raise :class:`ReferenceStoreError` (with the path and the rebuild command) unless the reference is up to date."""
+    """Raise :class:`ReferenceStoreError` unless the reference of ``aov`` is up to date.
+
+    The error names the file and the command that rebuilds it, and carries them
+    as attributes for callers that go on without it (the report, ``score``):
+    ``.status`` (the store's: ``"missing"``, ``"stale"``, ``"corrupt"``...),
+    ``.path`` and ``.command`` (``rtcompare references build SCENE --aov AOV``,
+    plus ``--force`` for a corrupt file and ``--root DIR`` for a store other
+    than the repository's).
+    """
     if hasattr(store, "check"):  # ReferenceStore.check also says why
         status, reason = store.check(scene, settings, aov)
     else:
@@ -488,12 +538,133 @@ def check_reference(store: Any, scene: Any, settings: RenderSettings, aov: str) 
         return
     root = Path(getattr(store, "root", "references"))
     path = root / scene.name / f"{aov}.exr"
-    what = "stale" if status == "stale" else "missing"
+    command = rebuild_command(scene, aov, force=status == "corrupt", root=root)
     if reason.startswith(str(path)):  # the store's reason already names the file first
-        head = f"{reason} (reference {what})"
+        head = f"{reason} (reference {status})"
     else:
-        head = f"{path}: reference is {what}" + (f" ({reason})" if reason else "")
-    raise ReferenceStoreError(f"{head}; rebuild it with: {rebuild_command(scene.name, aov)}")
+        head = f"{path}: reference is {status}" + (f" ({reason})" if reason else "")
+    raise ReferenceStoreError(f"{head}; rebuild it with: {command}", status=status, path=str(path), command=command)
+
+
+def _load_error(exc: ReferenceStoreError, store: Any, scene: Any, aov: str) -> ReferenceStoreError:
+    """``exc`` from ``store.load`` with status, path and command filled where the store left them empty.
+
+    A file that passed the check but cannot be read is corrupt: rebuilding it needs ``--force``.
+    """
+    root = Path(getattr(store, "root", "references"))
+    if not exc.status:
+        exc.status = "corrupt"
+    if not exc.path:
+        exc.path = str(root / scene.name / f"{aov}.exr")
+    if not exc.command:
+        exc.command = rebuild_command(scene, aov, force=exc.status == "corrupt", root=root)
+    return exc
+
+
+# --------------------------------------------------------------------------- partial results
+
+#: ``Skipped.status`` of a pair whose mask has no pixel (the reference itself is fine).
+EMPTY_MASK = "empty_mask"
+#: ``Skipped.status`` of a pair whose GL result and reference do not fit together (a ScoringError or MetricError).
+UNSCORABLE = "unscorable"
+#: ``Skipped.status`` of a scene whose file could not be loaded.
+SCENE_ERROR = "scene_error"
+EMPTY_MASK_REASON = "no pixel to score (its mask is empty: e.g. no light in the stage)"
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A (scene, effect, technique) that was not scored, and why.
+
+    Attributes
+    ----------
+    scene : str
+    effect, technique : str or None
+        None: every effect / technique of the scene (the scene did not load, or
+        it has no reference at all).
+    reason : str
+        What is wrong, naming the file (without the rebuild command).
+    status : str
+        The reference's status (``"missing"``, ``"stale"``, ``"corrupt"``),
+        :data:`EMPTY_MASK` or :data:`SCENE_ERROR`.
+    command : str
+        The command that fixes it ('' when none does: an empty mask, a broken scene file).
+    """
+
+    scene: str
+    effect: str | None
+    technique: str | None
+    reason: str
+    status: str
+    command: str = ""
+
+    @property
+    def key(self) -> str:
+        return f"{self.scene}/{self.effect or '*'}/{self.technique or '*'}"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"scene": self.scene, "effect": self.effect, "technique": self.technique, "reason": self.reason, "status": self.status, "command": self.command}
+
+    @classmethod
+    def for_reference(cls, scene: str, effect: str | None, technique: str | None, exc: ReferenceStoreError) -> "Skipped":
+        """From a :class:`ReferenceStoreError` (of :func:`check_reference` or ``store.load``)."""
+        command = getattr(exc, "command", "") or ""
+        return cls(scene, effect, technique, _reason(str(exc), command), getattr(exc, "status", "") or "unreadable", command)
+
+    @classmethod
+    def empty_mask(cls, scene: str, effect: str, technique: str) -> "Skipped":
+        return cls(scene, effect, technique, EMPTY_MASK_REASON, EMPTY_MASK)
+
+
+def _reason(message: str, command: str) -> str:
+    """``message`` without its trailing "; rebuild it with: COMMAND" (the command is kept apart)."""
+    if command and command in message:
+        cut = message.rfind("; rebuild")
+        if cut > 0:
+            return message[:cut]
+    return message
+
+
+def summary_lines(skipped: Sequence[Skipped], scored: int, *, what: str = "score") -> list[str]:
+    """The stderr summary of a partial run: one line per (scene, reason, command), then the counts.
+
+    Parameters
+    ----------
+    skipped : sequence of Skipped
+    scored : int
+        How many scores the run did produce.
+    what : str
+        What the run produced ("score", "report"), for the last line.
+    """
+    groups: dict[tuple[str, str, str], list[Skipped]] = {}
+    for sk in skipped:
+        groups.setdefault((sk.scene, sk.reason, sk.command), []).append(sk)
+    lines = []
+    for (scene, reason, command), items in groups.items():
+        pairs = ", ".join("all effects" if sk.effect is None else f"{sk.effect}/{sk.technique}" for sk in items)
+        line = f"rtcompare: skipped {scene} {pairs}: {reason}"
+        if command:
+            line += f"; rebuild it with: {command}"
+        lines.append(line)
+    whole = sum(sk.effect is None for sk in skipped)
+    n = len(skipped) - whole
+    counts = [f"{n} (scene, effect, technique) skipped"] + ([f"{whole} whole scene(s) skipped"] if whole else [])
+    lines.append(f"rtcompare: {', '.join(counts)}, {scored} scored: the {what} is partial (exit status 1)")
+    return lines
+
+
+def reference_backends(references: Iterable[Any]) -> list[dict[str, str]]:
+    """The distinct Mitsuba (variant, version) pairs the references' manifests name, in first-seen order."""
+    seen: dict[tuple[str, str], dict[str, str]] = {}
+    for ref in references:
+        man = getattr(ref, "manifest", None) or {}
+        if not isinstance(man, Mapping):
+            continue
+        variant, version = man.get("variant"), man.get("mitsuba_version")
+        if variant or version:
+            key = (str(variant or ""), str(version or ""))
+            seen.setdefault(key, {"renderer": "mitsuba", "variant": key[0], "mitsuba_version": key[1]})
+    return list(seen.values())
 
 
 class SceneScorer:
@@ -515,20 +686,63 @@ class SceneScorer:
         self.renderer = renderer
         self.store = store
         self._refs: dict[str, Any] = {}
+        self._ref_errors: dict[str, ReferenceStoreError] = {}
         self.gl_warnings: list[str] = []
 
     def reference(self, aov: str, settings: RenderSettings) -> Any:
-        """The stored reference of ``aov`` (checked for staleness against ``settings``; cached)."""
+        """The stored reference of ``aov`` (checked for staleness against ``settings``; cached).
+
+        Raises
+        ------
+        ReferenceStoreError
+            Missing, stale, corrupt or unreadable, with ``.status``, ``.path`` and
+            ``.command`` filled (:func:`check_reference`); a failure is cached too,
+            so that each reference is checked and read once.
+        """
         key = f"{aov}|{sorted(settings.reference_key().items())}"
+        if key in self._ref_errors:
+            raise self._ref_errors[key]
         if key not in self._refs:
-            check_reference(self.store, self.scene, settings, aov)
-            self._refs[key] = self.store.load(self.scene.name, aov)
+            try:
+                check_reference(self.store, self.scene, settings, aov)
+                try:
+                    ref = self.store.load(self.scene.name, aov)
+                except ReferenceStoreError as exc:
+                    raise _load_error(exc, self.store, self.scene, aov)
+            except ReferenceStoreError as exc:
+                self._ref_errors[key] = exc
+                raise
+            self._refs[key] = ref
         return self._refs[key]
+
+    @property
+    def loaded_references(self) -> list[Any]:
+        """The references read so far (for their manifests: the Mitsuba variant and version)."""
+        return list(self._refs.values())
 
     def resolution(self, aov: str, settings: RenderSettings) -> tuple[int, int]:
         """(width, height) of the stored reference: GL renders at the reference's size."""
         img = self.reference(aov, settings).image
         return int(img.shape[1]), int(img.shape[0])
+
+    def usable(self, job: RenderJob) -> tuple[RenderJob | None, list[Skipped]]:
+        """``job`` cut down to the pairs whose reference is up to date and readable, and the pairs it dropped.
+
+        Returns
+        -------
+        job : RenderJob or None
+            None when no pair is left (nothing to render).
+        skipped : list of Skipped
+        """
+        keep, skipped = [], []
+        for eff, tech in job.pairs:
+            try:
+                self.reference(eff.ref_aov, job.settings)
+            except ReferenceStoreError as exc:
+                skipped.append(Skipped.for_reference(self.scene.name, eff.name, tech.name, exc))
+                continue
+            keep.append((eff, tech))
+        return (RenderJob(job.settings, job.digest, tuple(keep)) if keep else None), skipped
 
     def render(self, job: RenderJob, width: int, height: int) -> Any:
         result = self.renderer.render(job.settings, width, height)
@@ -537,31 +751,46 @@ class SceneScorer:
                 self.gl_warnings.append(w)
         return result
 
-    def score_job(self, job: RenderJob, *, keep_maps: bool = False, result: Any = None) -> tuple[list[Score], Any]:
-        """Render ``job`` (unless ``result`` is given) and score every pair it serves."""
+    def score_job(self, job: RenderJob, *, keep_maps: bool = False, result: Any = None, skipped: list[Skipped] | None = None) -> tuple[list[Score], Any]:
+        """Render ``job`` (unless ``result`` is given) and score every pair it serves.
+
+        With a ``skipped`` list, a pair that cannot be scored (an empty mask; a
+        GL result and reference that do not fit) is appended to it instead of
+        raising, and the other pairs are still scored.
+        """
         refs = {eff.ref_aov: self.reference(eff.ref_aov, job.settings) for eff, _ in job.pairs}
         if result is None:
             first = next(iter(refs.values()))
             result = self.render(job, int(first.image.shape[1]), int(first.image.shape[0]))
         display = DisplayParams.for_scene(self.scene, job.settings)
-        scores = [
-            score_images(
-                result.aovs,
-                refs[eff.ref_aov],
-                eff,
-                display,
-                scene=self.scene.name,
-                technique=tech.name,
-                settings_digest=job.digest,
-                gl_timings=getattr(result, "timings", {}),
-                keep_maps=keep_maps,
-            )
-            for eff, tech in job.pairs
-        ]
+        scores = []
+        for eff, tech in job.pairs:
+            try:
+                scores.append(
+                    score_images(
+                        result.aovs,
+                        refs[eff.ref_aov],
+                        eff,
+                        display,
+                        scene=self.scene.name,
+                        technique=tech.name,
+                        settings_digest=job.digest,
+                        gl_timings=getattr(result, "timings", {}),
+                        keep_maps=keep_maps,
+                    )
+                )
+            except (ScoringError, metrics.MetricError) as exc:
+                if skipped is None:
+                    raise
+                skipped.append(unscorable(self.scene.name, eff.name, tech.name, exc))
         return scores, result
 
     def score_pairs(self, pairs: Iterable[tuple[Effect, Technique]], profile: RenderSettings, *, keep_maps: bool = False, on_render: Callable[[RenderJob], None] | None = None) -> list[Score]:
-        """Score every pair (in the given order), rendering each distinct settings once."""
+        """Score every pair (in the given order), rendering each distinct settings once.
+
+        Raises on the first reference that is not up to date (the threshold
+        checks want that); :meth:`score_available` goes on without it.
+        """
         pairs = list(pairs)
         out: dict[tuple[str, str], Score] = {}
         for job in plan(pairs, profile):
@@ -571,6 +800,43 @@ class SceneScorer:
             if on_render is not None:
                 on_render(job)
         return [out[(e.name, t.name)] for e, t in pairs]
+
+    def score_available(
+        self, pairs: Iterable[tuple[Effect, Technique]], profile: RenderSettings, *, keep_maps: bool = False, on_render: Callable[[RenderJob], None] | None = None
+    ) -> tuple[list[Score], list[Skipped]]:
+        """Score every pair that can be scored; say why for the others.
+
+        A settings none of whose pairs has a usable reference is not rendered.
+
+        Returns
+        -------
+        scores : list of Score
+            In the order of ``pairs``.
+        skipped : list of Skipped
+            In the order of ``pairs``.
+        """
+        pairs = list(pairs)
+        scores: dict[tuple[str, str], Score] = {}
+        skipped: dict[tuple[str, str], Skipped] = {}
+        for job in plan(pairs, profile):
+            ok, dropped = self.usable(job)
+            if ok is not None:
+                more: list[Skipped] = []
+                got, _ = self.score_job(ok, keep_maps=keep_maps, skipped=more)
+                dropped += more
+                scores.update(((s.effect, s.technique), s) for s in got)
+                if on_render is not None:
+                    on_render(job)
+            skipped.update(((sk.effect, sk.technique), sk) for sk in dropped)
+        order = [(e.name, t.name) for e, t in pairs]
+        return [scores[k] for k in order if k in scores], [skipped[k] for k in order if k in skipped]
+
+
+def unscorable(scene: str, effect: str, technique: str, exc: Exception) -> Skipped:
+    """The :class:`Skipped` of a pair whose metrics raised: an empty mask, or images that do not fit."""
+    if isinstance(exc, metrics.EmptyMaskError):
+        return Skipped.empty_mask(scene, effect, technique)
+    return Skipped(scene, effect, technique, str(exc), UNSCORABLE)
 
 
 def _load(scene: Any) -> Any:

@@ -135,17 +135,26 @@ def test_summary_markdown(report):
     assert "## shadows" in md and "| scene | none | hard | pcf | pcss | reference floor |" in md
     row = next(line for line in md.splitlines() if line.startswith("| alpha |") and "**" in line and line.count("|") == 7)
     assert row.split("|")[5].strip().startswith("**")  # pcss column bold
-    assert "ghost" in md and "Not scored" in md
+    assert "ghost" in md and "## Skipped (1): this report is partial" in md
+    assert "rtcompare references build ghost" in md
 
 
-def test_required_scene_with_missing_reference_fails_before_rendering(tmp_path):
+def test_stale_reference_skips_its_pairs_and_renders_only_what_is_left(tmp_path):
     scenes = {"alpha": F.make_scene("alpha"), "beta": F.make_scene("beta")}
     store = F.FakeStore((SIZE, SIZE), statuses={("beta", "ao"): "stale"})
     F.FakeRenderer.instances.clear()
-    with pytest.raises(ReferenceStoreError, match="rtcompare references build beta --aov ao"):
-        build_report(["alpha", "beta"], tmp_path / "r", store=store, load_scene=_loader(scenes), renderer_factory=F.FakeRenderer, progress=False)
-    assert F.FakeRenderer.instances == []
-    assert not (tmp_path / "r" / "index.html").exists()
+    data = build_report(["alpha", "beta"], tmp_path / "r", store=store, load_scene=_loader(scenes), renderer_factory=F.FakeRenderer, progress=False)
+    assert [(sk.scene, sk.effect, sk.technique, sk.status) for sk in data.skipped] == [("beta", "ao", t, "stale") for t in ("none", "ssao", "ssao_blur")]
+    assert {sk.command for sk in data.skipped} == {"rtcompare references build beta --aov ao"}
+    assert all("references/beta/ao.exr: reference is stale" in sk.reason and "rebuild" not in sk.reason for sk in data.skipped)
+    assert len([s for s in data.scores if s.scene == "alpha"]) == 18
+    assert len([s for s in data.scores if s.scene == "beta"]) == 15
+    alpha, beta = F.FakeRenderer.instances
+    assert len(alpha.renders) == 6
+    assert len(beta.renders) == 4  # the ao/none and ao/ssao renders serve nothing else: not rendered
+    assert (tmp_path / "r" / "scenes" / "beta.html").is_file()
+    assert not (tmp_path / "r" / "img" / "beta" / "ref_ao.png").exists()
+    assert (tmp_path / "r" / "img" / "alpha" / "ref_ao.png").is_file()
 
 
 @pytest.fixture
@@ -180,15 +189,37 @@ def test_score_cli_table_and_json(fake_parts, capsys):
 
 
 def test_score_cli_errors_are_one_line(fake_parts, capsys):
-    assert cli.main(["score", "stale_one", "--effect", "shadows"]) == 2
+    assert cli.main(["score", "nope", "--effect", "shadows"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
-    assert err.startswith("rtcompare: error: ") and "rtcompare references build stale_one --aov visibility" in err
+    assert err.startswith("rtcompare: error: ") and "nope: not a built-in scene" in err
     assert cli.main(["score", "alpha", "--effect", "ao", "--technique", "pcss"]) == 2
     assert "no technique 'pcss'" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
         cli.main(["score", "alpha", "--effect", "bogus"])
     assert e.value.code == 2
+
+
+def test_score_cli_stale_reference_is_skipped_not_fatal(fake_parts, capsys):
+    F.FakeRenderer.instances.clear()
+    assert cli.main(["score", "stale_one", "--effect", "shadows"]) == 1
+    cap = capsys.readouterr()
+    rows = cap.out.splitlines()[2:]
+    assert [r.split()[:3] for r in rows] == [["shadows", t, "skipped"] for t in ("none", "hard", "pcf", "pcss")]
+    err = cap.err.strip().splitlines()
+    assert len(err) == 2  # one line for the four pairs sharing the stale reference, then the count
+    assert err[0].startswith("rtcompare: skipped stale_one shadows/none, shadows/hard, shadows/pcf, shadows/pcss: ")
+    assert err[0].endswith("; rebuild it with: rtcompare references build stale_one --aov visibility")
+    assert err[1].startswith("rtcompare: 4 (scene, effect, technique) skipped, 0 scored")
+    assert F.FakeRenderer.instances == []  # nothing left to score: no GL context made
+    # the other effects of the same scene are scored; only the stale one is skipped
+    assert cli.main(["score", "stale_one", "--json"]) == 1
+    cap = capsys.readouterr()
+    d = json.loads(cap.out)
+    assert len(d["scores"]) == 14 and {s["effect"] for s in d["scores"]} == {"shading", "direct", "ao", "full"}
+    assert [(x["effect"], x["technique"], x["status"]) for x in d["skipped"]] == [("shadows", t, "stale") for t in ("none", "hard", "pcf", "pcss")]
+    assert all(x["command"] == "rtcompare references build stale_one --aov visibility" for x in d["skipped"])
+    assert "rtcompare: 4 (scene, effect, technique) skipped, 14 scored" in cap.err
 
 
 def test_rerun_removes_pictures_of_the_previous_report(tmp_path):

@@ -159,6 +159,8 @@ class Renderer:
         self.ctx = create_context() if ctx is None else ctx
         self._make_current()  # a caller's context may not be the current one
         self.renderer_name = describe(self.ctx)
+        info = self.ctx.info  # read now: the context may be gone when a report asks
+        self._gl_info = {k: str(info.get(f"GL_{k.upper()}", "")) for k in ("vendor", "renderer", "version")}
         self._software = any(k in self.renderer_name.lower() for k in ("llvmpipe", "softpipe", "swrast"))
         self.programs = ProgramCache(self.ctx, SHARED_CONSTANTS)
         self.warnings: list[str] = []
@@ -169,6 +171,11 @@ class Renderer:
         except BaseException:
             self.release()
             raise
+
+    @property
+    def gl_info(self) -> dict[str, str]:
+        """Which GL ran: ``{"vendor", "renderer", "version"}``, the ``GL_VENDOR``, ``GL_RENDERER`` and ``GL_VERSION`` strings."""
+        return dict(self._gl_info)
 
     # ------------------------------------------------------------------ lifetime
 

@@ -14,7 +14,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Render every scene (default: all built-in scenes, plus McUsd when ../shared/scenes is there) with "
             "every technique of every effect, score each against the committed references and write "
-            "DIR/index.html (a self-contained folder that opens offline), DIR/report.json and DIR/summary.md."
+            "DIR/index.html (a self-contained folder that opens offline), DIR/report.json and DIR/summary.md. "
+            "What cannot be scored (a missing, stale or corrupt reference, an effect with no pixel to score, "
+            "a scene file that does not load) is skipped and listed with the reason and the rebuild command, "
+            "on the page, in report.json and on stderr. Exit status 0 when everything was scored, 1 when "
+            "something was skipped (or --check-browser failed), 2 for bad input."
         ),
     )
     p.add_argument("scenes", nargs="*", metavar="SCENE", help="built-in scene names or USD files (default: all)")
@@ -41,9 +45,11 @@ def run(args: argparse.Namespace) -> int:
     data = build_report(args.scenes or None, out, profile, profile_source=args.profile or "defaults", store=store, progress=not args.no_progress)
     n_scored = sum(1 for s in data.scenes if not s.skipped)
     print(f"rtcompare: wrote {out / 'index.html'} ({len(data.scores)} scores, {n_scored} scene(s)) in {time.perf_counter() - t0:.1f} s")
-    for sc in data.scenes:
-        if sc.skipped:
-            print(f"rtcompare: {sc.name} not scored: {sc.skipped}", file=sys.stderr)
+    status = 0
+    if data.skipped:
+        for line in scoring.summary_lines(data.skipped, len(data.scores), what="report"):
+            print(line, file=sys.stderr)
+        status = 1
     if args.check_browser:
         from .browser import check_page
 
@@ -58,5 +64,5 @@ def run(args: argparse.Namespace) -> int:
             for e in r.console_errors:
                 print(f"  {e}")
             bad += not r.ok
-        return 1 if bad else 0
-    return 0
+        return 1 if bad else status
+    return status

@@ -42,11 +42,28 @@ def fmt_ms(x: Any) -> str:
         return "–"
 
 
+def fmt_gl(info: Any) -> str:
+    """``GL_RENDERER · GL_VERSION · GL_VENDOR`` of a ``Renderer.gl_info`` dict ("–" when no GL ran)."""
+    if not info:
+        return "–"
+    parts = [str(info.get(k) or "") for k in ("renderer", "version", "vendor")]
+    return " · ".join(p for p in parts if p) or "–"
+
+
+def fmt_backends(backends: Any) -> str:
+    """``Mitsuba 3.6.0 (llvm_ad_rgb)`` for each reference backend ("–" when no reference was read)."""
+    out = []
+    for b in backends or ():
+        version, variant = b.get("mitsuba_version") or "?", b.get("variant") or "?"
+        out.append(f"Mitsuba {version} ({variant})")
+    return ", ".join(out) or "–"
+
+
 def _env():
     from jinja2 import Environment, PackageLoader, StrictUndefined
 
     env = Environment(loader=PackageLoader("rtcompare.report", "templates"), autoescape=True, undefined=StrictUndefined, trim_blocks=True, lstrip_blocks=True)
-    env.filters.update(ssim=fmt_ssim, psnr=fmt_psnr, ms=fmt_ms)
+    env.filters.update(ssim=fmt_ssim, psnr=fmt_psnr, ms=fmt_ms, gl=fmt_gl, backends=fmt_backends)
     return env
 
 
@@ -137,7 +154,14 @@ def summary_tables(data: ReportData) -> list[dict[str, Any]]:
 
 
 def report_json(data: ReportData) -> dict[str, Any]:
-    """Every score with scene, effect, technique, settings hash, reference floor and GL timings."""
+    """Every score with scene, effect, technique, settings hash, reference floor and GL timings.
+
+    Beside them: ``gl`` (the GL vendor, renderer and version that rendered, or
+    null when nothing was rendered), ``reference_backend`` (the Mitsuba variants
+    and versions of the references), ``partial`` and ``skipped``: one
+    ``{scene, effect, technique, reason, status, command}`` per pair not scored
+    (``effect`` and ``technique`` null for a whole scene).
+    """
     from ..scoring import _json_float
 
     return {
@@ -147,11 +171,16 @@ def report_json(data: ReportData) -> dict[str, Any]:
         "wall_s": round(data.wall_s, 3),
         "python": platform.python_version(),
         "profile": {"source": data.profile_source, "digest": data.profile.digest(), "settings": data.profile.to_dict()},
+        "gl": data.gl_info,
+        "reference_backend": data.reference_backend,
+        "partial": bool(data.skipped),
+        "skipped": [sk.to_dict() for sk in data.skipped],
         "scenes": [
             {
                 "name": sc.name,
                 "source": sc.source,
                 "skipped": sc.skipped or None,
+                "optional": sc.optional,
                 "resolution": list(sc.resolution),
                 "warnings": sc.warnings,
                 "gl_warnings": sc.gl_warnings,
@@ -161,7 +190,6 @@ def report_json(data: ReportData) -> dict[str, Any]:
                     {"aov": ri.aov, "floor_psnr": _json_float(ri.floor_psnr), "floor_ssim": _json_float(ri.floor_ssim), "cost": ri.cost, "resolution": list(ri.shape)}
                     for ri in sc.references
                 ],
-                "unscored": [{"effect": sec.effect.name, "technique": r.technique, "error": r.error} for sec in sc.effects for r in sec.rows if r.score is None],
                 "load_s": round(sc.load_s, 3),
                 "score_s": round(sc.score_s, 3),
             }
@@ -173,7 +201,11 @@ def report_json(data: ReportData) -> dict[str, Any]:
 
 def summary_markdown(data: ReportData) -> str:
     """One Markdown table per effect: scene × technique SSIM / PSNR, best in bold, noise floor last."""
-    lines = [f"# rtcompare report — {data.created}", "", f"Profile: {data.profile_source} (settings {data.profile.digest()}), wall time {data.wall_s:.1f} s.", ""]
+    lines = [
+        f"# rtcompare report — {data.created}", "",
+        f"Profile: {data.profile_source} (settings {data.profile.digest()}), wall time {data.wall_s:.1f} s.", "",
+        f"GL: {_md(fmt_gl(data.gl_info))}; references: {_md(fmt_backends(data.reference_backend))}.", "",
+    ]
     for table in summary_tables(data):
         eff = table["effect"]
         techs = [t.name for t in table["techniques"]]
@@ -183,7 +215,7 @@ def summary_markdown(data: ReportData) -> str:
             for t in techs:
                 r = row["cells"].get(t)
                 if r is None or r.score is None:
-                    cells.append("–")
+                    cells.append("skipped" if r is not None and r.skip is not None else "–")
                     continue
                 txt = f"{fmt_ssim(r.score.ssim)} / {fmt_psnr(r.score.psnr)} dB"
                 cells.append(f"**{txt}**" if r.best else txt)
@@ -191,9 +223,13 @@ def summary_markdown(data: ReportData) -> str:
             lines.append(f"| {_md(row['scene'].name)} | " + " | ".join(cells) + f" | {floor} |")
         lines.append("")
     lines += ["SSIM / PSNR over each effect's mask; **bold**: best SSIM of the row.", ""]
-    skipped = [sc for sc in data.scenes if sc.skipped]
-    if skipped:
-        lines += ["## Not scored", ""] + [f"- {_md(sc.name)}: {_md(sc.skipped)}" for sc in skipped] + [""]
+    if data.skipped:
+        lines += [f"## Skipped ({len(data.skipped)}): this report is partial", ""]
+        for sk in data.skipped:
+            what = "all effects" if sk.effect is None else f"{sk.effect}/{sk.technique}"
+            fix = f" — rebuild: `{_md(sk.command)}`" if sk.command else ""
+            lines.append(f"- {_md(sk.scene)} {_md(what)}: {_md(sk.reason)}{fix}")
+        lines.append("")
     warns = [(sc.name, kind, w) for sc in data.scenes for kind, w in sc.all_warnings]
     if warns:
         lines += ["## Warnings", ""] + [f"- {_md(n)} ({k}): {_md(w)}" for n, k, w in warns] + [""]

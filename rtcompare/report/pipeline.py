@@ -1,29 +1,38 @@
 """Run every scene × effect × technique and collect what the report shows.
 
-For each scene: load it, check its references (a stale or missing one stops
-the run with the rebuild command, before any rendering), open one GL
-``Renderer``, render each *distinct* settings once (:func:`rtcompare.scoring.plan`:
-the pcss render serves ``shadows/pcss``, ``direct/pcss``, ``full/pcss`` and the
-``default`` rows), score every pair it serves, then write that scene's PNGs on
-a small thread pool (Pillow's zlib releases the GIL) and drop the arrays, so
-memory stays at one scene's worth.
+For each scene: load it and check its references first (a typo in a scene
+name fails in seconds, before any rendering), open one GL ``Renderer``, render
+each *distinct* settings once (:func:`rtcompare.scoring.plan`: the pcss render
+serves ``shadows/pcss``, ``direct/pcss``, ``full/pcss`` and the ``default``
+rows), score every pair it serves, then write that scene's PNGs on a small
+thread pool (Pillow's zlib releases the GIL) and drop the arrays, so memory
+stays at one scene's worth.
+
+Partial results: what cannot be scored is skipped, never the whole report.
+A missing, stale or corrupt reference skips the (effect, technique) pairs that
+compare against it (a settings none of whose pairs is left is not rendered); an
+effect with no pixel to score (``shadows`` on a stage with no light) skips that
+pair; a scene whose file does not load, or that has no reference at all, is
+skipped as a whole. Each :class:`rtcompare.scoring.Skipped` carries the reason
+and the command that fixes it, and the report shows them. A scene *name* that is
+neither a built-in nor a file is bad input and still raises.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..effects import EFFECTS, SPACE_DISPLAY, Effect
-from ..errors import ReferenceStoreError
-from ..metrics import MetricError
-from ..scoring import RenderJob, floor_target, SceneScorer, Score, check_reference, plan, reference_cost, select
+from ..effects import EFFECTS, Effect
+from ..errors import ReferenceStoreError, RtcompareError
+from ..scoring import SCENE_ERROR, RenderJob, SceneScorer, Score, Skipped, floor_target, plan, rebuild_command, reference_backends, reference_cost, select
 from ..settings import RenderSettings
 from . import images
 
@@ -38,6 +47,7 @@ class Row:
     label: str
     score: Score | None
     error: str = ""
+    skip: Skipped | None = None
     gl_png: str = ""
     ref_png: str = ""
     err_png: str = ""
@@ -87,6 +97,10 @@ class SceneReport:
     renders: list[RenderInfo] = field(default_factory=list)
     references: list[ReferenceInfo] = field(default_factory=list)
     skipped: str = ""
+    optional: bool = False
+    skips: list[Skipped] = field(default_factory=list)
+    gl_info: dict[str, str] | None = None
+    reference_backend: list[dict[str, str]] = field(default_factory=list)
     resolution: tuple[int, int] = (0, 0)
     load_s: float = 0.0
     score_s: float = 0.0
@@ -94,6 +108,11 @@ class SceneReport:
     @property
     def scores(self) -> list[Score]:
         return [r.score for sec in self.effects for r in sec.rows if r.score is not None]
+
+    @property
+    def partial(self) -> bool:
+        """Something of this scene was not scored."""
+        return bool(self.skips)
 
     @property
     def gl_total_median(self) -> float | None:
@@ -121,6 +140,24 @@ class ReportData:
     def scores(self) -> list[Score]:
         return [s for sc in self.scenes for s in sc.scores]
 
+    @property
+    def skipped(self) -> list[Skipped]:
+        """Every (scene, effect, technique) not scored, in report order (a whole scene is one item)."""
+        return [sk for sc in self.scenes for sk in sc.skips]
+
+    @property
+    def gl_info(self) -> dict[str, str] | None:
+        """The GL vendor / renderer / version that rendered (the first scene's; one context type per run)."""
+        return next((sc.gl_info for sc in self.scenes if sc.gl_info), None)
+
+    @property
+    def reference_backend(self) -> list[dict[str, str]]:
+        """The distinct Mitsuba variants and versions of the references used."""
+        out: list[dict[str, str]] = []
+        for sc in self.scenes:
+            out += [b for b in sc.reference_backend if b not in out]
+        return out
+
 
 def slugify(name: str, taken: set[str]) -> str:
     """A file-name-safe, unique version of a scene name."""
@@ -134,7 +171,11 @@ def slugify(name: str, taken: set[str]) -> str:
 
 @dataclass
 class SceneSpec:
-    """A scene to report on: how the user named it, and whether a missing reference skips it instead of failing."""
+    """A scene to report on: how the user named it, and whether the report found it itself (../shared).
+
+    Any scene that cannot be scored is skipped with the reason, optional or
+    not; ``optional`` is recorded in report.json.
+    """
 
     name_or_path: str | Path
     optional: bool = False
@@ -187,52 +228,77 @@ def run_pipeline(
     created = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     scenes: list[SceneReport] = []
     taken: set[str] = set()
-    # Load every scene and check every reference first: a typo or a stale
-    # reference fails in seconds, before any rendering.
-    loaded = []
+    # Load every scene and check every reference first: a typo fails in
+    # seconds, before any rendering, and the progress bar knows its length.
+    todo = []
     for spec in specs:
         t0 = time.perf_counter()
-        scene = load_scene(spec.name_or_path)
-        rep = SceneReport(name=scene.name, slug=slugify(scene.name, taken), source=str(getattr(scene, "source", "")), warnings=list(getattr(scene, "warnings", ())))
-        rep.load_s = time.perf_counter() - t0
         try:
-            _check_references(store, scene, jobs)
-        except ReferenceStoreError as exc:
-            if not spec.optional:
-                raise
-            rep.skipped = str(exc)
+            scene = load_scene(spec.name_or_path)
+        except ReferenceStoreError:
+            raise
+        except RtcompareError as exc:
+            if not _names_a_file(spec.name_or_path):
+                raise  # not a scene at all: bad input, the run stops
+            name = _scene_name(spec.name_or_path)
+            rep = SceneReport(name=name, slug=slugify(name, taken), source=str(spec.name_or_path), skipped=str(exc), optional=spec.optional)
+            rep.skips = [Skipped(name, None, None, str(exc), SCENE_ERROR)]
+            rep.load_s = time.perf_counter() - t0
+            scenes.append(rep)
+            continue
+        rep = SceneReport(name=scene.name, slug=slugify(scene.name, taken), source=str(getattr(scene, "source", "")), warnings=list(getattr(scene, "warnings", ())), optional=spec.optional)
+        rep.load_s = time.perf_counter() - t0
+        scorer = SceneScorer(scene, None, store)
+        ready: list[RenderJob] = []
+        for job in jobs:
+            ok, dropped = scorer.usable(job)
+            rep.skips += dropped
+            if ok is not None:
+                ready.append(ok)
+        if not ready and rep.skips and all(sk.status == "missing" for sk in rep.skips):
+            # Never built (e.g. a scene of ../shared): one item, not one per effect and technique.
+            root = Path(getattr(store, "root", "references"))
+            rep.skipped = f"{root / scene.name}: every reference is missing (none built yet)"
+            rep.skips = [Skipped(scene.name, None, None, rep.skipped, "missing", rebuild_command(scene, root=root))]
         scenes.append(rep)
-        loaded.append(scene)
-    todo = [(rep, scene) for rep, scene in zip(scenes, loaded) if not rep.skipped]
-    bar = tqdm(total=len(todo) * len(jobs), desc="report", unit="render", disable=not progress, dynamic_ncols=True, leave=True)
+        if not rep.skipped:
+            todo.append((rep, scene, scorer, ready))
+    bar = tqdm(total=sum(len(ready) for *_, ready in todo), desc="report", unit="render", disable=not progress, dynamic_ncols=True, leave=True)
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         try:
-            for rep, scene in todo:
+            for rep, scene, scorer, ready in todo:
                 bar.set_postfix_str(rep.name[-30:])
                 t1 = time.perf_counter()
-                _score_scene(rep, scene, jobs, pairs, store, renderer_factory, out, pool, bar)
+                _score_scene(rep, scene, scorer, ready, jobs, pairs, renderer_factory, out, pool, bar)
                 rep.score_s = time.perf_counter() - t1
         finally:
             bar.close()
-    return ReportData(scenes=scenes, profile=profile, profile_source=profile_source, created=created, wall_s=time.perf_counter() - t_start, effects=effects)
+    return ReportData(
+        scenes=scenes, profile=profile, profile_source=profile_source, created=created, wall_s=time.perf_counter() - t_start,
+        effects=effects,
+    )
 
 
-def _check_references(store: Any, scene: Any, jobs: Iterable[RenderJob]) -> None:
-    seen = set()
-    for job in jobs:
-        for eff, _ in job.pairs:
-            key = (eff.ref_aov, str(sorted(job.settings.reference_key().items())))
-            if key not in seen:
-                seen.add(key)
-                check_reference(store, scene, job.settings, eff.ref_aov)
+def _names_a_file(name_or_path: Any) -> bool:
+    """A built-in name or an existing file: a load failure is then the file's, and skips the scene."""
+    from ..scene.builtin import BUILTIN_SCENES
+
+    text = os.fspath(name_or_path)
+    return text in BUILTIN_SCENES or Path(text).expanduser().is_file()
 
 
-def _score_scene(rep: SceneReport, scene: Any, jobs: list[RenderJob], pairs, store, renderer_factory, out: Path, pool: ThreadPoolExecutor, bar) -> None:
-    scorer = SceneScorer(scene, None, store)
+def _scene_name(name_or_path: Any) -> str:
+    from ..scene.builtin import scene_name
+
+    return scene_name(name_or_path)
+
+
+def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, ready: list[RenderJob], jobs: list[RenderJob], pairs, renderer_factory, out: Path, pool: ThreadPoolExecutor, bar) -> None:
+    """Render the ``ready`` jobs (their pairs have usable references), score them and build ``rep.effects``."""
     by_pair: dict[tuple[str, str], Score] = {}
-    errors: dict[tuple[str, str], str] = {}
     gl_images: dict[tuple[str, str], str] = {}  # (digest, gl_aov) -> png path
-    pair_settings: dict[tuple[str, str], RenderSettings] = {}
+    pair_settings = {(e.name, t.name): job.settings for job in jobs for e, t in job.pairs}
+    gl_aov = {e.name: e.gl_aov for e, _ in pairs}
     pending: list[Any] = []
     img_rel = f"{IMG_DIR}/{rep.slug}"
     img_dir = out / IMG_DIR / rep.slug
@@ -241,52 +307,56 @@ def _score_scene(rep: SceneReport, scene: Any, jobs: list[RenderJob], pairs, sto
         pending.append(pool.submit(images.write_png_fast, out / rel, arr))
         return rel
 
-    with renderer_factory(scene) as renderer:
-        scorer.renderer = renderer
-        for job in jobs:
-            refs = {eff.ref_aov: scorer.reference(eff.ref_aov, job.settings) for eff, _ in job.pairs}
-            first = next(iter(refs.values()))
-            h, w = int(first.image.shape[0]), int(first.image.shape[1])
-            rep.resolution = (w, h)
-            t0 = time.perf_counter()
-            result = scorer.render(job, w, h)
-            wall_ms = (time.perf_counter() - t0) * 1e3
-            rep.renders.append(RenderInfo(job.digest, [f"{e.name}/{t.name}" for e, t in job.pairs], dict(getattr(result, "timings", {})), wall_ms))
-            for eff, tech in job.pairs:
-                pair_settings[(eff.name, tech.name)] = job.settings
-                try:
-                    (s,), _ = scorer.score_job(RenderJob(job.settings, job.digest, ((eff, tech),)), keep_maps=True, result=result)
-                except MetricError as exc:  # e.g. nothing lit: shown in the report as unscored
-                    errors[(eff.name, tech.name)] = str(exc)
-                    continue
-                by_pair[(eff.name, tech.name)] = s
-                key = (job.digest, eff.gl_aov)
-                if key not in gl_images:
-                    gl_images[key] = submit(f"{img_rel}/gl_{eff.gl_aov}_{job.digest}.png", s.maps.image)
-            del result
-            bar.update(1)
+    if ready:  # no GL context for a scene none of whose references can be used
+        with renderer_factory(scene) as renderer:
+            scorer.renderer = renderer
+            info = getattr(renderer, "gl_info", None)
+            rep.gl_info = dict(info) if info else None
+            for job in ready:
+                first = scorer.reference(job.pairs[0][0].ref_aov, job.settings)
+                h, w = int(first.image.shape[0]), int(first.image.shape[1])
+                rep.resolution = (w, h)
+                t0 = time.perf_counter()
+                result = scorer.render(job, w, h)
+                wall_ms = (time.perf_counter() - t0) * 1e3
+                rep.renders.append(RenderInfo(job.digest, [f"{e.name}/{t.name}" for e, t in job.pairs], dict(getattr(result, "timings", {})), wall_ms))
+                scores, _ = scorer.score_job(job, keep_maps=True, result=result, skipped=rep.skips)
+                for s in scores:
+                    by_pair[(s.effect, s.technique)] = s
+                    key = (job.digest, gl_aov[s.effect])
+                    if key not in gl_images:
+                        gl_images[key] = submit(f"{img_rel}/gl_{key[1]}_{job.digest}.png", s.maps.image)
+                del result, scores
+                bar.update(1)
     rep.gl_warnings = list(scorer.gl_warnings)
+    order = {(e.name, t.name): i for i, (e, t) in enumerate(pairs)}
+    rep.skips.sort(key=lambda sk: order.get((sk.effect, sk.technique), -1))
+    skip_of = {(sk.effect, sk.technique): sk for sk in rep.skips}
 
     # references (one PNG per AOV, in the effect's comparison space)
     ref_images: dict[str, str] = {}
     map_images: dict[tuple[str, str], tuple[str, str]] = {}
     seen_aovs = []
     for eff in dict.fromkeys(e for e, _ in pairs):
-        ref = scorer.reference(eff.ref_aov, pair_settings[(eff.name, eff.techniques[0].name)])
-        if eff.ref_aov not in seen_aovs:
+        try:
+            ref = scorer.reference(eff.ref_aov, pair_settings[(eff.name, eff.techniques[0].name)])
+        except ReferenceStoreError:
+            ref = None  # its rows say why
+        if ref is not None and eff.ref_aov not in seen_aovs:
             seen_aovs.append(eff.ref_aov)
             img = ref.image
             rep.references.append(ReferenceInfo(eff.ref_aov, _f(ref.floor_psnr), _f(ref.floor_ssim), reference_cost(ref), (int(img.shape[1]), int(img.shape[0]))))
             target = floor_target(ref)
             if _f(ref.floor_psnr) is not None and ref.floor_psnr < target:
                 rep.reference_warnings.append(f"{eff.ref_aov}: noise floor {ref.floor_psnr:.1f} dB is under its {target:g} dB target")
-        sec = EffectSection(eff, floor_ssim=_f(ref.floor_ssim), floor_psnr=_f(ref.floor_psnr))
+        sec = EffectSection(eff, floor_ssim=_f(ref.floor_ssim) if ref else None, floor_psnr=_f(ref.floor_psnr) if ref else None)
         scored = [by_pair[(eff.name, t.name)] for t in eff.techniques if (eff.name, t.name) in by_pair]
         sec.err_vmax = images.error_scale([s.maps.abs_error for s in scored], [s.maps.mask for s in scored])
         best = max((s.ssim for s in scored), default=None)
         for t in eff.techniques:
             s = by_pair.get((eff.name, t.name))
-            row = Row(t.name, t.label, s.without_maps() if s else None, error=errors.get((eff.name, t.name), ""))
+            sk = skip_of.get((eff.name, t.name))
+            row = Row(t.name, t.label, s.without_maps() if s else None, error=sk.reason if sk else "", skip=sk)
             if s is not None:
                 m = s.maps
                 if eff.ref_aov not in ref_images:
@@ -303,6 +373,7 @@ def _score_scene(rep: SceneReport, scene: Any, jobs: list[RenderJob], pairs, sto
                 row.best = best is not None and len(scored) > 1 and s.ssim == best
             sec.rows.append(row)
         rep.effects.append(sec)
+    rep.reference_backend = reference_backends(scorer.loaded_references)
     by_pair.clear()
     for fut in pending:
         fut.result()  # re-raise a failed write here, not silently
