@@ -617,12 +617,9 @@ class Skipped:
 
 
 def _reason(message: str, command: str) -> str:
-    """``message`` without its trailing "; rebuild it with: COMMAND" (the command is kept apart)."""
-    if command and command in message:
-        cut = message.rfind("; rebuild")
-        if cut > 0:
-            return message[:cut]
-    return message
+    """``message`` without its trailing "; rebuild it with: ..." when the command is kept apart."""
+    cut = message.rfind("; rebuild") if command else -1
+    return message[:cut] if cut > 0 else message
 
 
 def summary_lines(skipped: Sequence[Skipped], scored: int, *, what: str = "score") -> list[str]:

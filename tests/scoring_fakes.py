@@ -168,6 +168,9 @@ class FakeRenderer:
         self.warnings = warnings
         FakeRenderer.instances.append(self)
 
+    #: Like ``rtcompare.gl.Renderer.gl_info``; markup in it must come out escaped.
+    gl_info = {"vendor": "Fake & Sons", "renderer": "fakepipe <analytic>", "version": "4.5 (Core Profile) Fake 1.0"}
+
     def __enter__(self) -> "FakeRenderer":
         self.open = True
         return self

@@ -7,13 +7,18 @@ shapes, the mask, and the display contract (the GL ``display`` AOV equals
 ``to_display`` of its ``color`` with the camera's + profile's exposure).
 """
 
+import json
 import math
 
 import numpy as np
 import pytest
+from markupsafe import escape
 
 import scoring_fakes as F
-from gl_helpers import require_gl
+from gl_helpers import camera, ground, require_gl
+from gl_helpers import scene as make_scene
+from rtcompare import cli, scoring
+from rtcompare.scene import Material
 from rtcompare.report import SceneSpec, build_report
 from rtcompare.scoring import SceneScorer, select
 from rtcompare.settings import RenderSettings
@@ -68,6 +73,10 @@ def test_report_with_the_real_renderer(scene, tmp_path):
     profile = RenderSettings().replace(**{"shadows.resolution": 256})
     with Renderer(scene) as r:
         store = SelfStore(r.render(profile, SIZE, SIZE))
+        gl_info = r.gl_info
+        info = r.ctx.info
+    assert gl_info == {"vendor": info["GL_VENDOR"], "renderer": info["GL_RENDERER"], "version": info["GL_VERSION"]}
+    assert all(gl_info.values())
     data = build_report([SceneSpec("box_on_plane")], tmp_path / "r", profile, store=store, load_scene=lambda n: scene, renderer_factory=Renderer, progress=False)
     by = {(s.effect, s.technique): s for s in data.scores}
     assert len(by) == 18
@@ -77,3 +86,32 @@ def test_report_with_the_real_renderer(scene, tmp_path):
     sc = data.scenes[0]
     assert len(sc.renders) == 6 and all("total" in r.timings for r in sc.renders)
     assert (tmp_path / "r" / "scenes" / "box_on_plane.html").is_file()
+    # which GL ran: in report.json and in the index page's header
+    d = json.loads((tmp_path / "r" / "report.json").read_text(encoding="utf-8"))
+    assert d["gl"] == gl_info and d["skipped"] == []
+    index = (tmp_path / "r" / "index.html").read_text(encoding="utf-8")
+    header = index[index.index('id="backend"'):index.index("</p>", index.index('id="backend"'))]
+    for k in ("vendor", "renderer", "version"):
+        assert str(escape(gl_info[k])) in header, k
+
+
+def test_score_a_stage_with_no_light_with_the_real_renderer(monkeypatch, capsys):
+    """No light: the ``shadows`` mask (geometry ∧ lit) is empty, so shadows are skipped; the rest is scored."""
+    from rtcompare.gl import Renderer
+
+    require_gl()
+    dark = make_scene([ground(4.0)], [Material("/m")], [], camera((0, 2, 3), (0, 0, 0)), name="dark")
+    profile = RenderSettings().replace(**{"shadows.resolution": 256})
+    with Renderer(dark) as r:
+        store = SelfStore(r.render(profile, SIZE, SIZE))
+        gl_info = r.gl_info
+    assert not store.load("dark", "shading").lit.any()
+    monkeypatch.setattr(scoring, "default_store", lambda: store)
+    monkeypatch.setattr(scoring, "default_scene_loader", lambda: (lambda name: dark))
+    assert cli.main(["score", "dark", "--json"]) == 1
+    cap = capsys.readouterr()
+    d = json.loads(cap.out)
+    assert [(x["effect"], x["status"], x["command"]) for x in d["skipped"]] == [("shadows", scoring.EMPTY_MASK, "")] * 4
+    assert len(d["scores"]) == 14
+    assert d["gl"] == gl_info
+    assert "no pixel to score" in cap.err and "4 (scene, effect, technique) skipped, 14 scored" in cap.err
