@@ -9,7 +9,6 @@ from PIL import Image
 
 import scoring_fakes as F
 from rtcompare import cli, scoring
-from rtcompare.errors import ReferenceStoreError
 from rtcompare.report import SceneSpec, build_report
 
 SIZE = 40

@@ -228,15 +228,13 @@ def run_pipeline(
     created = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     scenes: list[SceneReport] = []
     taken: set[str] = set()
-    # Load every scene and check every reference first: a typo fails in
-    # seconds, before any rendering, and the progress bar knows its length.
+    # Load every scene and check every reference first: a typo in a scene
+    # name fails in seconds, before any rendering, and the progress bar knows its length.
     todo = []
     for spec in specs:
         t0 = time.perf_counter()
         try:
             scene = load_scene(spec.name_or_path)
-        except ReferenceStoreError:
-            raise
         except RtcompareError as exc:
             if not _names_a_file(spec.name_or_path):
                 raise  # not a scene at all: bad input, the run stops
@@ -248,28 +246,24 @@ def run_pipeline(
             continue
         rep = SceneReport(name=scene.name, slug=slugify(scene.name, taken), source=str(getattr(scene, "source", "")), warnings=list(getattr(scene, "warnings", ())), optional=spec.optional)
         rep.load_s = time.perf_counter() - t0
-        scorer = SceneScorer(scene, None, store)
-        ready: list[RenderJob] = []
-        for job in jobs:
-            ok, dropped = scorer.usable(job)
-            rep.skips += dropped
-            if ok is not None:
-                ready.append(ok)
-        if not ready and rep.skips and all(sk.status == "missing" for sk in rep.skips):
+        # Checked (not read) here: the images are read scene by scene, so memory stays at one scene's worth.
+        statuses = _check_statuses(store, scene, jobs)
+        n_ready = sum(any(statuses[(e.ref_aov, job.digest)] == "ok" for e, _ in job.pairs) for job in jobs)
+        if not n_ready and all(st == "missing" for st in statuses.values()):
             # Never built (e.g. a scene of ../shared): one item, not one per effect and technique.
             root = Path(getattr(store, "root", "references"))
             rep.skipped = f"{root / scene.name}: every reference is missing (none built yet)"
             rep.skips = [Skipped(scene.name, None, None, rep.skipped, "missing", rebuild_command(scene, root=root))]
         scenes.append(rep)
         if not rep.skipped:
-            todo.append((rep, scene, scorer, ready))
-    bar = tqdm(total=sum(len(ready) for *_, ready in todo), desc="report", unit="render", disable=not progress, dynamic_ncols=True, leave=True)
+            todo.append((rep, scene, n_ready))
+    bar = tqdm(total=sum(n for *_, n in todo), desc="report", unit="render", disable=not progress, dynamic_ncols=True, leave=True)
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         try:
-            for rep, scene, scorer, ready in todo:
+            for rep, scene, n_ready in todo:
                 bar.set_postfix_str(rep.name[-30:])
                 t1 = time.perf_counter()
-                _score_scene(rep, scene, scorer, ready, jobs, pairs, renderer_factory, out, pool, bar)
+                _score_scene(rep, scene, SceneScorer(scene, None, store), n_ready, jobs, pairs, renderer_factory, out, pool, bar)
                 rep.score_s = time.perf_counter() - t1
         finally:
             bar.close()
@@ -277,6 +271,26 @@ def run_pipeline(
         scenes=scenes, profile=profile, profile_source=profile_source, created=created, wall_s=time.perf_counter() - t_start,
         effects=effects,
     )
+
+
+def _check_statuses(store: Any, scene: Any, jobs: Sequence[RenderJob]) -> dict[tuple[str, str], str]:
+    """(reference AOV, job digest) → the reference's status for that job's settings (checked once per distinct key)."""
+    from ..scoring import check_reference
+
+    by_key: dict[tuple[str, str], str] = {}
+    out = {}
+    for job in jobs:
+        rk = str(sorted(job.settings.reference_key().items()))
+        for eff, _ in job.pairs:
+            key = (eff.ref_aov, rk)
+            if key not in by_key:
+                try:
+                    check_reference(store, scene, job.settings, eff.ref_aov)
+                    by_key[key] = "ok"
+                except ReferenceStoreError as exc:
+                    by_key[key] = exc.status or "unreadable"
+            out[(eff.ref_aov, job.digest)] = by_key[key]
+    return out
 
 
 def _names_a_file(name_or_path: Any) -> bool:
@@ -293,8 +307,8 @@ def _scene_name(name_or_path: Any) -> str:
     return scene_name(name_or_path)
 
 
-def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, ready: list[RenderJob], jobs: list[RenderJob], pairs, renderer_factory, out: Path, pool: ThreadPoolExecutor, bar) -> None:
-    """Render the ``ready`` jobs (their pairs have usable references), score them and build ``rep.effects``."""
+def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, n_ready: int, jobs: list[RenderJob], pairs, renderer_factory, out: Path, pool: ThreadPoolExecutor, bar) -> None:
+    """Read the scene's references, render the jobs that still have a usable one, score them, build ``rep.effects``."""
     by_pair: dict[tuple[str, str], Score] = {}
     gl_images: dict[tuple[str, str], str] = {}  # (digest, gl_aov) -> png path
     pair_settings = {(e.name, t.name): job.settings for job in jobs for e, t in job.pairs}
@@ -307,6 +321,14 @@ def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, ready: list[
         pending.append(pool.submit(images.write_png_fast, out / rel, arr))
         return rel
 
+    ready = []
+    for job in jobs:
+        ok, dropped = scorer.usable(job)
+        rep.skips += dropped
+        if ok is not None:
+            ready.append(ok)
+    if n_ready > len(ready):  # a file that passed its check but could not be read: that render is not made
+        bar.update(n_ready - len(ready))
     if ready:  # no GL context for a scene none of whose references can be used
         with renderer_factory(scene) as renderer:
             scorer.renderer = renderer
