@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.rtcompare-installed
 # Extra pytest arguments, e.g. `make test PYTEST_ARGS="-m 'not slow'"`.
 PYTEST_ARGS ?=
 
-.PHONY: report test setup system-deps clean-venv
+.PHONY: report test setup system-deps clean-venv constraints
 
 report: setup
 	@$(VENV)/bin/rtcompare report
@@ -26,13 +26,19 @@ system-deps:
 $(PY):
 	@$(PYTHON) -m venv $(VENV)
 
-# Re-install only when the package metadata changes; the install is editable,
-# so source edits need no re-install.
-$(STAMP): pyproject.toml | $(PY)
+# Re-install only when the package metadata or the pinned versions change; the install
+# is editable, so source edits need no re-install. constraints.txt pins every package
+# to the versions the references and thresholds were made with.
+$(STAMP): pyproject.toml constraints.txt | $(PY)
 	@echo "rtcompare: installing the package and its dependencies into $(VENV) ..."
-	@$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]' 2>&1 \
+	@$(PY) -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[test]' 2>&1 \
 		| grep -v -e "^WARNING: Location 'file:" || true
 	@$(PY) -c "import rtcompare" && touch $@
 
 clean-venv:
 	rm -rf $(VENV)
+
+# Rewrite constraints.txt from what the virtualenv holds now (after a deliberate upgrade).
+constraints: setup
+	@{ sed -n '/^#/p' constraints.txt; $(PY) -m pip freeze --disable-pip-version-check --exclude-editable | grep -v '^rtcompare'; } > constraints.txt.new && mv constraints.txt.new constraints.txt
+	@echo "rtcompare: constraints.txt rewritten; run 'make test' and commit it with the reason"

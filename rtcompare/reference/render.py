@@ -243,6 +243,10 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
                 dr.scatter_add(target, comp, pixel * nc + c, mode=dr.ReduceMode.Local)
         smp.schedule_state()
         dr.eval([a for a, _ in acc.values()])
+        # The LLVM backend runs kernels asynchronously: without waiting here the loop queues
+        # every pass at once, the progress bar runs ahead, and Ctrl-C (delivered between
+        # Python bytecodes) waits for the whole render (18 s at 512², 4096 spp). Same images.
+        dr.sync_thread()
         smp.advance()
         if on_pass is not None:
             on_pass(per_pass)
