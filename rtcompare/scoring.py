@@ -547,17 +547,19 @@ def check_reference(store: Any, scene: Any, settings: RenderSettings, aov: str) 
 
 
 def _load_error(exc: ReferenceStoreError, store: Any, scene: Any, aov: str) -> ReferenceStoreError:
-    """``exc`` from ``store.load`` with status, path and command filled where the store left them empty.
+    """``exc`` from ``store.load`` with its status, path and command made exact for this store.
 
-    A file that passed the check but cannot be read is corrupt: rebuilding it needs ``--force``.
+    A file that passed the check but cannot be read is corrupt (when the store
+    left the status empty). The command is :func:`rebuild_command`'s, which also
+    names a store other than the repository's (``--root``) and a user's scene by
+    its path: the store only knows the scene's name.
     """
     root = Path(getattr(store, "root", "references"))
     if not exc.status:
         exc.status = "corrupt"
     if not exc.path:
         exc.path = str(root / scene.name / f"{aov}.exr")
-    if not exc.command:
-        exc.command = rebuild_command(scene, aov, force=exc.status == "corrupt", root=root)
+    exc.command = rebuild_command(scene, aov, force=exc.status == "corrupt", root=root)
     return exc
 
 

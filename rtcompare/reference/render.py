@@ -45,6 +45,10 @@ from .convert import MitsubaScenes, to_mitsuba
 from .noise import convergence_rate, noise_floor, spp_for_target, variance_of_mean
 
 AOVS = ("visibility", "ao", "shading", "direct", "color")
+# Version of each AOV's estimator, part of the reference key: bump one in the same commit as
+# a change to that estimator (or to the Scene -> Mitsuba conversion it uses) that alters its
+# images, and its references read as stale ("estimator 1 -> 2").
+ESTIMATOR_VERSIONS = {"visibility": 1, "ao": 1, "shading": 1, "direct": 1, "color": 1}
 CHANNELS = {"visibility": 1, "ao": 1, "shading": 3, "direct": 3, "color": 3}
 DISPLAY_AOVS = frozenset({"shading", "direct", "color"})
 TARGETS_DB = {"visibility": 45.0, "ao": 45.0, "shading": 45.0, "direct": 45.0, "color": 42.0}
@@ -239,6 +243,10 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
                 dr.scatter_add(target, comp, pixel * nc + c, mode=dr.ReduceMode.Local)
         smp.schedule_state()
         dr.eval([a for a, _ in acc.values()])
+        # The LLVM backend runs kernels asynchronously: without waiting here the loop queues
+        # every pass at once, the progress bar runs ahead, and Ctrl-C (delivered between
+        # Python bytecodes) waits for the whole render (18 s at 512², 4096 spp). Same images.
+        dr.sync_thread()
         smp.advance()
         if on_pass is not None:
             on_pass(per_pass)
