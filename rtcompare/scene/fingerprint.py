@@ -164,7 +164,9 @@ def _describe(kind: str, name: str, key: str, a, b, diff: float) -> str:
         return what + f"{key} {a:g} -> {b:g}"
     if key == "area" or not math.isfinite(diff):
         return what + f"{key} changed"
-    return what + f"{key} changed by up to {diff:.2g}"
+    size = max((abs(_as_float(x)) for x in a), default=0.0) if isinstance(a, list) else 0.0
+    rel = f" ({100.0 * diff / size:.2g} %)" if size > 0 else ""
+    return what + f"{key} changed by up to {diff:.2g}{rel}"
 
 
 def diff_fingerprints(old: dict, new: dict, *, limit: int = 4) -> list[str]:
