@@ -24,11 +24,10 @@ from typing import Iterator
 
 from .errors import OutputError
 
-# Errors of the file system, not of the program: reported as OutputError.
-_FS_ERRNOS = {
-    errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM,
-    errno.ENOTDIR, errno.EEXIST, errno.EISDIR, errno.ENOENT, errno.EIO, errno.ENAMETOOLONG,
-}
+# Errors a write into a file just created can meet that come from the disk, not from the
+# program: reported as OutputError. (Others, e.g. a missing *input* file read inside the
+# block, keep their traceback.)
+_WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EIO}
 
 
 def _reason(exc: OSError) -> str:
@@ -147,7 +146,7 @@ def atomic_path(target: str | os.PathLike, suffix: str | None = None) -> Iterato
         try:
             yield tmp_path
         except OSError as exc:
-            if exc.errno in _FS_ERRNOS:
+            if exc.errno in _WRITE_ERRNOS and exc.filename in (None, str(tmp_path)):
                 raise output_error(target, exc) from None
             raise
         # mkstemp creates 0600 files; give the result the target's mode (or the

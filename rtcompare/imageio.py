@@ -53,7 +53,7 @@ def write_exr(path: str | os.PathLike, image: np.ndarray, *, half: bool = False)
             with OpenEXR.File(header, channels) as f:
                 f.write(str(tmp))
         except RuntimeError as exc:  # OpenEXR reports a full disk as RuntimeError
-            msg = " ".join(str(exc).replace(f'"{tmp}"', "").replace(str(tmp), "").split())
+            msg = " ".join(str(exc).replace(f'"{tmp}"', "").replace(str(tmp), "").split()).replace(" .", ".").rstrip(".")
             hint = "free some disk space or write elsewhere" if "space" in msg.lower() else "write elsewhere"
             raise OutputError(f"{path}: cannot write ({msg}); {hint}") from None
 

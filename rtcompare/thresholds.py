@@ -143,8 +143,8 @@ class UpdatePlan:
 def derive(m: Measured, *, margin_ssim: float = MARGIN_SSIM, margin_psnr: float = MARGIN_PSNR,
            date: str = "", commit: str = "") -> Threshold:
     """The threshold a measured score implies: score − margin (PSNR inf stays inf)."""
-    if margin_ssim < 0 or margin_psnr < 0:
-        raise ThresholdsError(f"margins must be >= 0 (got ssim {margin_ssim}, psnr {margin_psnr})")
+    if not (margin_ssim >= 0 and margin_psnr >= 0 and math.isfinite(margin_ssim) and math.isfinite(margin_psnr)):
+        raise ThresholdsError(f"margins must be finite and >= 0 (got ssim {margin_ssim}, psnr {margin_psnr})")
     return Threshold(
         min_ssim=round(m.ssim - margin_ssim, 6),
         min_psnr=m.psnr if math.isinf(m.psnr) else round(m.psnr - margin_psnr, 4),

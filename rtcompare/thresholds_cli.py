@@ -139,6 +139,10 @@ def run_update(args: argparse.Namespace) -> int:
     path = _path(args)
     for o in args.only:
         th.match(("", "", ""), o)  # validates the pattern before any rendering
+    for name in ("margin_ssim", "margin_psnr"):
+        v = getattr(args, name)
+        if v is not None and not (math.isfinite(v) and v >= 0):  # before any rendering, too
+            raise th.ThresholdsError(f"--{name.replace('_', '-')} {v}: must be a finite number >= 0")
     table = th.load(path)
     scores = measure(args.scenes or default_scenes(), progress=not args.no_progress, only=args.only or None)
     date, commit = th.provenance()

@@ -120,6 +120,7 @@ def _build(args) -> int:
             raise SettingsError(f"--aov: unknown AOV {a!r} (expected one of {', '.join(AOVS)})")
     if args.width < 1 or args.height < 1:
         raise SettingsError("--width/--height: must be positive")
+    check_build_options(args)
     scenes, settings, store = _resolve(args)
     probe_output_dir(store.root, "--root")  # before any rendering
     if args.force or any(store.check(scene, settings, aov, resolution=(args.width, args.height))[0] != "ok"
@@ -141,6 +142,34 @@ def _build(args) -> int:
     if short:
         print(f"below their floor targets: {', '.join(short)}", file=sys.stderr)
     return 0
+
+
+def check_build_options(args) -> None:
+    """Refuse build options that would fail (or allocate too much) only once rendering has begun.
+
+    Raises
+    ------
+    SettingsError
+        Naming the option and what it must be.
+    """
+    from ..errors import SettingsError
+    from ..gl.cli import MAX_PIXELS, MAX_SIDE
+    from .render import SAMPLERS
+
+    for name in ("width", "height"):
+        v = getattr(args, name)
+        if not 1 <= v <= MAX_SIDE:
+            raise SettingsError(f"--{name} {v}: must be in [1, {MAX_SIDE}] pixels")
+    if args.width * args.height > MAX_PIXELS:
+        raise SettingsError(f"--width/--height {args.width}x{args.height}: more than the maximum {MAX_PIXELS} pixels (4096x4096); lower them")
+    if args.spp is not None and args.spp < 2:
+        raise SettingsError(f"--spp {args.spp}: must be >= 2 (the estimate is rendered in two independent halves)")
+    if args.sampler is not None and args.sampler not in SAMPLERS:
+        raise SettingsError(f"--sampler {args.sampler!r}: unknown sampler (expected one of {', '.join(SAMPLERS)})")
+    if not 0 <= args.seed < 2**31:
+        raise SettingsError(f"--seed {args.seed}: must be in [0, 2^31)")
+    if args.time_budget is not None and not args.time_budget > 0:
+        raise SettingsError(f"--time-budget {args.time_budget:g}: must be > 0 seconds")
 
 
 def _build_scene(args, scene, aovs, settings, store, short) -> None:

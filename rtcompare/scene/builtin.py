@@ -54,6 +54,8 @@ def resolve_scene_path(name_or_path: str | os.PathLike) -> Path:
     path = Path(text).expanduser()
     if path.is_dir():
         raise SceneError(f"{path}: is a directory, not a USD file")
+    if path.exists() and not path.is_file():
+        raise SceneError(f"{path}: not a regular file (a device, a pipe or a socket), not a USD file")
     if not path.is_file():
         raise SceneError(f"{path}: no such file and not a built-in scene (built-ins: {', '.join(BUILTIN_SCENES)})")
     return path

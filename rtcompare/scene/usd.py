@@ -223,9 +223,9 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
     up = UsdGeom.GetStageUpAxis(stage)
     mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
     if up not in ("Y", "Z"):
-        raise SceneError(f"{path}: unsupported upAxis {up!r}")
+        raise SceneError(f"{path}: unsupported upAxis {up!r} (expected \"Y\" or \"Z\")")
     if not (mpu > 0 and math.isfinite(mpu)):
-        raise SceneError(f"{path}: metersPerUnit must be positive, got {mpu}")
+        raise SceneError(f"{path}: metersPerUnit must be a positive number of metres, got {mpu:g}")
     time = Usd.TimeCode.EarliestTime()
     ctx = _Context(
         stage=stage,
@@ -942,7 +942,7 @@ def _camera(ctx: _Context, pxr, cameras: list, bounds: np.ndarray) -> Camera:
     h_ap = float(ctx.get(cam.GetHorizontalApertureAttr(), 20.955))
     v_ap = float(ctx.get(cam.GetVerticalApertureAttr(), 15.2908))
     if not (focal > 0 and h_ap > 0 and v_ap > 0 and math.isfinite(focal + h_ap + v_ap)):
-        raise SceneError(f"{ctx.path}: camera {path}: focal length and apertures must be positive")
+        raise SceneError(f"{ctx.path}: camera {path}: focalLength {focal:g}, horizontalAperture {h_ap:g}, verticalAperture {v_ap:g}: all must be positive")
     if ctx.get(cam.GetProjectionAttr(), "perspective") != "perspective":
         ctx.warn(f"camera {path}: orthographic projection is not supported; rendered as perspective")
     for attr in (cam.GetHorizontalApertureOffsetAttr(), cam.GetVerticalApertureOffsetAttr()):

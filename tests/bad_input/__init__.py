@@ -221,6 +221,8 @@ def _scene_files() -> list[Case]:
     return [
         Case("file_missing", lambda d: render(d / "absent.usda"), ("{d}/absent.usda", "no such file")),
         Case("file_is_a_directory", lambda d: (d / "dir.usda").mkdir() or render(d / "dir.usda"), ("{d}/dir.usda", "is a directory")),
+        Case("file_is_a_device", lambda d: render(Path("/dev/null"))[:3] + [str(d / "out")] + render(Path("/dev/null"))[4:],
+             ("/dev/null", "not a regular file")),
         Case("file_wrong_extension", lambda d: (d / "notes.txt").write_text("hello") and render(d / "notes.txt"),
              ("{d}/notes.txt", "not a USD file", ".usda")),
         Case("file_garbage_usd", lambda d: (d / "garbage.usd").write_bytes(b"\x00\x01 not usd") and render(d / "garbage.usd"),
@@ -301,7 +303,7 @@ def _lights() -> list[Case]:
 def _cameras() -> list[Case]:
     return [
         Case("camera_zero_focal_length", lambda d: render(stage(d, TRIANGLE, camera=camera("    float focalLength = 0"))),
-             ("{d}/scene.usda", "camera /Shot", "focal length")),
+             ("{d}/scene.usda", "camera /Shot", "focalLength 0", "must be positive")),
         Case("camera_near_beyond_far", lambda d: render(stage(d, TRIANGLE, camera=camera("    float2 clippingRange = (100, 1)"))),
              ("{d}/scene.usda", "camera /Shot", "clippingRange", "near")),
         Case("camera_near_zero", lambda d: render(stage(d, TRIANGLE, camera=camera("    float2 clippingRange = (0, 100)"))),
@@ -335,6 +337,10 @@ def _profiles() -> list[Case]:
     ]
 
 
+def _build_args(d: Path, *more: str) -> list[str]:
+    return ["references", "build", "box_on_plane", "--root", str(d / "refs"), "--aov", "visibility", "--force", *more]
+
+
 def _options() -> list[Case]:
     return [
         Case("option_width_huge", lambda d: render_builtin(d) + ["--width", "100000"], ("--width", "100000", "8192")),
@@ -349,6 +355,14 @@ def _options() -> list[Case]:
         Case("option_unknown", lambda d: render_builtin(d) + ["--frobnicate"], ("--frobnicate", "unrecognized")),
         Case("option_missing_out", lambda d: ["render", "box_on_plane"], ("--out", "required")),
         Case("option_unknown_command", lambda d: ["paint", "box_on_plane"], ("paint", "invalid choice")),
+        Case("option_references_width_huge", lambda d: _build_args(d, "--width", "100000"), ("--width", "100000", "8192")),
+        Case("option_references_spp_zero", lambda d: _build_args(d, "--spp", "0"), ("--spp", ">= 2")),
+        Case("option_references_negative_seed", lambda d: _build_args(d, "--seed", "-1"), ("--seed", "-1")),
+        Case("option_references_unknown_sampler", lambda d: _build_args(d, "--sampler", "sobol"), ("--sampler", "sobol", "multijitter")),
+        Case("option_thresholds_negative_margin", lambda d: ["thresholds", "update", "--file", str(d / "t.toml"), "--margin-ssim", "-1"],
+             ("--margin-ssim", "-1", ">= 0")),
+        Case("option_thresholds_nan_margin", lambda d: ["thresholds", "update", "--file", str(d / "t.toml"), "--margin-psnr", "nan"],
+             ("--margin-psnr", "nan", "finite")),
         Case("option_references_unknown_aov",
              lambda d: ["references", "build", "box_on_plane", "--root", str(d / "refs"), "--aov", "bogus"], ("--aov", "bogus", "visibility")),
     ]
