@@ -180,9 +180,11 @@ def _grid_mesh_usdc(path: Path, n: int) -> int:
     return 2 * n * n
 
 
-@pytest.mark.slow
 def test_million_triangle_mesh_renders(tmp_path, record_property):
-    """1,003,002 triangles render at 64×64; the peak RSS is printed (and bounded, 4 GiB)."""
+    """1,002,528 triangles load and render at 64×64 (about 2.5 s here, so not marked slow).
+
+    The peak RSS of the render process is printed (about 0.5 GiB here) and bounded at 1.5 GiB.
+    """
     pytest.importorskip("moderngl")
     scene = tmp_path / "million.usdc"
     tris = _grid_mesh_usdc(scene, 708)
@@ -198,7 +200,7 @@ def test_million_triangle_mesh_renders(tmp_path, record_property):
     assert mask.mean() > 0.5 and np.isfinite(shading).all() and shading.std() > 0  # the lit, rippled grid
     record_property("peak_rss_mib", rss)
     print(f"1M-triangle render: peak RSS {rss:.0f} MiB")
-    assert rss < 4096, f"peak RSS {rss:.0f} MiB"
+    assert rss < 1536, f"peak RSS {rss:.0f} MiB"
 
 
 def _textured_quad(d: Path, texture: Path) -> Path:
