@@ -105,7 +105,8 @@ def test_only_old_llvm_is_not_usable(tmp_path):
 def test_configure_sets_the_path_and_rejects_an_old_explicit_one(tmp_path):
     _touch(tmp_path, "libLLVM.so.19.1", "libLLVM-15.so.1")
     env = {}
-    assert backend.configure_llvm(env, dirs=[tmp_path]) == tmp_path / "libLLVM.so.19.1"
+    # Empty stand-ins: the search by name is tested here, opening a real library in test_environment.py.
+    assert backend.configure_llvm(env, dirs=[tmp_path], probe=lambda path: 19) == tmp_path / "libLLVM.so.19.1"
     assert env["DRJIT_LIBLLVM_PATH"] == str(tmp_path / "libLLVM.so.19.1")
     with pytest.raises(MitsubaSetupError, match="libllvm19"):
         backend.configure_llvm({"DRJIT_LIBLLVM_PATH": str(tmp_path / "libLLVM-15.so.1")}, dirs=[tmp_path])

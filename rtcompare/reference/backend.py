@@ -96,12 +96,16 @@ def find_libllvm(dirs=None, minimum: int = MIN_LLVM) -> Path | None:
     return None if best is None else best[1]
 
 
-def configure_llvm(environ=None, dirs=None) -> Path | None:
+def configure_llvm(environ=None, dirs=None, probe=None) -> Path | None:
     """Make sure Dr.Jit will load a libLLVM >= 16; return its path (None if there is none).
 
     An explicit ``DRJIT_LIBLLVM_PATH`` is respected when it names a new enough
-    library and rejected (MitsubaSetupError) when it names an older one.
+    library and rejected (MitsubaSetupError) when it names an older one, a missing
+    file or one that :func:`probe_libllvm` refuses; so is a library found in
+    ``dirs`` (default :func:`search_dirs`). ``probe`` replaces :func:`probe_libllvm`
+    (tests of the search that use empty stand-in files).
     """
+    probe = probe_libllvm if probe is None else probe
     environ = os.environ if environ is None else environ
     explicit = environ.get("DRJIT_LIBLLVM_PATH")
     if explicit:
@@ -111,13 +115,13 @@ def configure_llvm(environ=None, dirs=None) -> Path | None:
         if not Path(explicit).is_file():
             raise MitsubaSetupError(f"DRJIT_LIBLLVM_PATH={explicit}: no such file; {_INSTALL_HINT}")
         try:
-            probe_libllvm(explicit)
+            probe(explicit)
         except MitsubaSetupError as exc:
             raise MitsubaSetupError(f"DRJIT_LIBLLVM_PATH={exc}") from None
         return Path(explicit)
     found = find_libllvm(search_dirs(environ) if dirs is None else dirs)
     if found is not None:
-        probe_libllvm(found)
+        probe(found)
         environ["DRJIT_LIBLLVM_PATH"] = str(found)
     return found
 
