@@ -459,6 +459,13 @@ class ReferenceStore:
                 cmd = rebuild_command(scene_name, aov, force=state == "corrupt")
                 raise ReferenceStoreError(f"{path}: {state} ({reason}); rebuild it with '{cmd}'", status=state, path=str(path), command=cmd)
         d = self.scene_dir(scene_name)
+        # Checksums first: a truncated file is then "corrupt" before OpenEXR tries to decode it
+        # (and prints a screen of chunk errors).
+        for fname, digest in entry.get("files", {}).items():
+            p = d / fname
+            if p.is_file() and _sha256(p) != digest:
+                cmd = rebuild_command(scene_name, aov, force=True)
+                raise ReferenceStoreError(f"{p}: does not match its manifest checksum (reference corrupt); rebuild with '{cmd}'", status="corrupt", path=str(p), command=cmd)
         try:
             image = read_exr(path)
             variance = read_exr(self.variance_path(scene_name, aov))
