@@ -231,3 +231,11 @@ def test_variance_rounding_keeps_small_values_and_relative_precision():
     r = round_mantissa(v)
     assert r[0] == 0.0 and np.all(r[1:] > 0)
     np.testing.assert_allclose(r, v, rtol=2 ** -8)
+
+
+@pytest.mark.parametrize("name", ["..", ".", "", "a/b", "../escape", "a\\b"])
+def test_scene_names_that_are_not_one_folder_name_are_refused(tmp_path, name):
+    store = ReferenceStore(tmp_path)
+    with pytest.raises(ReferenceStoreError, match="not usable as a reference folder name"):
+        store.scene_dir(name)
+    assert ReferenceStore(tmp_path).scene_dir("<script>x") == tmp_path / "<script>x"

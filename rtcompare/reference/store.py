@@ -217,7 +217,17 @@ class ReferenceStore:
     # ------------------------------------------------------------------ paths
 
     def scene_dir(self, scene_name: str) -> Path:
-        return self.root / scene_name
+        """``root/scene_name``; a name that is not one plain path component is refused.
+
+        Raises
+        ------
+        ReferenceStoreError
+            ``scene_name`` is empty, ``.``/``..``, or holds a path separator or a NUL.
+        """
+        name = str(scene_name)
+        if not name or name in (".", "..") or "/" in name or "\\" in name or "\0" in name or (os.altsep and os.altsep in name):
+            raise ReferenceStoreError(f"scene name {name!r}: not usable as a reference folder name (rename the scene file)")
+        return self.root / name
 
     def image_path(self, scene_name: str, aov: str) -> Path:
         return self.scene_dir(scene_name) / f"{aov}.exr"

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
-from ..fsutil import write_text
+from ..fsutil import make_dirs, write_text
 from . import images, plots
 from .pipeline import IMG_DIR, ReportData, SceneReport
 
@@ -69,7 +69,7 @@ def _env():
 
 def write_report(data: ReportData, out: Path) -> dict[str, Path]:
     """Write every file of the report into ``out``; returns the main paths."""
-    out.mkdir(parents=True, exist_ok=True)
+    make_dirs(out, "--out")
     env = _env()
     scene_names = [s.name for s in data.scenes if not s.skipped]
     scores = data.scores

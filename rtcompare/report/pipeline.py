@@ -30,6 +30,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ..fsutil import make_dirs
 from ..effects import EFFECTS, Effect
 from ..errors import ReferenceStoreError, RtcompareError
 from ..scoring import SCENE_ERROR, RenderJob, SceneScorer, Score, Skipped, floor_target, plan, rebuild_command, reference_backends, reference_cost, select
@@ -399,7 +400,7 @@ def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, n_ready: int
     by_pair.clear()
     for fut in pending:
         fut.result()  # re-raise a failed write here, not silently
-    img_dir.mkdir(parents=True, exist_ok=True)
+    make_dirs(img_dir, "--out")
 
 
 def _f(x: Any) -> float | None:
