@@ -10,6 +10,7 @@ changed. The folder's name holds markup, which every page must escape.
 """
 
 import hashlib
+import re
 import json
 import shutil
 from pathlib import Path
@@ -154,7 +155,9 @@ def test_partial_report(broken_store, fake_gl, tmp_path, capsys):
     assert "<&'>" not in index and f"{esc}/box_on_plane/shading.exr" in index
     assert "Skipped (9)" in index
     assert index.count('<td class="skip"') == 9  # the summary cells say skipped
-    assert "rtcompare references build crevices --aov direct --force" in index
+    # Commands are split into <span> words (so a line breaks between words only).
+    text = re.sub(r"</?span>", "", index)
+    assert "rtcompare references build crevices --aov direct --force" in text
     page = (out / "scenes" / "crevices.html").read_text(encoding="utf-8")
     assert page.count('<tr class="skip">') == 8 and "<&'>" not in page
 
