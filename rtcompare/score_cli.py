@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from .scene.cli import add_subdiv_level_option
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     from .effects import EFFECT_NAMES
@@ -28,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--profile", metavar="P", help="settings profile (TOML) the techniques are applied on")
     p.add_argument("--references", metavar="DIR", help="reference store (default: the repository's references/)")
     p.add_argument("--json", action="store_true", help="print the scores as JSON")
+    add_subdiv_level_option(p)
     p.set_defaults(func=run)
 
 
@@ -38,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
 
     profile = RenderSettings.load(args.profile) if args.profile else RenderSettings()
     pairs = select(args.effect, args.technique)
-    scene = scoring.default_scene_loader()(args.scene)
+    scene = scoring.default_scene_loader()(args.scene, subdiv_level=args.subdiv_level)
     store = scoring.store_at(args.references) if args.references else scoring.default_store()
     scorer = SceneScorer(scene, None, store)
     # Every reference is checked before a GL context is made; none is made when nothing can be scored.

@@ -326,7 +326,7 @@ def BasisCurves "Hair"
     assert any("/Hair" in w and "unsupported" in w for w in scene.warnings)
 
 
-def test_subdivision_meshes_warn_once(tmp_path):
+def test_subdivision_meshes_refined_or_cage_with_one_warning(tmp_path):
     body = """
 def Mesh "Sub"
 {
@@ -335,9 +335,15 @@ def Mesh "Sub"
     point3f[] points = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)]
 }
 """
-    scene = load_scene(write_stage(tmp_path, body))
-    assert sum("subdivision" in w for w in scene.warnings) == 1
-    assert scene.triangle_count == 2
+    # An unauthored subdivisionScheme is catmullClark: refined once by default (4 quads, 8
+    # triangles); --subdiv-level 0 keeps the cage with one warning.
+    path = write_stage(tmp_path, body)
+    scene = load_scene(path)
+    assert not any("subdivision" in w for w in scene.warnings)
+    assert scene.triangle_count == 8
+    cage = load_scene(path, subdiv_level=0)
+    assert sum("subdivision" in w for w in cage.warnings) == 1
+    assert cage.triangle_count == 2
 
 
 def test_instances_are_traversed(tmp_path):

@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from ..scene.cli import add_subdiv_level_option
 from ..settings import AO_TECHNIQUES, SHADOW_TECHNIQUES
 
 
@@ -26,6 +27,7 @@ def register(subparsers) -> None:
     p.add_argument("--width", type=int, default=512, help="image width in pixels (default 512)")
     p.add_argument("--height", type=int, default=512, help="image height in pixels (default 512)")
     p.add_argument("--supersample", type=int, metavar="K", help="render K×K samples per pixel and box-filter")
+    add_subdiv_level_option(p)
     p.add_argument("--no-warmup", action="store_true",
                    help="time the first frame (by default one untimed frame runs first, so that the timings "
                         "exclude the driver's shader compilation)")
@@ -82,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         changes["supersample"] = args.supersample
     if changes:
         settings = settings.replace(**changes)
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene, subdiv_level=args.subdiv_level)
     out: Path = args.out
     # Every file goes to a staging folder first and is renamed into --out only when all
     # are written: a full disk half-way leaves the previous render's files as they were.

@@ -11,7 +11,28 @@
 
 from __future__ import annotations
 
+import argparse
 import json
+
+#: Refinement steps applied to subdivision surfaces unless ``--subdiv-level`` says otherwise
+#: (each step multiplies a mesh's faces by about four); the loader uses these too.
+DEFAULT_SUBDIV_LEVEL = 1
+#: The largest level accepted (level 5 is ~1000× the cage's faces).
+MAX_SUBDIV_LEVEL = 5
+
+
+def _subdiv_level(text: str) -> int:
+    if not text.strip().isdigit() or not 0 <= int(text) <= MAX_SUBDIV_LEVEL:
+        raise argparse.ArgumentTypeError(f"expected an integer from 0 to {MAX_SUBDIV_LEVEL}, got {text!r}")
+    return int(text)
+
+
+def add_subdiv_level_option(parser) -> None:
+    """``--subdiv-level N`` (refinement steps of subdivision surfaces; 0 = the cage)."""
+    parser.add_argument(
+        "--subdiv-level", type=_subdiv_level, default=DEFAULT_SUBDIV_LEVEL, metavar="N",
+        help=f"refine subdivision surfaces N times (0 = draw the cage; default {DEFAULT_SUBDIV_LEVEL}, at most {MAX_SUBDIV_LEVEL})",
+    )
 
 
 def register(subparsers) -> None:
@@ -24,6 +45,7 @@ def register(subparsers) -> None:
     ip = sub.add_parser("info", help="meshes, materials, lights, camera, bounds and warnings of a scene")
     ip.add_argument("scene", metavar="SCENE", help="a built-in scene name or a path to a USD file")
     ip.add_argument("--json", action="store_true", help="print JSON")
+    add_subdiv_level_option(ip)
     ip.set_defaults(func=_info)
 
 
@@ -52,7 +74,7 @@ def _info(args) -> int:
     from .summary import describe, format_text
     from .usd import load_scene
 
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene, subdiv_level=args.subdiv_level)
     d = describe(scene)
     print(json.dumps(d, indent=2) if args.json else format_text(d))
     return 0

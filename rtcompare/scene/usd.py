@@ -22,8 +22,14 @@ Conventions and choices (what a user may want to know):
   uniform, vertex, varying and faceVarying interpolation, indexed or not. Where
   every attribute is per point the points stay shared; otherwise the mesh is
   expanded to one vertex per triangle corner. Without authored normals,
-  area-weighted smooth vertex normals are computed. Subdivision surfaces are
-  rendered as their polygonal cage (with a warning).
+  area-weighted smooth vertex normals are computed.
+- Subdivision surfaces (``subdivisionScheme`` catmullClark, USD's default when
+  unauthored, loop and bilinear) are refined ``subdiv_level`` times
+  (:mod:`rtcompare.scene.subdivision`: creases, corners, ``interpolateBoundary``;
+  texture coordinates linear inside each face) before triangulation; their authored
+  normals are ignored, as USD specifies for subdivision surfaces, and smooth normals
+  computed on the refined mesh. ``subdiv_level = 0`` keeps the cage (with a warning).
+  The level is part of the scene's key only when the stage has a subdivided mesh.
 - Implicit Cube, Sphere, Cylinder, Cone, Capsule and Plane are tessellated by
   :mod:`rtcompare.scene.shapes`.
 - Only ``default`` and ``render`` purposes are loaded; invisible prims and their
@@ -86,6 +92,10 @@ from .model import (
 )
 from .textures import TextureCache
 from .provenance import stage_provenance
+from . import subdivision
+
+# --subdiv-level's default and bound live with the option (one place, no numpy import there).
+from .cli import DEFAULT_SUBDIV_LEVEL, MAX_SUBDIV_LEVEL  # noqa: E402
 
 # UsdPreviewSurface inputs → (Material field, kind, UsdPreviewSurface default).
 _SURFACE_INPUTS = {
@@ -148,6 +158,7 @@ class _Context:
     double_sided: set[str] = field(default_factory=set)
     assets: set[str] = field(default_factory=set)  # resolved texture files (for the key)
     missing_assets: set[str] = field(default_factory=set)  # authored ones that did not resolve
+    subdiv_level: int = DEFAULT_SUBDIV_LEVEL
 
     def warn(self, msg: str) -> None:
         if msg not in self.warnings:
@@ -166,7 +177,25 @@ class _Context:
 # --------------------------------------------------------------------------- entry point
 
 
-def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache | None = None) -> Scene:
+def check_subdiv_level(level) -> int:
+    """``level`` as an int in [0, MAX_SUBDIV_LEVEL]; SettingsError naming the option otherwise."""
+    from ..errors import SettingsError
+
+    if isinstance(level, bool) or not isinstance(level, (int, np.integer, str)):
+        raise SettingsError(f"--subdiv-level: expected an integer from 0 to {MAX_SUBDIV_LEVEL}, got {level!r}")
+    text = str(level).strip()
+    if not text.isdigit() or not 0 <= int(text) <= MAX_SUBDIV_LEVEL:
+        raise SettingsError(f"--subdiv-level: expected an integer from 0 to {MAX_SUBDIV_LEVEL}, got {level!r}")
+    value = int(text)
+    return value
+
+
+def load_scene(
+    path_or_name: str | os.PathLike,
+    *,
+    texture_cache: TextureCache | None = None,
+    subdiv_level: int = DEFAULT_SUBDIV_LEVEL,
+) -> Scene:
     """Load a built-in scene by name, or a USD file (.usd/.usda/.usdc/.usdz) by path.
 
     Parameters
@@ -175,6 +204,8 @@ def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache |
         A name from :data:`rtcompare.scene.builtin.BUILTIN_SCENES` or a path.
     texture_cache : TextureCache, optional
         Share decoded images between several loads.
+    subdiv_level : int
+        Uniform refinement steps for subdivision surfaces (0 = the cage).
 
     Returns
     -------
@@ -188,13 +219,14 @@ def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache |
         The file is missing, not USD, malformed, has no renderable geometry, or
         a prim holds NaN/inf points (the message names the file or the prim).
     """
+    subdiv_level = check_subdiv_level(subdiv_level)
     path = resolve_scene_path(path_or_name)
     pxr = _pxr()
     # USD's own warnings (unresolved references, bad metadata...) are collected
     # into Scene.warnings instead of being printed to stderr.
     delegate = pxr.UsdUtils.CoalescingDiagnosticDelegate()
     try:
-        return _load(pxr, path, scene_name(path_or_name), texture_cache, delegate)
+        return _load(pxr, path, scene_name(path_or_name), texture_cache, delegate, subdiv_level)
     finally:
         del delegate
 
@@ -210,7 +242,7 @@ def _usd_diagnostics(delegate) -> list[str]:
     return out
 
 
-def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
+def _load(pxr, path: Path, name: str, texture_cache, delegate, subdiv_level: int = DEFAULT_SUBDIV_LEVEL) -> Scene:
     Usd, UsdGeom, Tf = pxr.Usd, pxr.UsdGeom, pxr.Tf
     if path.suffix.lower() not in USD_SUFFIXES:
         raise SceneError(f"{path}: not a USD file (expected {', '.join(USD_SUFFIXES)})")
@@ -234,6 +266,7 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
         xf_cache=UsdGeom.XformCache(time),
         correction=stage_to_world(up, mpu),
         textures=texture_cache if texture_cache is not None else TextureCache(),
+        subdiv_level=subdiv_level,
     )
     meshes: list[Mesh] = []
     lights: list = []
@@ -253,10 +286,10 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
             light = _light(ctx, pxr, prim)
             if light is not None:
                 lights.append(light)
-    if subdiv:
+    if subdiv and ctx.subdiv_level == 0:
         ctx.warn(
             f"{len(subdiv)} mesh(es) use a subdivision scheme ({subdiv[0]}{', ...' if len(subdiv) > 1 else ''}); "
-            "rendered as their polygonal cage"
+            "rendered as their polygonal cage (--subdiv-level 0)"
         )
     meshes = [m for m in meshes if m.triangle_count > 0]
     flat = [m.name for m in meshes if not geometry.has_area(m.positions, m.indices)]
@@ -295,7 +328,9 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
         warnings=tuple(ctx.warnings),
         meters_per_unit=mpu,
         up_axis=up,
-        provenance=stage_provenance(stage, path, ctx.assets, ctx.missing_assets),
+        # The level changes only subdivided meshes: recorded only when there is one, so the
+        # keys of stages without subdivision surfaces stay what they were.
+        provenance=stage_provenance(stage, path, ctx.assets, ctx.missing_assets, options={"subdiv_level": ctx.subdiv_level} if subdiv else None),
     )
 
 
@@ -414,13 +449,27 @@ def _mesh(ctx: _Context, pxr, prim, subdiv: list[str]) -> list[Mesh]:
         raise SceneError(f"{ctx.path}: prim {path}: faceVertexCounts sum to {counts.sum()}, faceVertexIndices has {len(fvi)}")
     if len(fvi) and (fvi.min() < 0 or fvi.max() >= len(points)):
         raise SceneError(f"{ctx.path}: prim {path}: faceVertexIndices out of range for {len(points)} points")
-    if ctx.get(mesh.GetSubdivisionSchemeAttr(), "catmullClark") != "none":
+    scheme = ctx.get(mesh.GetSubdivisionSchemeAttr(), "catmullClark")
+    if scheme not in ("none", *subdivision.SCHEMES):
+        ctx.warn(f"prim {path}: unknown subdivisionScheme {scheme!r}; rendered as its cage")
+        scheme = "none"
+    if scheme != "none":
         subdiv.append(path)
+    refined = None
+    if scheme != "none" and ctx.subdiv_level > 0:
+        refined = _subdivide(ctx, pxr, prim, mesh, scheme, points, counts, fvi)
+    if refined is not None:
+        cage, normals, uvs, uv_name = refined
+        points, counts, fvi, parent = cage.points, cage.counts, cage.indices, cage.parent
+    else:
+        parent = None
     corners, faces = geometry.fan_triangulate(counts)
+    # The authored face each triangle belongs to (holes, GeomSubsets are authored on the cage).
+    orig_faces = parent[faces] if parent is not None else faces
     holes = ctx.get(mesh.GetHoleIndicesAttr())
     if holes is not None and len(holes):
-        keep = ~np.isin(faces, np.asarray(holes, dtype=np.int64))
-        corners, faces = corners[keep], faces[keep]
+        keep = ~np.isin(orig_faces, np.asarray(holes, dtype=np.int64))
+        corners, faces, orig_faces = corners[keep], faces[keep], orig_faces[keep]
     if ctx.get(mesh.GetOrientationAttr(), "rightHanded") == "leftHanded":
         corners = corners[:, [0, 2, 1]]
     world = ctx.world(prim)
@@ -430,26 +479,8 @@ def _mesh(ctx: _Context, pxr, prim, subdiv: list[str]) -> list[Mesh]:
         corners = corners[:, [0, 2, 1]]
     n_points, n_faces, n_corners = len(points), len(counts), len(fvi)
 
-    normals = _primvar(ctx, pxr, prim, "normals", n_points, n_faces, n_corners)
-    if normals is None:
-        attr = mesh.GetNormalsAttr()
-        if attr.HasAuthoredValue():
-            vals = ctx.get(attr)
-            if vals is not None and len(vals):
-                interp = mesh.GetNormalsInterpolation()
-                vals = np.asarray(vals, dtype=np.float64).reshape(-1, 3)
-                want = {"constant": 1, "uniform": n_faces, "vertex": n_points, "varying": n_points, "faceVarying": n_corners}.get(interp, -1)
-                if want >= 0 and len(vals) >= want:
-                    normals = (vals, interp)
-                else:
-                    ctx.warn(f"prim {path}: normals have {len(vals)} values, {interp} needs {want}; computed instead")
-    if normals is not None:
-        _check_finite(ctx, prim, "normals", normals[0])
-    uv_name = _uv_set_for(ctx, pxr, prim)
-    uvs = _primvar(ctx, pxr, prim, uv_name, n_points, n_faces, n_corners)
-    if uvs is not None and uvs[0].shape[1] < 2:
-        ctx.warn(f"prim {path}: primvar {uv_name} is not 2-component; ignored")
-        uvs = None
+    if refined is None:
+        normals, uv_name, uvs = _mesh_primvars(ctx, pxr, prim, mesh, n_points, n_faces, n_corners)
 
     shared = all(a is None or a[1] in ("vertex", "varying") for a in (normals, uvs))
     if shared:
@@ -489,7 +520,7 @@ def _mesh(ctx: _Context, pxr, prim, subdiv: list[str]) -> list[Mesh]:
             continue
         ids = np.asarray(ctx.get(subset.GetIndicesAttr(), []), dtype=np.int64)
         key = _material_key(ctx, pxr, prim, mat.GetPrim())
-        tri_material[np.isin(faces, ids)] = key
+        tri_material[np.isin(orig_faces, ids)] = key
 
     out = []
     for key in np.unique(tri_material):
@@ -497,6 +528,88 @@ def _mesh(ctx: _Context, pxr, prim, subdiv: list[str]) -> list[Mesh]:
         name = path if len(np.unique(tri_material)) == 1 else f"{path}:{ctx.material_prims[key][0].rsplit('/', 1)[-1]}"
         out.append(_make_mesh(ctx, name, wpos, wnrm, uv, idx[sel], int(key), double_sided))
     return out
+
+
+def _mesh_primvars(ctx: _Context, pxr, prim, mesh, n_points: int, n_faces: int, n_corners: int):
+    """(normals, uv set name, uvs) of a mesh, each ``(values, interpolation)`` or None."""
+    path = str(prim.GetPath())
+    normals = _primvar(ctx, pxr, prim, "normals", n_points, n_faces, n_corners)
+    if normals is None:
+        attr = mesh.GetNormalsAttr()
+        if attr.HasAuthoredValue():
+            vals = ctx.get(attr)
+            if vals is not None and len(vals):
+                interp = mesh.GetNormalsInterpolation()
+                vals = np.asarray(vals, dtype=np.float64).reshape(-1, 3)
+                want = {"constant": 1, "uniform": n_faces, "vertex": n_points, "varying": n_points, "faceVarying": n_corners}.get(interp, -1)
+                if want >= 0 and len(vals) >= want:
+                    normals = (vals, interp)
+                else:
+                    ctx.warn(f"prim {path}: normals have {len(vals)} values, {interp} needs {want}; computed instead")
+    if normals is not None:
+        _check_finite(ctx, prim, "normals", normals[0])
+    uv_name = _uv_set_for(ctx, pxr, prim)
+    uvs = _primvar(ctx, pxr, prim, uv_name, n_points, n_faces, n_corners)
+    if uvs is not None and uvs[0].shape[1] < 2:
+        ctx.warn(f"prim {path}: primvar {uv_name} is not 2-component; ignored")
+        uvs = None
+    return normals, uv_name, uvs
+
+
+def _subdivide(ctx: _Context, pxr, prim, mesh, scheme: str, points, counts, fvi):
+    """Refine a subdivision surface ``ctx.subdiv_level`` times.
+
+    Returns ``(cage, normals, uvs, uv_name)`` with ``cage`` the refined
+    :class:`~rtcompare.scene.subdivision.Cage`, ``normals`` None (computed on the
+    refined mesh: USD ignores authored normals on subdivision surfaces) and ``uvs`` the
+    refined texture coordinates as ``(values, interpolation)`` or None; None when the mesh
+    cannot be refined (a warning says why; it is drawn as its cage).
+    """
+    path = str(prim.GetPath())
+    if (counts < 3).any():
+        ctx.warn(f"prim {path}: faces with fewer than 3 vertices; subdivision surface drawn as its cage")
+        return None
+    n_points, n_faces, n_corners = len(points), len(counts), len(fvi)
+    normals, uv_name, uvs = _mesh_primvars(ctx, pxr, prim, mesh, n_points, n_faces, n_corners)
+    if normals is not None:
+        ctx.warn(f"prim {path}: authored normals ignored on a subdivision surface (as USD specifies); computed on the refined mesh")
+    try:
+        creases = subdivision.crease_map(
+            ctx.get(mesh.GetCreaseIndicesAttr()), ctx.get(mesh.GetCreaseLengthsAttr()), ctx.get(mesh.GetCreaseSharpnessesAttr())
+        )
+        corners = subdivision.corner_map(ctx.get(mesh.GetCornerIndicesAttr()), ctx.get(mesh.GetCornerSharpnessesAttr()))
+    except ValueError as exc:
+        raise SceneError(f"{ctx.path}: prim {path}: {exc}") from None
+    boundary = ctx.get(mesh.GetInterpolateBoundaryAttr(), "edgeAndCorner")
+    if boundary not in subdivision.BOUNDARY_RULES:
+        ctx.warn(f"prim {path}: unknown interpolateBoundary {boundary!r}; edgeAndCorner used")
+        boundary = "edgeAndCorner"
+    elif boundary == "none":
+        ctx.warn(f"prim {path}: interpolateBoundary none: boundary faces are kept and refined as edgeOnly")
+        boundary = "edgeOnly"
+    if scheme == "loop" and (counts != 3).any():
+        ctx.warn(f"prim {path}: loop subdivision of non-triangle faces; they are fan-triangulated first")
+    cage = subdivision.Cage(points, counts, fvi, creases=creases, corners=corners)
+    kind = None
+    if uvs is not None:
+        values, kind = uvs[0][:, :2], uvs[1]
+        if kind == "vertex":
+            cage.vertex_data.append(values[:n_points])
+        elif kind == "varying":
+            cage.varying_data.append(values[:n_points])
+        elif kind == "faceVarying":
+            cage.face_varying.append(values[:n_corners])
+    out = subdivision.refine(cage, scheme, ctx.subdiv_level, boundary)
+    if uvs is not None:
+        if kind == "vertex":
+            uvs = (out.vertex_data[0], "vertex")
+        elif kind == "varying":
+            uvs = (out.varying_data[0], "vertex")
+        elif kind == "faceVarying":
+            uvs = (out.face_varying[0], "faceVarying")
+        elif kind == "uniform":
+            uvs = (uvs[0][:n_faces, :2][out.parent], "uniform")
+    return out, None, uvs, uv_name
 
 
 def _make_mesh(ctx, name, pos, nrm, uv, idx, material, double_sided) -> Mesh:
