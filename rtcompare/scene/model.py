@@ -220,16 +220,17 @@ class Material:
 
 @dataclass(frozen=True, eq=False)
 class Mesh:
-    """A triangle mesh in world space.
+    """A triangle mesh in world space, or one shared mesh drawn at several instance transforms.
 
     Attributes
     ----------
     name : str
         Prim path of the source prim.
     positions : (N, 3) float32
-        Vertex positions, world space, metres.
+        Vertex positions, metres: world space, or the mesh's own space when
+        ``instances`` is set.
     normals : (N, 3) float32
-        Unit shading normals, world space (authored or computed).
+        Unit shading normals, in the same space as ``positions`` (authored or computed).
     indices : (T, 3) uint32
         Triangles, counter-clockwise when seen from the side the geometric
         normal ``cross(p1 - p0, p2 - p0)`` points to; the loader reverses the
@@ -244,6 +245,15 @@ class Mesh:
         (along +v) is ``w * cross(normal, tangent)``. Present whenever ``uvs`` is.
     double_sided : bool
         The prim's ``doubleSided`` attribute.
+    instances : (K, 4, 4) float64 or None
+        None: the mesh is drawn once, as it is. Otherwise the mesh is drawn K times
+        (a UsdGeom.PointInstancer's prototype), copy k with world-from-mesh transform
+        ``instances[k]`` (acting on column vectors, last row (0, 0, 0, 1)): world
+        position ``M @ p``, world normal ``inverse(M[:3, :3]).T @ n``. The vertex
+        data is stored once and both renderers draw it instanced (GL instanced draws,
+        Mitsuba ``shapegroup`` + ``instance``). Winding is counter-clockwise in the
+        mesh's space; a negative-determinant instance mirrors it (both renderers shade
+        both sides).
     """
 
     name: str
@@ -254,6 +264,7 @@ class Mesh:
     uvs: np.ndarray | None = None
     tangents: np.ndarray | None = None
     double_sided: bool = False
+    instances: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         pos = _frozen_array(self.positions, np.float32, (3,), f"mesh {self.name}: positions")
@@ -278,17 +289,66 @@ class Mesh:
                 raise ValueError(f"mesh {self.name}: {tan.shape[0]} tangents for {n} positions")
             object.__setattr__(self, "tangents", tan)
         object.__setattr__(self, "material", int(self.material))
+        if self.instances is not None:
+            inst = np.array(self.instances, dtype=np.float64)
+            if inst.ndim != 3 or inst.shape[1:] != (4, 4):
+                raise ValueError(f"mesh {self.name}: instances: expected shape (K, 4, 4), got {inst.shape}")
+            if not np.isfinite(inst).all():
+                raise ValueError(f"mesh {self.name}: instances contain NaN or inf")
+            if inst.size and not np.allclose(inst[:, 3], [0.0, 0.0, 0.0, 1.0]):
+                raise ValueError(f"mesh {self.name}: instances must be affine (last row 0, 0, 0, 1)")
+            inst.setflags(write=False)
+            object.__setattr__(self, "instances", inst)
 
     @property
     def triangle_count(self) -> int:
+        """Triangles stored (drawn :attr:`instance_count` times)."""
         return int(self.indices.shape[0])
 
     @property
-    def bounds(self) -> np.ndarray:
-        """(2, 3) float64: min and max corner, metres."""
+    def instance_count(self) -> int:
+        """How many copies are drawn: 1 for a plain mesh."""
+        return 1 if self.instances is None else int(self.instances.shape[0])
+
+    @property
+    def local_bounds(self) -> np.ndarray:
+        """(2, 3) float64: min and max corner of ``positions`` as stored, metres."""
         if self.positions.shape[0] == 0:
             return np.full((2, 3), np.nan)
         return np.stack([self.positions.min(axis=0), self.positions.max(axis=0)]).astype(np.float64)
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) float64: min and max world-space corner of every drawn copy, metres.
+
+        Exact for instanced meshes of up to ~4M instanced vertices; beyond that the
+        transformed corners of :attr:`local_bounds` (a box that contains the copies).
+        """
+        if self.instances is None or self.positions.shape[0] == 0:
+            return self.local_bounds
+        if not len(self.instances):
+            return np.full((2, 3), np.nan)
+        p = self.positions.astype(np.float64)
+        if len(p) * len(self.instances) > (1 << 22):
+            lb = self.local_bounds
+            p = np.array([[lb[i >> 2 & 1, 0], lb[i >> 1 & 1, 1], lb[i & 1, 2]] for i in range(8)])
+        lo = np.full(3, np.inf)
+        hi = np.full(3, -np.inf)
+        step = max(1, (1 << 22) // max(len(p), 1))
+        for start in range(0, len(self.instances), step):
+            m = self.instances[start : start + step]
+            w = np.einsum("kij,nj->kni", m[:, :3, :3], p) + m[:, None, :3, 3]
+            lo = np.minimum(lo, w.reshape(-1, 3).min(axis=0))
+            hi = np.maximum(hi, w.reshape(-1, 3).max(axis=0))
+        return np.stack([lo, hi])
+
+    def world_positions(self, k: int = 0) -> np.ndarray:
+        """(N, 3) float64 world positions of copy ``k`` (the positions themselves when not instanced)."""
+        p = self.positions.astype(np.float64)
+        if self.instances is None:
+            return p
+        m = self.instances[k]
+        return p @ m[:3, :3].T + m[:3, 3]
 
 
 # --------------------------------------------------------------------------- lights
@@ -643,7 +703,8 @@ class Scene:
 
     @property
     def triangle_count(self) -> int:
-        return sum(m.triangle_count for m in self.meshes)
+        """Triangles drawn (an instanced mesh counts once per copy)."""
+        return sum(m.triangle_count * m.instance_count for m in self.meshes)
 
     @property
     def bounds(self) -> np.ndarray:
@@ -651,6 +712,8 @@ class Scene:
         if not self.meshes:
             return np.zeros((2, 3))
         b = np.stack([m.bounds for m in self.meshes])
+        if np.isnan(b).all():
+            return np.zeros((2, 3))
         return np.stack([np.nanmin(b[:, 0], axis=0), np.nanmax(b[:, 1], axis=0)])
 
     @property
@@ -716,6 +779,8 @@ def _hash_into(h, obj) -> None:
         for f in fields(obj):
             if f.name in ("name", "source"):
                 continue
+            if f.name == "instances" and obj.instances is None:
+                continue  # a plain mesh hashes as it did before instancing existed (format-1 keys)
             _hash_into(h, getattr(obj, f.name))
     else:
         raise TypeError(f"cannot hash {type(obj).__name__}")

@@ -275,6 +275,8 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate, subdiv_level: int
     for prim in _renderable_prims(ctx):
         if prim.IsA(UsdGeom.Camera):
             cameras.append(prim)
+        elif prim.IsA(UsdGeom.PointInstancer):
+            meshes.extend(_point_instancer(ctx, pxr, prim, ctx.world(prim)[None], subdiv))
         elif prim.IsA(UsdGeom.Gprim):
             if prim.HasAPI(pxr.UsdLux.LightAPI):
                 ctx.warn(f"prim {prim.GetPath()}: mesh lights are not supported; loaded as geometry without emission")
@@ -313,6 +315,8 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate, subdiv_level: int
     bounds = np.stack([np.min([m.bounds[0] for m in meshes], axis=0), np.max([m.bounds[1] for m in meshes], axis=0)])
     camera = _camera(ctx, pxr, cameras, bounds)
     for m in meshes:
+        if m.instances is not None:
+            continue  # (instanced copies: their winding is per copy; not checked)
         if geometry.encloses(m.positions, m.indices, camera.position):
             ctx.warn(
                 f"camera {camera.name} is inside the closed mesh {m.name} (rays from the eye hit its back faces in every "
@@ -340,11 +344,6 @@ def _renderable_prims(ctx: _Context):
     Usd, UsdGeom = pxr.Usd, pxr.UsdGeom
     it = iter(Usd.PrimRange(ctx.stage.GetPseudoRoot(), Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)))
     for prim in it:
-        if prim.IsA(UsdGeom.PointInstancer):
-            # Its prototypes only exist as instances; drawing them in place would be wrong.
-            ctx.warn(f"prim {prim.GetPath()}: PointInstancer is not supported; skipped with its prototypes")
-            it.PruneChildren()
-            continue
         if prim.IsA(UsdGeom.Imageable):
             img = UsdGeom.Imageable(prim)
             if ctx.get(img.GetVisibilityAttr(), "inherited") == "invisible":
@@ -354,6 +353,10 @@ def _renderable_prims(ctx: _Context):
             if purpose not in ("default", "render"):
                 it.PruneChildren()
                 continue
+        if prim.IsA(UsdGeom.PointInstancer):
+            # Its prototypes (usually its children) exist only as instances: they are
+            # loaded by _point_instancer, never drawn in place.
+            it.PruneChildren()
         yield prim
 
 
@@ -429,7 +432,7 @@ def _per_corner(values: np.ndarray, interp: str, fvi: np.ndarray, corners: np.nd
     return values[corners]
 
 
-def _mesh(ctx: _Context, pxr, prim, subdiv: list[str]) -> list[Mesh]:
+def _mesh(ctx: _Context, pxr, prim, subdiv: list[str], world: np.ndarray | None = None) -> list[Mesh]:
     UsdGeom = pxr.UsdGeom
     mesh = UsdGeom.Mesh(prim)
     path = str(prim.GetPath())
@@ -472,7 +475,7 @@ def _mesh(ctx: _Context, pxr, prim, subdiv: list[str]) -> list[Mesh]:
         corners, faces, orig_faces = corners[keep], faces[keep], orig_faces[keep]
     if ctx.get(mesh.GetOrientationAttr(), "rightHanded") == "leftHanded":
         corners = corners[:, [0, 2, 1]]
-    world = ctx.world(prim)
+    world = ctx.world(prim) if world is None else world
     if not np.isfinite(world).all():
         raise SceneError(f"{ctx.path}: prim {path}: transform contains NaN or inf")
     if np.linalg.det(world[:3, :3]) < 0:
@@ -642,7 +645,7 @@ def _uv_set_for(ctx: _Context, pxr, prim) -> str:
     return "st"
 
 
-def _implicit(ctx: _Context, pxr, prim) -> list[Mesh]:
+def _implicit(ctx: _Context, pxr, prim, world: np.ndarray | None = None) -> list[Mesh]:
     UsdGeom = pxr.UsdGeom
     g = None
     path = str(prim.GetPath())
@@ -669,7 +672,7 @@ def _implicit(ctx: _Context, pxr, prim) -> list[Mesh]:
     else:
         ctx.warn(f"prim {path}: unsupported prim type {prim.GetTypeName()}; skipped")
         return []
-    world = ctx.world(prim)
+    world = ctx.world(prim) if world is None else world
     if not np.isfinite(world).all():
         raise SceneError(f"{ctx.path}: prim {path}: transform contains NaN or inf")
     mat = _material_key(ctx, pxr, prim)
@@ -678,6 +681,108 @@ def _implicit(ctx: _Context, pxr, prim) -> list[Mesh]:
     if double_sided:
         ctx.double_sided.add(ctx.material_prims[mat][0])
     return [m]
+
+
+# --------------------------------------------------------------------------- point instancers
+
+#: More instances than this in one mesh (after nesting) is an error naming the instancer:
+#: a GL instance buffer of 100 bytes per instance stays under ~1 GB.
+MAX_INSTANCES = 10_000_000
+
+
+def _point_instancer(ctx: _Context, pxr, prim, to_world: np.ndarray, subdiv: list[str]) -> list[Mesh]:
+    """The meshes of a UsdGeom.PointInstancer, each stored once with its instance transforms.
+
+    Parameters
+    ----------
+    to_world : (M, 4, 4) float64
+        World-from-instancer transforms, one per copy of the instancer itself (one for a
+        top-level instancer; one per outer instance for a nested one).
+
+    Notes
+    -----
+    The per-instance transforms are ``ComputeInstanceTransformsAtTime`` with the
+    prototype root's own transform included (positions, orientations, scales); instances
+    listed in ``invisibleIds`` or ``inactiveIds`` (the instancer's mask) are dropped. A
+    gprim G under prototype P is drawn at ``to_world @ T_k @ rel(G, P)`` with rel(G, P)
+    the transform of G relative to P's space. Nested instancers recurse with their copies.
+    """
+    UsdGeom, Usd = pxr.UsdGeom, pxr.Usd
+    path = str(prim.GetPath())
+    pi = UsdGeom.PointInstancer(prim)
+    protos = pi.GetPrototypesRel().GetForwardedTargets()
+    proto_idx = ctx.get(pi.GetProtoIndicesAttr())
+    if proto_idx is None or len(proto_idx) == 0 or not protos:
+        ctx.warn(f"prim {path}: PointInstancer without protoIndices or prototypes; nothing to draw")
+        return []
+    proto_idx = np.asarray(proto_idx, dtype=np.int64)
+    if proto_idx.min() < 0 or proto_idx.max() >= len(protos):
+        raise SceneError(
+            f"{ctx.path}: prim {path}: protoIndices out of range for {len(protos)} prototype(s) "
+            f"(found {int(proto_idx.min() if proto_idx.min() < 0 else proto_idx.max())})"
+        )
+    positions = ctx.get(pi.GetPositionsAttr())
+    if positions is None or len(positions) != len(proto_idx):
+        n = 0 if positions is None else len(positions)
+        raise SceneError(f"{ctx.path}: prim {path}: {n} positions for {len(proto_idx)} protoIndices (one position per instance)")
+    for name, attr in (("orientations", pi.GetOrientationsAttr()), ("scales", pi.GetScalesAttr())):
+        v = ctx.get(attr)
+        if v is not None and len(v) and len(v) != len(proto_idx):
+            raise SceneError(f"{ctx.path}: prim {path}: {len(v)} {name} for {len(proto_idx)} instances")
+    xforms = pi.ComputeInstanceTransformsAtTime(ctx.time, ctx.time, UsdGeom.PointInstancer.IncludeProtoXform, UsdGeom.PointInstancer.IgnoreMask)
+    if xforms is None or len(xforms) != len(proto_idx):
+        raise SceneError(f"{ctx.path}: prim {path}: cannot compute the instance transforms (check positions, orientations, scales)")
+    local = np.array([_matrix(m) for m in xforms], dtype=np.float64).reshape(-1, 4, 4)
+    if not np.isfinite(local).all():
+        raise SceneError(f"{ctx.path}: prim {path}: instance transforms contain NaN or inf")
+    mask = np.asarray(pi.ComputeMaskAtTime(ctx.time), dtype=bool)
+    if mask.size == len(proto_idx):  # empty when every instance is visible and active
+        local, proto_idx = local[mask], proto_idx[mask]
+    out: list[Mesh] = []
+    for p_index, target in enumerate(protos):
+        proto = ctx.stage.GetPrimAtPath(target)
+        if not proto or not proto.IsValid():
+            ctx.warn(f"prim {path}: prototype {target} does not exist; its instances are skipped")
+            continue
+        sel = local[proto_idx == p_index]
+        if not len(sel):
+            continue
+        frames = np.einsum("mij,kjl->mkil", to_world, sel).reshape(-1, 4, 4)
+        if len(frames) > MAX_INSTANCES:
+            raise SceneError(f"{ctx.path}: prim {path}: {len(frames)} instances of {target} (nested), more than {MAX_INSTANCES}")
+        out.extend(_prototype(ctx, pxr, proto, frames, subdiv))
+    return out
+
+
+def _prototype(ctx: _Context, pxr, proto, frames: np.ndarray, subdiv: list[str]) -> list[Mesh]:
+    """Meshes of one prototype subtree, drawn at ``frames`` (K world-from-prototype transforms)."""
+    from dataclasses import replace
+
+    Usd, UsdGeom = pxr.Usd, pxr.UsdGeom
+    proto_world_inv = np.linalg.inv(_matrix(ctx.xf_cache.GetLocalToWorldTransform(proto)))
+    pred = Usd.TraverseInstanceProxies(Usd.PrimIsActive & Usd.PrimIsLoaded)
+    it = iter(Usd.PrimRange(proto, pred))
+    out: list[Mesh] = []
+    for prim in it:
+        if prim.IsA(UsdGeom.Imageable):
+            img = UsdGeom.Imageable(prim)
+            if ctx.get(img.GetVisibilityAttr(), "inherited") == "invisible" or ctx.get(img.GetPurposeAttr(), "default") not in ("default", "render"):
+                it.PruneChildren()
+                continue
+        # rel(G, P): G's space → the prototype root's space (P's own transform is in T_k).
+        rel = proto_world_inv @ _matrix(ctx.xf_cache.GetLocalToWorldTransform(prim))
+        if prim.IsA(UsdGeom.PointInstancer):
+            it.PruneChildren()
+            out.extend(_point_instancer(ctx, pxr, prim, frames @ rel, subdiv))
+            continue
+        if not prim.IsA(UsdGeom.Gprim):
+            if _is_light(pxr, prim) or prim.IsA(UsdGeom.Camera):
+                ctx.warn(f"prim {prim.GetPath()}: lights and cameras inside PointInstancer prototypes are not instanced; skipped")
+            continue
+        made = _mesh(ctx, pxr, prim, subdiv, world=np.eye(4)) if prim.IsA(UsdGeom.Mesh) else _implicit(ctx, pxr, prim, world=np.eye(4))
+        inst = frames @ rel
+        out.extend(replace(m, instances=inst) for m in made)
+    return out
 
 
 # --------------------------------------------------------------------------- materials
