@@ -4,6 +4,8 @@
 #include "common.glsl"
 
 #default CUTOUT 0
+// 1: a PointInstancer prototype drawn instanced (per-instance model and normal matrices).
+#default INSTANCED 0
 
 uniform mat4 u_view_proj;
 uniform mat4 u_view;
@@ -18,12 +20,24 @@ out vec3 v_pos;
 out vec3 v_nrm;
 out vec2 v_uv;
 out vec4 v_tan;
+#if INSTANCED
+in mat4 in_model;
+in mat3 in_normal_matrix;
+#endif
 void main() {
+#if INSTANCED
+    // A mirroring instance flips the tangent frame's handedness.
+    float mirror = determinant(mat3(in_model)) < 0.0 ? -1.0 : 1.0;
+    v_pos = (in_model * vec4(in_position, 1.0)).xyz;
+    v_nrm = in_normal_matrix * in_normal;
+    v_tan = vec4(mat3(in_model) * in_tangent.xyz, in_tangent.w * mirror);
+#else
     v_pos = in_position;
     v_nrm = in_normal;
-    v_uv = in_uv;
     v_tan = in_tangent;
-    gl_Position = u_view_proj * vec4(in_position, 1.0);
+#endif
+    v_uv = in_uv;
+    gl_Position = u_view_proj * vec4(v_pos, 1.0);
 }
 #endif
 

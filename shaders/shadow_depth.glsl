@@ -6,6 +6,7 @@
 
 #default MAP_KIND MAP_CUBE
 #default CUTOUT 0
+#default INSTANCED 0
 
 uniform mat4 u_view_proj;
 uniform vec3 u_origin;
@@ -16,10 +17,17 @@ in vec3 in_position;
 in vec2 in_uv;
 out vec3 v_pos;
 out vec2 v_uv;
+#if INSTANCED
+in mat4 in_model;
+#endif
 void main() {
+#if INSTANCED
+    v_pos = (in_model * vec4(in_position, 1.0)).xyz;
+#else
     v_pos = in_position;
+#endif
     v_uv = in_uv;
-    gl_Position = u_view_proj * vec4(in_position, 1.0);
+    gl_Position = u_view_proj * vec4(v_pos, 1.0);
 }
 #endif
 

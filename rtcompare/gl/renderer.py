@@ -118,6 +118,22 @@ class _Group:
     vaos: dict = field(default_factory=dict)
     ranges: list = field(default_factory=list)  # (first index, index count) per mesh
     bounds: np.ndarray | None = None  # (M, 2, 3) per-mesh AABBs, for frustum culling
+    # An instanced mesh (Mesh.instances) is a group of its own: one copy of its vertices
+    # and a per-instance buffer (model matrix, normal matrix), drawn with one instanced call.
+    inst: object = None
+    instance_count: int = 0
+
+
+def instance_attributes(instances: np.ndarray) -> np.ndarray:
+    """(K, 25) float32 per-instance vertex data: the model matrix and the normal matrix.
+
+    Columns 0-15: the (4, 4) world-from-mesh matrix, column-major (GLSL ``mat4``);
+    16-24: the inverse transpose of its linear part, column-major (GLSL ``mat3``).
+    """
+    m = np.asarray(instances, dtype=np.float64)
+    normal = np.transpose(np.linalg.inv(m[:, :3, :3]), (0, 2, 1))
+    # GLSL reads matrices column by column: column-major = the transpose's rows.
+    return np.concatenate([np.transpose(m, (0, 2, 1)).reshape(-1, 16), np.transpose(normal, (0, 2, 1)).reshape(-1, 9)], axis=1).astype(np.float32)
 
 
 @dataclass
@@ -192,7 +208,7 @@ class Renderer:
         self._released = True
         objs = []
         for g in getattr(self, "_groups", []):
-            objs += [g.vbo, g.ibo, *g.vaos.values()]
+            objs += [g.vbo, g.ibo, *g.vaos.values()] + ([g.inst] if g.inst is not None else [])
         objs += list(getattr(self, "_textures", {}).values())
         objs += [getattr(self, n, None) for n in ("_white", "_noise_tex", "_dome_tex")]
         objs += list(getattr(self, "_empty_vaos", {}).values())
@@ -251,10 +267,16 @@ class Renderer:
         scene = self.scene
         self._groups: list[_Group] = []
         by_material: dict[int, list] = {}
+        instanced = []
         for mesh in scene.meshes:
-            if mesh.triangle_count:
+            if mesh.triangle_count and mesh.instances is not None:
+                if mesh.instance_count:
+                    instanced.append(mesh)
+            elif mesh.triangle_count:
                 by_material.setdefault(mesh.material, []).append(mesh)
-        for mat_index, meshes in sorted(by_material.items()):
+        groups = [(mat, meshes, False) for mat, meshes in sorted(by_material.items())]
+        groups += [(mesh.material, [mesh], True) for mesh in instanced]
+        for mat_index, meshes, is_instanced in groups:
             verts, idx, offset = [], [], 0
             ranges, bounds, first = [], [], 0
             for mesh in meshes:
@@ -274,7 +296,11 @@ class Renderer:
                 offset += n
             vbo = ctx.buffer(np.concatenate(verts).tobytes())
             ibo = ctx.buffer(np.concatenate(idx).tobytes())
-            self._groups.append(_Group(mat_index, vbo, ibo, ranges=ranges, bounds=np.asarray(bounds)))
+            group = _Group(mat_index, vbo, ibo, ranges=ranges, bounds=np.asarray(bounds))
+            if is_instanced:
+                group.inst = ctx.buffer(instance_attributes(meshes[0].instances).tobytes())
+                group.instance_count = meshes[0].instance_count
+            self._groups.append(group)
         self._textures: dict[int, object] = {}
         for mat in scene.materials:
             for tex in mat.textures.values():
@@ -290,7 +316,8 @@ class Renderer:
         # PCSS blocker search bound and shadow-map near planes: the nearest
         # scene vertex to each point light.
         # scene triangles: exact nearest distance (vertices alone miss big triangles).
-        tris = [m.positions[m.indices] for m in scene.meshes if m.triangle_count]
+        tris = [m.positions[m.indices] for m in scene.meshes if m.triangle_count and m.instances is None]
+        tris += [t for m in scene.meshes if m.triangle_count and m.instances is not None for t in _instanced_triangles(m)]
         tris = np.concatenate(tris).astype(np.float64) if tris else np.zeros((1, 3, 3))
         self._bounds = scene.bounds
         self._diag = max(float(np.linalg.norm(self._bounds[1] - self._bounds[0])), 1e-3)
@@ -402,6 +429,8 @@ class Renderer:
                 content = [(group.vbo, "3f 12x 2f 16x", "in_position", "in_uv")]
             else:
                 content = [(group.vbo, "3f 3f 2f 4f", "in_position", "in_normal", "in_uv", "in_tangent")]
+            if group.inst is not None:
+                content.append((group.inst, "16f 36x/i" if depth_only else "16f 9f/i", *(("in_model",) if depth_only else ("in_model", "in_normal_matrix"))))
             vao = self.ctx.vertex_array(prog.glprog, content, index_buffer=group.ibo, index_element_size=4, skip_errors=True)
             group.vaos[key] = vao
         return vao
@@ -420,6 +449,9 @@ class Renderer:
         """
         import moderngl
 
+        if group.inst is not None:
+            vao.render(moderngl.TRIANGLES, instances=group.instance_count)
+            return
         b = group.bounds
         corners = np.stack([np.stack([b[:, i >> 2 & 1, 0], b[:, i >> 1 & 1, 1], b[:, i & 1, 2]], axis=1) for i in range(8)], axis=1)
         clip = corners @ view_proj[:3, :3].T + view_proj[:3, 3]
@@ -557,7 +589,7 @@ class Renderer:
             ctx.enable(moderngl.DEPTH_TEST)
             for g in self._groups:
                 mat = self.scene.materials[g.material]
-                prog = self.programs.get("gbuffer.glsl", TEX_FLAGS=self._tex_flags(mat), CUTOUT=int(mat.has_cutout))
+                prog = self.programs.get("gbuffer.glsl", TEX_FLAGS=self._tex_flags(mat), CUTOUT=int(mat.has_cutout), INSTANCED=int(g.inst is not None))
                 prog.set("u_view_proj", view_proj)
                 prog.set("u_view", view)
                 prog["u_eye"] = eye
@@ -778,7 +810,7 @@ class Renderer:
         for g in self._groups:
             mat = self.scene.materials[g.material]
             cut = mat.has_cutout
-            defines = {"MAP_KIND": SHARED_CONSTANTS[f"MAP_{kind.upper()}"], "CUTOUT": int(cut)}
+            defines = {"MAP_KIND": SHARED_CONSTANTS[f"MAP_{kind.upper()}"], "CUTOUT": int(cut), "INSTANCED": int(g.inst is not None)}
             if cut:
                 defines["TEX_FLAGS"] = self._tex_flags(mat)
             prog = self.programs.get("shadow_depth.glsl", **defines)
@@ -944,3 +976,25 @@ def render_gl(scene: Scene, settings: RenderSettings | None = None, width: int =
     """Render ``scene`` once (creates and releases a context); see :class:`Renderer`."""
     with Renderer(scene) as r:
         return r.render(settings, width, height)
+
+
+def _instanced_triangles(mesh, budget: int = 1 << 21):
+    """World-space (T, 3, 3) triangle chunks of every copy of an instanced mesh.
+
+    Beyond ``budget`` triangles in all, each copy is represented by the 12 triangles of its
+    transformed local bounding box (nearer and farther than the mesh: conservative for the
+    shadow maps' near and far planes).
+    """
+    p = mesh.positions.astype(np.float64)
+    tri = p[mesh.indices]
+    if mesh.triangle_count * mesh.instance_count > budget:
+        lb = mesh.local_bounds
+        c = np.array([[lb[i >> 2 & 1, 0], lb[i >> 1 & 1, 1], lb[i & 1, 2]] for i in range(8)])
+        faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                          [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+        tri = c[faces]
+    step = max(1, budget // max(len(tri), 1))
+    for start in range(0, mesh.instance_count, step):
+        m = mesh.instances[start : start + step]
+        w = np.einsum("kij,tcj->ktci", m[:, :3, :3], tri) + m[:, None, None, :3, 3]
+        yield w.reshape(-1, 3, 3)

@@ -20,7 +20,11 @@ the estimators that need it (:class:`MitsubaScenes`):
 Conventions (verified by the tests in ``tests/test_reference_convert.py``)
 ------------------------------------------------------------------------
 - Meshes go through ``mi.Mesh`` + ``mi.traverse`` with the Scene's positions, shading
-  normals and uvs; nothing is re-tessellated or re-smoothed.
+  normals and uvs; nothing is re-tessellated or re-smoothed. An instanced mesh
+  (``Mesh.instances``, a PointInstancer prototype) becomes one ``shapegroup`` holding
+  its ``mi.Mesh`` once and one ``instance`` per transform (``to_world``), so K copies cost
+  one copy of memory and acceleration structure. Mitsuba does not support emitters inside
+  shape groups: an emissive instanced mesh emits nothing in ``full`` (a warning says so).
 - Textures become ``bitmap`` textures from the decoded float arrays (``raw``: float
   bitmaps are never sRGB-decoded again). Mitsuba looks up row 0 at v = 0 while the
   Scene's row 0 is the top of the image (st t = 1), so rows are flipped once here.
@@ -292,7 +296,10 @@ class _Builder:
         mat = self.scene.materials[m.material]
         props = mi.Properties()
         props["bsdf"] = mi.load_dict(self._bsdf(mat))
-        if emission:
+        if emission and m.instances is not None:
+            if self._emission(mat) is not None:
+                self.warnings.append(f"mesh {m.name}: emissive instanced mesh; Mitsuba shape groups hold no emitters, so it does not emit")
+        elif emission:
             em = self._emission(mat)
             if em is not None:
                 props["emitter"] = mi.load_dict(em)
@@ -386,8 +393,19 @@ class _Builder:
             d["sensor"] = self._sensor()
         if meshes:
             for i in range(len(self.scene.meshes)):
-                if self.scene.meshes[i].triangle_count:
+                m = self.scene.meshes[i]
+                if not m.triangle_count:
+                    continue
+                if m.instances is None:
                     d[f"mesh{i}"] = self._mesh(i, emission)
+                elif m.instance_count:
+                    d[f"group{i}"] = {"type": "shapegroup", "mesh": self._mesh(i, emission)}
+                    for k, xf in enumerate(m.instances):
+                        d[f"mesh{i}_instance{k}"] = {
+                            "type": "instance",
+                            "shapegroup": {"type": "ref", "id": f"group{i}"},
+                            "to_world": self.mi.ScalarTransform4f([[float(x) for x in row] for row in xf]),
+                        }
         if lights:
             d.update(self._lights())
         if dome:

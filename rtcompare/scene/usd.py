@@ -159,6 +159,7 @@ class _Context:
     assets: set[str] = field(default_factory=set)  # resolved texture files (for the key)
     missing_assets: set[str] = field(default_factory=set)  # authored ones that did not resolve
     subdiv_level: int = DEFAULT_SUBDIV_LEVEL
+    subdiv_normals_ignored: list[str] = field(default_factory=list)  # prims whose authored normals were dropped
 
     def warn(self, msg: str) -> None:
         if msg not in self.warnings:
@@ -288,6 +289,12 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate, subdiv_level: int
             light = _light(ctx, pxr, prim)
             if light is not None:
                 lights.append(light)
+    if ctx.subdiv_normals_ignored:
+        first, n = ctx.subdiv_normals_ignored[0], len(ctx.subdiv_normals_ignored)
+        ctx.warn(
+            f"prim {first}{f' and {n - 1} more' if n > 1 else ''}: authored normals ignored on subdivision surfaces "
+            "(as USD specifies; author subdivisionScheme = \"none\" to keep them); computed on the refined mesh"
+        )
     if subdiv and ctx.subdiv_level == 0:
         ctx.warn(
             f"{len(subdiv)} mesh(es) use a subdivision scheme ({subdiv[0]}{', ...' if len(subdiv) > 1 else ''}); "
@@ -541,6 +548,11 @@ def _mesh_primvars(ctx: _Context, pxr, prim, mesh, n_points: int, n_faces: int, 
         attr = mesh.GetNormalsAttr()
         if attr.HasAuthoredValue():
             vals = ctx.get(attr)
+            arr = np.asarray(vals) if vals is not None else None
+            if arr is not None and (arr.ndim == 0 or arr.dtype.kind not in "fiu" or arr.size % 3):
+                # e.g. a mistyped ``int normals = 7`` (usd-wg-test-assets normals_types)
+                ctx.warn(f"prim {path}: normals attribute is not an array of 3-vectors; computed instead")
+                vals = None
             if vals is not None and len(vals):
                 interp = mesh.GetNormalsInterpolation()
                 vals = np.asarray(vals, dtype=np.float64).reshape(-1, 3)
@@ -575,7 +587,7 @@ def _subdivide(ctx: _Context, pxr, prim, mesh, scheme: str, points, counts, fvi)
     n_points, n_faces, n_corners = len(points), len(counts), len(fvi)
     normals, uv_name, uvs = _mesh_primvars(ctx, pxr, prim, mesh, n_points, n_faces, n_corners)
     if normals is not None:
-        ctx.warn(f"prim {path}: authored normals ignored on a subdivision surface (as USD specifies); computed on the refined mesh")
+        ctx.subdiv_normals_ignored.append(path)
     try:
         creases = subdivision.crease_map(
             ctx.get(mesh.GetCreaseIndicesAttr()), ctx.get(mesh.GetCreaseLengthsAttr()), ctx.get(mesh.GetCreaseSharpnessesAttr())
