@@ -61,6 +61,10 @@ def _mesh_summary(mesh: Mesh) -> dict[str, Any]:
     if mesh.uvs is not None:
         uv = np.asarray(mesh.uvs, dtype=np.float64)
         out["uv_mean"] = _nums(uv.mean(axis=0))
+    if mesh.instances is not None:  # (absent for plain meshes: their fingerprints stay as they were)
+        out["instances"] = int(mesh.instance_count)
+        if mesh.instance_count:
+            out["instance_translation_mean"] = _nums(mesh.instances[:, :3, 3].mean(axis=0))
     return out
 
 

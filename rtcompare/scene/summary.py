@@ -101,6 +101,7 @@ def describe(scene: Scene) -> dict:
                 "material": scene.materials[m.material].name,
                 "uvs": m.uvs is not None,
                 "double_sided": m.double_sided,
+                "instances": m.instance_count if m.instances is not None else None,
             }
             for m in scene.meshes
         ],
@@ -130,6 +131,8 @@ def format_text(d: dict) -> str:
     for m in d["meshes"]:
         extra = ", uvs" if m["uvs"] else ""
         extra += ", double-sided" if m["double_sided"] else ""
+        if m.get("instances") is not None:
+            extra += f", instanced x{m['instances']} (vertices stored once)"
         lines.append(f"    {m['name']}: {m['triangles']} triangles, {m['vertices']} vertices, material {m['material']}{extra}")
     lines.append(f"  materials: {len(d['materials'])}")
     for m in d["materials"]:

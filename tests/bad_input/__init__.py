@@ -265,6 +265,15 @@ def _meshes() -> list[Case]:
         Case("mesh_zero_area_faces_only",
              lambda d: render(stage(d, mesh("Flat", [(0, 0, 0), (1, 0, 0), (2, 0, 0), (3, 0, 0)], [3, 3], [0, 1, 2, 1, 2, 3]))),
              ("{d}/scene.usda", "no renderable geometry", "prim /Flat", "zero area")),
+        Case("mesh_crease_lengths_mismatch",
+             lambda d: render(stage(d, mesh("Creased", [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [4], [0, 1, 2, 3],
+                                           extra="    int[] creaseIndices = [0, 1, 2]\n    int[] creaseLengths = [2]\n    float[] creaseSharpnesses = [10]",
+                                           ).replace('uniform token subdivisionScheme = "none"', 'uniform token subdivisionScheme = "catmullClark"'))),
+             ("{d}/scene.usda", "prim /Creased", "creaseLengths")),
+        Case("instancer_proto_index_out_of_range", lambda d: render(stage(d, _instancer("[0, 2]"))),
+             ("{d}/scene.usda", "prim /Inst", "protoIndices out of range", "1 prototype")),
+        Case("instancer_positions_mismatch", lambda d: render(stage(d, _instancer("[0, 0]", positions="[(0, 0, 0)]"))),
+             ("{d}/scene.usda", "prim /Inst", "1 positions for 2 protoIndices")),
         Case("mesh_nan_transform",
              lambda d: render(stage(d, mesh("Moved", tri, [3], [0, 1, 2],
                                            extra='    double3 xformOp:translate = (nan, 0, 0)\n    uniform token[] xformOpOrder = ["xformOp:translate"]'))),
@@ -313,6 +322,21 @@ def _cameras() -> list[Case]:
     ]
 
 
+def _instancer(proto_indices: str, positions: str = "[(0, 0, 0), (1, 0, 0)]") -> str:
+    return f"""
+def PointInstancer "Inst"
+{{
+    point3f[] positions = {positions}
+    int[] protoIndices = {proto_indices}
+    rel prototypes = [</Inst/Box>]
+    def Cube "Box"
+    {{
+        double size = 0.5
+    }}
+}}
+"""
+
+
 def _profiles() -> list[Case]:
     return [
         Case("profile_missing", lambda d: render_builtin(d, "--profile", str(d / "absent.toml")), ("{d}/absent.toml", "no such")),
@@ -343,6 +367,8 @@ def _build_args(d: Path, *more: str) -> list[str]:
 
 def _options() -> list[Case]:
     return [
+        Case("option_subdiv_level_negative", lambda d: render_builtin(d) + ["--subdiv-level", "-1"], ("--subdiv-level", "-1", "0 to 5")),
+        Case("option_subdiv_level_huge", lambda d: render_builtin(d) + ["--subdiv-level", "9"], ("--subdiv-level", "9", "0 to 5")),
         Case("option_width_huge", lambda d: render_builtin(d) + ["--width", "100000"], ("--width", "100000", "8192")),
         Case("option_height_zero", lambda d: render_builtin(d) + ["--height", "0"], ("--height", "0", "[1, 8192]")),
         Case("option_too_many_pixels", lambda d: render_builtin(d) + ["--width", "8192", "--height", "8192"],
