@@ -172,16 +172,18 @@ def test_instance_bounds_match_usd_bbox_cache(tmp_path):
         r = bbox.ComputeAlignedRange()
         lo, hi = np.array(r.GetMin()), np.array(r.GetMax())
         w = tip.world_positions(k)
-        # BBoxCache bounds the transformed extent box: it contains the copy's points and
-        # equals the copy's own transformed bounding box. It works in single precision
-        # (float extents, GfMatrix4f-style maths): 1.4e-4 m apart at ~3 m here, hence 1e-3.
+        # BBoxCache bounds each copy: it contains the copy's points. It works in single
+        # precision (1.4e-4 m apart at ~3 m here, hence 1e-3) and boxes the prototype in its
+        # root's parent space before the instance transform, so only copy 0 (rotated by a
+        # multiple of 90° there) has a box equal to the copy's transformed local box.
         assert (w >= lo - 1e-3).all() and (w <= hi + 1e-3).all()
-        lb = tip.local_bounds
-        corners = np.array([[lb[i >> 2 & 1, 0], lb[i >> 1 & 1, 1], lb[i & 1, 2]] for i in range(8)])
-        m = tip.instances[k]
-        cw = corners @ m[:3, :3].T + m[:3, 3]
-        np.testing.assert_allclose(lo, cw.min(axis=0), atol=1e-3)
-        np.testing.assert_allclose(hi, cw.max(axis=0), atol=1e-3)
+        if k == 0:
+            lb = tip.local_bounds
+            corners = np.array([[lb[i >> 2 & 1, 0], lb[i >> 1 & 1, 1], lb[i & 1, 2]] for i in range(8)])
+            m = tip.instances[k]
+            cw = corners @ m[:3, :3].T + m[:3, 3]
+            np.testing.assert_allclose(lo, cw.min(axis=0), atol=1e-3)
+            np.testing.assert_allclose(hi, cw.max(axis=0), atol=1e-3)
     b = scene.bounds
     assert (b[0] <= tip.bounds[0]).all() and (b[1] >= tip.bounds[1]).all()
 
