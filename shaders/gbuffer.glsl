@@ -29,7 +29,8 @@ void main() {
     // A mirroring instance flips the tangent frame's handedness.
     float mirror = determinant(mat3(in_model)) < 0.0 ? -1.0 : 1.0;
     v_pos = (in_model * vec4(in_position, 1.0)).xyz;
-    v_nrm = in_normal_matrix * in_normal;
+    // normalised per vertex, as the loader stores world normals: the same interpolation as a baked copy
+    v_nrm = normalize(in_normal_matrix * in_normal);
     v_tan = vec4(mat3(in_model) * in_tangent.xyz, in_tangent.w * mirror);
 #else
     v_pos = in_position;
