@@ -105,10 +105,27 @@ def test_instanced_gl_matches_the_baked_scene(tmp_path):
         assert np.abs(a[name] - b[name]).max() < 2e-3, name
 
 
+def test_bake_instances_matches_per_copy_transforms(tmp_path):
+    from rtcompare.scene.geometry import bake_instances
+
+    scene = load_scene(write_stage(tmp_path, INSTANCER))
+    ref = baked(scene)
+    for m in scene.meshes:
+        p, n, idx = bake_instances(m.positions, m.normals, m.indices, m.instances)
+        copies = [r for r in ref.meshes if r.name.startswith(m.name + "#")]
+        np.testing.assert_allclose(p, np.concatenate([c.positions for c in copies]), atol=1e-6)
+        np.testing.assert_allclose(n, np.concatenate([c.normals for c in copies]), atol=1e-6)
+        offsets = np.cumsum([0] + [len(c.positions) for c in copies[:-1]])
+        np.testing.assert_array_equal(idx, np.concatenate([c.indices.astype(np.int64) + o for c, o in zip(copies, offsets)]))
+
+
 @pytest.mark.gl
 @pytest.mark.mitsuba
+@pytest.mark.parametrize("mitsuba_instances", [False, True], ids=["merged", "shapegroup"])
 @pytest.mark.parametrize("body", [INSTANCER, NESTED], ids=["instancer", "nested"])
-def test_instancer_masks_match(tmp_path, body):
+def test_instancer_masks_match(tmp_path, monkeypatch, body, mitsuba_instances):
+    if mitsuba_instances:  # Mitsuba's shapegroup + instance path (used above INSTANCE_BAKE_LIMIT triangles)
+        monkeypatch.setattr("rtcompare.reference.convert.INSTANCE_BAKE_LIMIT", 0)
     scene = close_up(load_scene(write_stage(tmp_path, body)))
     assert sum(m.instance_count for m in scene.meshes) >= 4
     _assert_masks_agree(scene, size=2 * SIZE)  # sparse copies: 128² for enough covered pixels

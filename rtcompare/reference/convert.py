@@ -21,10 +21,16 @@ Conventions (verified by the tests in ``tests/test_reference_convert.py``)
 ------------------------------------------------------------------------
 - Meshes go through ``mi.Mesh`` + ``mi.traverse`` with the Scene's positions, shading
   normals and uvs; nothing is re-tessellated or re-smoothed. An instanced mesh
-  (``Mesh.instances``, a PointInstancer prototype) becomes one ``shapegroup`` holding
-  its ``mi.Mesh`` once and one ``instance`` per transform (``to_world``), so K copies cost
-  one copy of memory and acceleration structure. Mitsuba does not support emitters inside
-  shape groups: an emissive instanced mesh emits nothing in ``full`` (a warning says so).
+  (``Mesh.instances``, a PointInstancer prototype) becomes one merged ``mi.Mesh`` of all
+  its copies (:func:`~rtcompare.scene.geometry.bake_instances`, float64 then float32) while
+  the copies hold at most :data:`INSTANCE_BAKE_LIMIT` triangles in all, else one
+  ``shapegroup`` holding the mesh once and one ``instance`` per transform (``to_world``).
+  Why not always instances: on ``llvm_ad_rgb`` each ``instance`` is a separate shape in
+  Dr.Jit's virtual calls and the kernels grow with them — measured here (Mitsuba 3.9.1,
+  2 cores, 64², 8 spp visibility): 16 / 64 / 400 instances of a 48-triangle mesh took
+  2.2 / 6.5 / 82.5 s against 1.1 / 0.8 / 1.7 s for the same copies merged. Mitsuba holds
+  no emitters inside shape groups: an emissive mesh above the limit emits nothing in
+  ``full`` (a warning says so).
 - Textures become ``bitmap`` textures from the decoded float arrays (``raw``: float
   bitmaps are never sRGB-decoded again). Mitsuba looks up row 0 at v = 0 while the
   Scene's row 0 is the top of the image (st t = 1), so rows are flipped once here.
@@ -68,6 +74,10 @@ from ..scene.model import (
     Texture,
 )
 from .backend import init_mitsuba
+
+#: Instanced meshes whose copies hold at most this many triangles in all are merged into
+#: one Mitsuba mesh; above it they become ``shapegroup`` + ``instance`` (module docstring).
+INSTANCE_BAKE_LIMIT = 4_000_000
 
 # F0 of the principled BSDF's dielectric layer per unit of its ``specular`` parameter.
 PRINCIPLED_F0_PER_SPECULAR = 0.08
@@ -290,34 +300,40 @@ class _Builder:
 
     # ------------------------------------------------------------------ shapes
 
-    def _mesh(self, index: int, emission: bool):
+    def _mesh(self, index: int, emission: bool, bake: bool = False):
         mi = self.mi
         m = self.scene.meshes[index]
         mat = self.scene.materials[m.material]
         props = mi.Properties()
         props["bsdf"] = mi.load_dict(self._bsdf(mat))
-        if emission and m.instances is not None:
+        positions, normals, faces, uvs = m.positions, m.normals, m.indices, m.uvs
+        if bake:
+            from ..scene.geometry import bake_instances
+
+            positions, normals, faces = bake_instances(m.positions, m.normals, m.indices, m.instances)
+            uvs = np.tile(m.uvs, (m.instance_count, 1)) if m.uvs is not None else None
+        if emission and m.instances is not None and not bake:
             if self._emission(mat) is not None:
                 self.warnings.append(f"mesh {m.name}: emissive instanced mesh; Mitsuba shape groups hold no emitters, so it does not emit")
         elif emission:
             em = self._emission(mat)
             if em is not None:
                 props["emitter"] = mi.load_dict(em)
-        has_uv = m.uvs is not None
+        has_uv = uvs is not None
         mesh = mi.Mesh(
             f"mesh{index}",
-            vertex_count=int(m.positions.shape[0]),
-            face_count=int(m.indices.shape[0]),
+            vertex_count=int(positions.shape[0]),
+            face_count=int(faces.shape[0]),
             props=props,
             has_vertex_normals=True,
             has_vertex_texcoords=has_uv,
         )
         params = mi.traverse(mesh)
-        params["vertex_positions"] = mi.Float(np.ascontiguousarray(m.positions, dtype=np.float32).reshape(-1))
-        params["vertex_normals"] = mi.Float(np.ascontiguousarray(m.normals, dtype=np.float32).reshape(-1))
-        params["faces"] = mi.UInt32(np.ascontiguousarray(m.indices, dtype=np.uint32).reshape(-1))
+        params["vertex_positions"] = mi.Float(np.ascontiguousarray(positions, dtype=np.float32).reshape(-1))
+        params["vertex_normals"] = mi.Float(np.ascontiguousarray(normals, dtype=np.float32).reshape(-1))
+        params["faces"] = mi.UInt32(np.ascontiguousarray(faces, dtype=np.uint32).reshape(-1))
         if has_uv:
-            params["vertex_texcoords"] = mi.Float(np.ascontiguousarray(m.uvs, dtype=np.float32).reshape(-1))
+            params["vertex_texcoords"] = mi.Float(np.ascontiguousarray(uvs, dtype=np.float32).reshape(-1))
         params.update()
         return mesh
 
@@ -398,6 +414,8 @@ class _Builder:
                     continue
                 if m.instances is None:
                     d[f"mesh{i}"] = self._mesh(i, emission)
+                elif 0 < m.instance_count * m.triangle_count <= INSTANCE_BAKE_LIMIT:
+                    d[f"mesh{i}"] = self._mesh(i, emission, bake=True)
                 elif m.instance_count:
                     d[f"group{i}"] = {"type": "shapegroup", "mesh": self._mesh(i, emission)}
                     for k, xf in enumerate(m.instances):

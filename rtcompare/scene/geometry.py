@@ -221,3 +221,36 @@ def encloses(positions: np.ndarray, indices: np.ndarray, point, chunk: int = 1 <
                     best_t[k] = t[j]
                     best_back[k] = float(n[j] @ d) > 0.0
     return bool(np.isfinite(best_t).all() and best_back.all())
+
+
+def bake_instances(positions: np.ndarray, normals: np.ndarray, indices: np.ndarray, instances: np.ndarray):
+    """Every copy of an instanced mesh written out in world space, as one mesh.
+
+    Parameters
+    ----------
+    positions : (N, 3) float, normals : (N, 3) float, indices : (T, 3) int
+        The mesh in its own space.
+    instances : (K, 4, 4) float
+        World-from-mesh transforms (column vectors).
+
+    Returns
+    -------
+    positions : (K·N, 3) float64
+    normals : (K·N, 3) float64, unit (inverse-transpose transformed)
+    indices : (K·T, 3) int64
+        Copy k's vertices are ``k·N .. k·N + N − 1``; a negative-determinant copy has its
+        winding reversed, so every triangle stays counter-clockwise around its normal.
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    n = np.asarray(normals, dtype=np.float64)
+    idx = np.asarray(indices, dtype=np.int64)
+    m = np.asarray(instances, dtype=np.float64)
+    lin = m[:, :3, :3]
+    wp = np.einsum("kij,nj->kni", lin, p) + m[:, None, :3, 3]
+    inv_t = np.transpose(np.linalg.inv(lin), (0, 2, 1))
+    wn = normalize(np.einsum("kij,nj->kni", inv_t, n))
+    flip = np.linalg.det(lin) < 0
+    tri = np.broadcast_to(idx, (len(m),) + idx.shape).copy()
+    tri[flip] = tri[flip][:, :, [0, 2, 1]]
+    tri += (np.arange(len(m)) * len(p))[:, None, None]
+    return wp.reshape(-1, 3), wn.reshape(-1, 3), tri.reshape(-1, 3)
