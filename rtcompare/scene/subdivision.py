@@ -228,12 +228,12 @@ def _vertex_rule_weights(cage: Cage, topo: _Topology, n_points: int, boundary: s
 
 def _child_creases(cage: Cage, topo: _Topology, edge_point_base: int) -> tuple[dict, dict]:
     creases = {}
-    for k, (a, b) in enumerate(topo.edges):
-        s = topo.sharp[k]
-        if 1.0 < s < np.inf and topo.edge_faces[k] == 2:
-            e = edge_point_base + k
-            creases[(int(a), e)] = s - 1.0
-            creases[(int(b), e)] = s - 1.0
+    for k in np.flatnonzero((topo.sharp > 1.0) & np.isfinite(topo.sharp) & (topo.edge_faces == 2)):
+        a, b = topo.edges[k]
+        s, e = float(topo.sharp[k]), edge_point_base + int(k)
+        # the children (a, e) and (e, b), with sorted keys like every crease entry
+        creases[(int(a), e)] = s - 1.0
+        creases[(int(b), e)] = s - 1.0
     corners = {v: s - 1.0 for v, s in cage.corners.items() if s > 1.0}
     return creases, corners
 
