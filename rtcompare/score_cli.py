@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from .cli_options import add_rig_argument, parse_rig
 
 def register(sub: argparse._SubParsersAction) -> None:
     from .effects import EFFECT_NAMES
@@ -28,6 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--profile", metavar="P", help="settings profile (TOML) the techniques are applied on")
     p.add_argument("--references", metavar="DIR", help="reference store (default: the repository's references/)")
     p.add_argument("--json", action="store_true", help="print the scores as JSON")
+    add_rig_argument(p)
     p.set_defaults(func=run)
 
 
@@ -38,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
 
     profile = RenderSettings.load(args.profile) if args.profile else RenderSettings()
     pairs = select(args.effect, args.technique)
-    scene = scoring.default_scene_loader()(args.scene)
+    scene = scoring.default_scene_loader(parse_rig(args.rig))(args.scene)
     store = scoring.store_at(args.references) if args.references else scoring.default_store()
     scorer = SceneScorer(scene, None, store)
     # Every reference is checked before a GL context is made; none is made when nothing can be scored.

@@ -22,6 +22,8 @@ the images before that fill.
 
 from __future__ import annotations
 
+import functools
+
 import dataclasses
 import math
 import shlex
@@ -468,11 +470,13 @@ def default_renderer_factory() -> Callable[[Any], Any]:
     return Renderer
 
 
-def default_scene_loader() -> Callable[[Any], Any]:
-    """``rtcompare.scene.load_scene`` (a built-in name or a USD path)."""
+def default_scene_loader(rig: str = "auto") -> Callable[[Any], Any]:
+    """``rtcompare.scene.load_scene`` (a built-in name or a USD path) with the evaluation ``rig``."""
     from .scene import load_scene
 
-    return load_scene
+    if rig == "auto":
+        return load_scene
+    return functools.partial(load_scene, rig=rig)
 
 
 def rebuild_command(scene: Any, aov: str | None = None, *, force: bool = False, root: str | Path | None = None) -> str:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ..settings import AO_TECHNIQUES, SHADOW_TECHNIQUES
 
+from ..cli_options import add_rig_argument, parse_rig
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -23,6 +24,7 @@ def register(subparsers) -> None:
     p.add_argument("--shadows", choices=SHADOW_TECHNIQUES, help="shadow technique (default: the profile's)")
     p.add_argument("--ao", choices=AO_TECHNIQUES, help="ambient-occlusion technique (default: the profile's)")
     p.add_argument("--profile", type=Path, metavar="TOML", help="settings profile (TOML); defaults otherwise")
+    add_rig_argument(p)
     p.add_argument("--width", type=int, default=512, help="image width in pixels (default 512)")
     p.add_argument("--height", type=int, default=512, help="image height in pixels (default 512)")
     p.add_argument("--supersample", type=int, metavar="K", help="render K×K samples per pixel and box-filter")
@@ -82,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         changes["supersample"] = args.supersample
     if changes:
         settings = settings.replace(**changes)
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene, rig=parse_rig(args.rig))
     out: Path = args.out
     # Every file goes to a staging folder first and is renamed into --out only when all
     # are written: a full disk half-way leaves the previous render's files as they were.

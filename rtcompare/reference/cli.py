@@ -27,6 +27,7 @@ import os
 import sys
 from pathlib import Path
 
+from ..cli_options import add_rig_argument, parse_rig
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("references", help="build and check the Mitsuba reference images")
@@ -37,6 +38,7 @@ def register(subparsers) -> None:
     common.add_argument("scenes", nargs="*", metavar="SCENE", help="built-in scene name or USD path (default: all built-in and shared scenes)")
     common.add_argument("--root", type=Path, default=None, help="reference store (default: the repository's references/)")
     common.add_argument("--settings", type=Path, default=None, help="settings profile (TOML); only ao.radius matters to references")
+    add_rig_argument(common)
 
     b = sub.add_parser("build", parents=[common], help="render and store references")
     b.add_argument("--aov", action="append", default=None, help="AOV to build (repeatable; default: all)")
@@ -82,7 +84,8 @@ def _resolve(args) -> tuple[list, object, object]:
         if not names:
             names = list(builtin.BUILTIN_SCENES) + list(shared)
     # Real scenes from ../shared are named by their stem (McUsd) as well as by path.
-    scenes = [load_scene(shared.get(n, n)) for n in names]
+    rig = parse_rig(args.rig)
+    scenes = [load_scene(shared.get(n, n), rig=rig) for n in names]
     for scene in scenes:
         check_folder_name(scene, store.root)
     return scenes, settings, store

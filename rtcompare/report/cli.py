@@ -6,6 +6,7 @@ import argparse
 import sys
 import time
 
+from ..cli_options import add_rig_argument, parse_rig
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -26,6 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--profile", metavar="P", help="settings profile (TOML) the techniques are applied on")
     p.add_argument("--references", metavar="DIR", help="reference store (default: the repository's references/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_rig_argument(p)
     p.add_argument("--check-browser", action="store_true", help="afterwards, open every page in headless Chromium and fail if an image or script did not load")
     p.set_defaults(func=run)
 
@@ -42,7 +44,8 @@ def run(args: argparse.Namespace) -> int:
     from .. import scoring
 
     store = scoring.store_at(args.references) if args.references else None
-    data = build_report(args.scenes or None, out, profile, profile_source=args.profile or "defaults", store=store, progress=not args.no_progress)
+    loader = scoring.default_scene_loader(parse_rig(args.rig))
+    data = build_report(args.scenes or None, out, profile, profile_source=args.profile or "defaults", store=store, progress=not args.no_progress, load_scene=loader)
     n_scored = sum(1 for s in data.scenes if not s.skipped)
     print(f"rtcompare: wrote {out / 'index.html'} ({len(data.scores)} scores, {n_scored} scene(s)) in {time.perf_counter() - t0:.1f} s")
     status = 0

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 
+from ..cli_options import add_rig_argument, parse_rig
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("scenes", help="list the built-in scenes or describe a scene", description=__doc__.split("\n\n")[0])
@@ -24,6 +25,7 @@ def register(subparsers) -> None:
     ip = sub.add_parser("info", help="meshes, materials, lights, camera, bounds and warnings of a scene")
     ip.add_argument("scene", metavar="SCENE", help="a built-in scene name or a path to a USD file")
     ip.add_argument("--json", action="store_true", help="print JSON")
+    add_rig_argument(ip)
     ip.set_defaults(func=_info)
 
 
@@ -52,7 +54,7 @@ def _info(args) -> int:
     from .summary import describe, format_text
     from .usd import load_scene
 
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene, rig=parse_rig(args.rig))
     d = describe(scene)
     print(json.dumps(d, indent=2) if args.json else format_text(d))
     return 0

@@ -620,6 +620,9 @@ class Scene:
         every composed layer's and every resolved asset's SHA-256, with paths relative to
         the root layer's folder (see :mod:`rtcompare.scene.provenance`). Empty for a scene
         built in memory.
+    rig : tuple of str
+        What the evaluation rig added or supplied (``"key light /Rig/KeyLight"``, ...), one
+        phrase each; empty when nothing came from a rig (see :mod:`rtcompare.scene.rig`).
     """
 
     name: str
@@ -632,8 +635,10 @@ class Scene:
     meters_per_unit: float = 1.0
     up_axis: str = "Y"
     provenance: tuple[tuple[str, str, str], ...] = ()
+    rig: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "rig", tuple(str(x) for x in self.rig))
         object.__setattr__(self, "provenance", tuple(tuple(str(x) for x in p) for p in self.provenance))
         for f in ("meshes", "materials", "lights", "warnings"):
             object.__setattr__(self, f, tuple(getattr(self, f)))

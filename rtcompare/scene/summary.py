@@ -107,6 +107,7 @@ def describe(scene: Scene) -> dict:
         "materials": [describe_material(m) for m in scene.materials],
         "lights": [describe_light(l) for l in scene.lights],
         "camera": describe_camera(scene.camera),
+        "rig": list(scene.rig),
         "warnings": list(scene.warnings),
         "content_hash": scene.content_hash(),
     }
@@ -163,6 +164,9 @@ def format_text(d: dict) -> str:
         f"{c['square_image_vertical_fov']:.4g} in a square image), clipping {c['near']:.4g}..{c['far']:.4g} m, "
         f"position {_fmt(c['position'])}, exposure {c['exposure']:g}"
     )
+    if d.get("rig"):
+        lines.append(f"  from the evaluation rig: {len(d['rig'])}")
+        lines.extend(f"    {part}" for part in d["rig"])
     lines.append(f"  warnings: {len(d['warnings'])}")
     for w in d["warnings"]:
         lines.append(f"    {w}")

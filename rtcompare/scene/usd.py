@@ -166,7 +166,7 @@ class _Context:
 # --------------------------------------------------------------------------- entry point
 
 
-def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache | None = None) -> Scene:
+def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache | None = None, rig: str = "auto") -> Scene:
     """Load a built-in scene by name, or a USD file (.usd/.usda/.usdc/.usdz) by path.
 
     Parameters
@@ -175,6 +175,10 @@ def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache |
         A name from :data:`rtcompare.scene.builtin.BUILTIN_SCENES` or a path.
     texture_cache : TextureCache, optional
         Share decoded images between several loads.
+    rig : {"auto", "none"} or str
+        The evaluation rig (:mod:`rtcompare.scene.rig`): ``"auto"`` adds a key light to a
+        stage without lights and a ground under an asset that has none; ``"none"`` adds
+        nothing; a USD layer's path composes that layer over the asset.
 
     Returns
     -------
@@ -188,15 +192,19 @@ def load_scene(path_or_name: str | os.PathLike, *, texture_cache: TextureCache |
         The file is missing, not USD, malformed, has no renderable geometry, or
         a prim holds NaN/inf points (the message names the file or the prim).
     """
+    from . import rig as rig_mod
+
     path = resolve_scene_path(path_or_name)
+    rig = rig_mod.parse_rig(str(rig))
     pxr = _pxr()
     # USD's own warnings (unresolved references, bad metadata...) are collected
     # into Scene.warnings instead of being printed to stderr.
     delegate = pxr.UsdUtils.CoalescingDiagnosticDelegate()
     try:
-        return _load(pxr, path, scene_name(path_or_name), texture_cache, delegate)
+        scene = _load(pxr, path, scene_name(path_or_name), texture_cache, delegate, rig_layer=None if rig in rig_mod.RIG_MODES else Path(rig))
     finally:
         del delegate
+    return rig_mod.apply_auto_rig(scene) if rig == "auto" else scene
 
 
 def _usd_diagnostics(delegate) -> list[str]:
@@ -210,8 +218,8 @@ def _usd_diagnostics(delegate) -> list[str]:
     return out
 
 
-def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
-    Usd, UsdGeom, Tf = pxr.Usd, pxr.UsdGeom, pxr.Tf
+def _load(pxr, path: Path, name: str, texture_cache, delegate, rig_layer: Path | None = None) -> Scene:
+    Usd, UsdGeom, Tf, Sdf = pxr.Usd, pxr.UsdGeom, pxr.Tf, pxr.Sdf
     if path.suffix.lower() not in USD_SUFFIXES:
         raise SceneError(f"{path}: not a USD file (expected {', '.join(USD_SUFFIXES)})")
     try:
@@ -220,6 +228,16 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
         raise SceneError(f"{path}: cannot open as USD: {_tf_message(exc)}") from None
     if stage is None:
         raise SceneError(f"{path}: cannot open as USD")
+    rig = None
+    if rig_layer is not None:
+        try:
+            rig = Sdf.Layer.FindOrOpen(str(rig_layer.resolve()))
+        except Tf.ErrorException as exc:
+            raise SceneError(f"--rig {rig_layer}: cannot open as USD: {_tf_message(exc)}") from None
+        if rig is None:
+            raise SceneError(f"--rig {rig_layer}: cannot open as USD")
+        # A sublayer of the session layer: stronger than anything the asset says.
+        stage.GetSessionLayer().subLayerPaths.append(rig.identifier)
     up = UsdGeom.GetStageUpAxis(stage)
     mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
     if up not in ("Y", "Z"):
@@ -239,7 +257,15 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
     lights: list = []
     cameras: list = []
     subdiv: list[str] = []
+    def from_rig(prim) -> bool:
+        spec = rig.GetPrimAtPath(prim.GetPath()) if rig is not None else None
+        return bool(spec) and spec.specifier == Sdf.SpecifierDef
+
+    rig_parts: list[str] = []
     for prim in _renderable_prims(ctx):
+        if rig is not None and from_rig(prim):
+            kind = "camera" if prim.IsA(UsdGeom.Camera) else "light" if _is_light(pxr, prim) else "geometry"
+            rig_parts.append(f"{kind} {prim.GetPath()} (from {rig_layer.name})")
         if prim.IsA(UsdGeom.Camera):
             cameras.append(prim)
         elif prim.IsA(UsdGeom.Gprim):
@@ -278,7 +304,9 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
     for w in _usd_diagnostics(delegate):
         ctx.warn(w)
     bounds = np.stack([np.min([m.bounds[0] for m in meshes], axis=0), np.max([m.bounds[1] for m in meshes], axis=0)])
-    camera = _camera(ctx, pxr, cameras, bounds)
+    # The rig's own camera wins over the asset's.
+    cameras = [c for c in cameras if from_rig(c)] + [c for c in cameras if not from_rig(c)]
+    camera = _camera(ctx, pxr, cameras, bounds, prefer_listed=rig is not None and any(from_rig(c) for c in cameras))
     for m in meshes:
         if geometry.encloses(m.positions, m.indices, camera.position):
             ctx.warn(
@@ -295,7 +323,8 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate) -> Scene:
         warnings=tuple(ctx.warnings),
         meters_per_unit=mpu,
         up_axis=up,
-        provenance=stage_provenance(stage, path, ctx.assets, ctx.missing_assets),
+        provenance=stage_provenance(stage, path, ctx.assets, ctx.missing_assets, options={"rig": "layer"} if rig is not None else None),
+        rig=tuple(rig_parts),
     )
 
 
@@ -921,10 +950,10 @@ def _bound_camera_path(stage) -> str | None:
     return str(bound) if bound else None
 
 
-def _camera(ctx: _Context, pxr, cameras: list, bounds: np.ndarray) -> Camera:
+def _camera(ctx: _Context, pxr, cameras: list, bounds: np.ndarray, prefer_listed: bool = False) -> Camera:
     UsdGeom = pxr.UsdGeom
     prim = None
-    bound = _bound_camera_path(ctx.stage)
+    bound = None if prefer_listed else _bound_camera_path(ctx.stage)
     if bound:
         candidate = ctx.stage.GetPrimAtPath(bound)
         if candidate and candidate.IsA(UsdGeom.Camera):
