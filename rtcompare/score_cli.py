@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
 
     profile = RenderSettings.load(args.profile) if args.profile else RenderSettings()
     pairs = select(args.effect, args.technique)
-    scene = scoring.default_scene_loader(parse_rig(args.rig))(args.scene)
+    scene = scoring.with_rig(scoring.default_scene_loader(), parse_rig(args.rig))(args.scene)
     store = scoring.store_at(args.references) if args.references else scoring.default_store()
     scorer = SceneScorer(scene, None, store)
     # Every reference is checked before a GL context is made; none is made when nothing can be scored.

@@ -470,13 +470,16 @@ def default_renderer_factory() -> Callable[[Any], Any]:
     return Renderer
 
 
-def default_scene_loader(rig: str = "auto") -> Callable[[Any], Any]:
-    """``rtcompare.scene.load_scene`` (a built-in name or a USD path) with the evaluation ``rig``."""
+def default_scene_loader() -> Callable[[Any], Any]:
+    """``rtcompare.scene.load_scene`` (a built-in name or a USD path)."""
     from .scene import load_scene
 
-    if rig == "auto":
-        return load_scene
-    return functools.partial(load_scene, rig=rig)
+    return load_scene
+
+
+def with_rig(loader: Callable[..., Any], rig: str) -> Callable[[Any], Any]:
+    """``loader`` with the evaluation rig ``rig`` (``auto``, the loader's default, changes nothing)."""
+    return loader if rig == "auto" else functools.partial(loader, rig=rig)
 
 
 def rebuild_command(scene: Any, aov: str | None = None, *, force: bool = False, root: str | Path | None = None) -> str:

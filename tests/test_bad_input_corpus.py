@@ -189,7 +189,7 @@ def test_million_triangle_mesh_renders(tmp_path, record_property):
     scene = tmp_path / "million.usdc"
     tris = _grid_mesh_usdc(scene, 708)
     assert tris >= 1_000_000
-    rc, stdout, stderr, rss = run_cli(["render", str(scene), "--out", str(tmp_path / "out"), "--width", "64", "--height", "64", "--no-warmup"],
+    rc, stdout, stderr, rss = run_cli(["render", str(scene), "--out", str(tmp_path / "out"), "--width", "64", "--height", "64", "--no-warmup", "--rig", "none"],
                                       cwd=tmp_path, timeout=300)
     assert rc == 0, stderr
     assert f"{tris} triangles" in stdout

@@ -60,7 +60,7 @@ def test_info_json_matches_the_scene(capsys):
 def test_info_shows_warnings(tmp_path, capsys):
     body = TRIANGLE + 'def CylinderLight "Tube"\n{\n}\n'
     path = write_stage(tmp_path, body)
-    assert main(["scenes", "info", str(path)]) == 0
+    assert main(["scenes", "info", str(path), "--rig", "none"]) == 0
     out = capsys.readouterr().out
     assert "warnings: 1" in out and "unsupported light type CylinderLight" in out
 

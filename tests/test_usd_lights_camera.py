@@ -19,7 +19,8 @@ def _light(scene, name):
 
 
 def _load(tmp_path, body, **kw):
-    return load_scene(write_stage(tmp_path, TRIANGLE + body, **kw))
+    # The loader's own lights and camera, without the evaluation rig (tests/test_rig.py).
+    return load_scene(write_stage(tmp_path, TRIANGLE + body, **kw), rig="none")
 
 
 # --------------------------------------------------------------------------- lights

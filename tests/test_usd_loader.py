@@ -9,7 +9,13 @@ import pytest
 
 from rtcompare.errors import SceneError
 from rtcompare.scene import geometry
-from rtcompare.scene.usd import load_scene
+from functools import partial
+
+from rtcompare.scene.usd import load_scene as _load_scene
+
+# These tests check the USD -> Scene conversion itself, without the evaluation rig
+# (a stage without lights would get one; tests/test_rig.py covers the rig).
+load_scene = partial(_load_scene, rig="none")
 
 from usd_helpers import TRIANGLE, mesh, write_stage
 

@@ -9,7 +9,13 @@ from PIL import Image
 from rtcompare.color import srgb_decode
 from rtcompare.scene import Texture
 from rtcompare.scene.textures import TextureCache
-from rtcompare.scene.usd import load_scene
+from functools import partial
+
+from rtcompare.scene.usd import load_scene as _load_scene
+
+# These tests check the USD -> Scene conversion itself, without the evaluation rig
+# (a stage without lights would get one; tests/test_rig.py covers the rig).
+load_scene = partial(_load_scene, rig="none")
 
 from usd_helpers import write_stage
 

@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from .. import scoring
 
     store = scoring.store_at(args.references) if args.references else None
-    loader = scoring.default_scene_loader(parse_rig(args.rig))
+    loader = scoring.with_rig(scoring.default_scene_loader(), parse_rig(args.rig))
     data = build_report(args.scenes or None, out, profile, profile_source=args.profile or "defaults", store=store, progress=not args.no_progress, load_scene=loader)
     n_scored = sum(1 for s in data.scenes if not s.skipped)
     print(f"rtcompare: wrote {out / 'index.html'} ({len(data.scores)} scores, {n_scored} scene(s)) in {time.perf_counter() - t0:.1f} s")
