@@ -124,6 +124,21 @@ def test_has_ground_needs_a_flat_mesh_at_the_bottom_covering_the_footprint(tmp_p
     assert not R.has_ground(floor + box, small)
 
 
+def test_a_lit_stage_without_ground_gets_nothing(tmp_path):
+    lit = ASSET.replace('def Xform "Asset"\n{', '''def Xform "Asset"
+{
+    def SphereLight "Sun"
+    {
+        float inputs:radius = 0.1
+        double3 xformOp:translate = (0, 3, 0)
+        uniform token[] xformOpOrder = ["xformOp:translate"]
+    }''')
+    scene = load_scene(_write(tmp_path / "lit.usda", lit))
+    assert [l.name for l in scene.emitters] == ["/Asset/Sun"]
+    assert R.GROUND not in [m.name for m in scene.meshes] and scene.rig == ()
+    assert scene.content_hash() == load_scene(tmp_path / "lit.usda", rig="none").content_hash()
+
+
 @pytest.mark.parametrize("name", BUILTIN_SCENES)
 def test_builtin_scenes_are_unchanged_by_the_auto_rig(name):
     auto, none = load_scene(name), load_scene(name, rig="none")

@@ -7,9 +7,10 @@ full images are black and the shadows mask is empty. ``--rig`` decides what is a
     When the stage has no light other than a dome: a **key light** — a sphere light above
     and to the side of the camera, sized from the scene's bounds so that its penumbrae are
     visible, with a radiance that makes a white diffuse surface facing it read ~0.8 on
-    display. When nothing lies under the asset: a large matte **ground plane** touching its
-    lowest point, so contact shadows and AO have a receiver. A stage that has its own lights
-    gets nothing (the built-in scenes are unchanged).
+    display; and then, when nothing lies under the asset, a large matte **ground plane**
+    touching its lowest point, so contact shadows and AO have a receiver. A stage that has
+    its own lights gets nothing — it is an authored shot, and a ground it did not ask for
+    would change its lighting and show in its camera (the built-in scenes are unchanged).
 ``none``
     Nothing is added.
 ``PATH``
@@ -132,7 +133,8 @@ def auto_rig(scene: Scene) -> AutoRig:
             f"{kind} in the stage: the evaluation rig added key light {KEY_LIGHT} (sphere, radius {r:.3g} m, "
             f"{distance:.3g} m from the scene's centre, radiance {L:.4g}); --rig none adds nothing"
         )
-    if not has_ground(scene.meshes, bounds):
+    # A stage with its own lights is an authored shot: it gets no geometry it did not ask for.
+    if lights and not has_ground(scene.meshes, bounds):
         half = GROUND_HALF_SIZE * radius
         local = shapes.tessellate_plane(2 * half, 2 * half, axis="Y")
         at = shapes.translate(centre[0], float(bounds[0][1]), centre[2])
