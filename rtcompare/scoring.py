@@ -22,6 +22,8 @@ the images before that fill.
 
 from __future__ import annotations
 
+import functools
+
 import dataclasses
 import math
 import shlex
@@ -473,6 +475,18 @@ def default_scene_loader() -> Callable[[Any], Any]:
     from .scene import load_scene
 
     return load_scene
+
+
+def with_rig(loader: Callable[..., Any], rig: str) -> Callable[[Any], Any]:
+    """``loader`` with the evaluation rig ``rig`` (``auto``, the loader's default, changes nothing)."""
+    return loader if rig == "auto" else functools.partial(loader, rig=rig)
+
+
+def with_subdiv_level(loader: Callable[..., Any], level: int) -> Callable[[Any], Any]:
+    """``loader`` refining subdivision surfaces ``level`` times (the default level changes nothing)."""
+    from .cli_options import DEFAULT_SUBDIV_LEVEL
+
+    return loader if level == DEFAULT_SUBDIV_LEVEL else functools.partial(loader, subdiv_level=level)
 
 
 def rebuild_command(scene: Any, aov: str | None = None, *, force: bool = False, root: str | Path | None = None) -> str:

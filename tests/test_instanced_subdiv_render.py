@@ -148,8 +148,9 @@ def test_usd_wg_subdivision_meshes_masks_match(shared_scenes, rel):
     path = shared_scenes / MESHES / rel
     if not path.is_file():
         pytest.skip(f"{path} not found")
-    scene = load_scene(path)
-    cage = load_scene(path, subdiv_level=0)
+    # rig none: the asset alone (the evaluation rig would add a ground plane to the mask)
+    scene = load_scene(path, rig="none")
+    cage = load_scene(path, rig="none", subdiv_level=0)
     # each level splits a quad into 4 quads (8 triangles for 2) and a triangle into 4
     assert scene.triangle_count == 4 * cage.triangle_count
     _assert_masks_agree(close_up(scene))
@@ -162,8 +163,8 @@ def test_usd_wg_normals_types_load_as_subdivision_surfaces(shared_scenes):
     path = shared_scenes / MESHES / "normals_types/normalsTypes.usda"
     if not path.is_file():
         pytest.skip(f"{path} not found")
-    scene = load_scene(path)
-    cage = load_scene(path, subdiv_level=0)
+    scene = load_scene(path, rig="none")
+    cage = load_scene(path, rig="none", subdiv_level=0)
     assert scene.triangle_count == 4 * cage.triangle_count
     assert sum("normals ignored on subdivision surfaces" in w for w in scene.warnings) == 1
     assert any("/World/int:" in w and "not an array of 3-vectors" in w for w in cage.warnings)

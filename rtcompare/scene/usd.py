@@ -95,7 +95,7 @@ from .provenance import stage_provenance
 from . import subdivision
 
 # --subdiv-level's default and bound live with the option (one place, no numpy import there).
-from .cli import DEFAULT_SUBDIV_LEVEL, MAX_SUBDIV_LEVEL  # noqa: E402
+from ..cli_options import DEFAULT_SUBDIV_LEVEL, parse_subdiv_level  # noqa: E402
 
 # UsdPreviewSurface inputs → (Material field, kind, UsdPreviewSurface default).
 _SURFACE_INPUTS = {
@@ -178,23 +178,11 @@ class _Context:
 # --------------------------------------------------------------------------- entry point
 
 
-def check_subdiv_level(level) -> int:
-    """``level`` as an int in [0, MAX_SUBDIV_LEVEL]; SettingsError naming the option otherwise."""
-    from ..errors import SettingsError
-
-    if isinstance(level, bool) or not isinstance(level, (int, np.integer, str)):
-        raise SettingsError(f"--subdiv-level: expected an integer from 0 to {MAX_SUBDIV_LEVEL}, got {level!r}")
-    text = str(level).strip()
-    if not text.isdigit() or not 0 <= int(text) <= MAX_SUBDIV_LEVEL:
-        raise SettingsError(f"--subdiv-level: expected an integer from 0 to {MAX_SUBDIV_LEVEL}, got {level!r}")
-    value = int(text)
-    return value
-
-
 def load_scene(
     path_or_name: str | os.PathLike,
     *,
     texture_cache: TextureCache | None = None,
+    rig: str = "auto",
     subdiv_level: int = DEFAULT_SUBDIV_LEVEL,
 ) -> Scene:
     """Load a built-in scene by name, or a USD file (.usd/.usda/.usdc/.usdz) by path.
@@ -205,6 +193,10 @@ def load_scene(
         A name from :data:`rtcompare.scene.builtin.BUILTIN_SCENES` or a path.
     texture_cache : TextureCache, optional
         Share decoded images between several loads.
+    rig : {"auto", "none"} or str
+        The evaluation rig (:mod:`rtcompare.scene.rig`): ``"auto"`` adds a key light to a
+        stage without lights and a ground under an asset that has none; ``"none"`` adds
+        nothing; a USD layer's path composes that layer over the asset.
     subdiv_level : int
         Uniform refinement steps for subdivision surfaces (0 = the cage).
 
@@ -220,16 +212,21 @@ def load_scene(
         The file is missing, not USD, malformed, has no renderable geometry, or
         a prim holds NaN/inf points (the message names the file or the prim).
     """
-    subdiv_level = check_subdiv_level(subdiv_level)
+    from . import rig as rig_mod
+
+    subdiv_level = parse_subdiv_level(subdiv_level)
     path = resolve_scene_path(path_or_name)
+    rig = rig_mod.parse_rig(str(rig))
     pxr = _pxr()
     # USD's own warnings (unresolved references, bad metadata...) are collected
     # into Scene.warnings instead of being printed to stderr.
     delegate = pxr.UsdUtils.CoalescingDiagnosticDelegate()
     try:
-        return _load(pxr, path, scene_name(path_or_name), texture_cache, delegate, subdiv_level)
+        scene = _load(pxr, path, scene_name(path_or_name), texture_cache, delegate,
+                      rig_layer=None if rig in rig_mod.RIG_MODES else Path(rig), subdiv_level=subdiv_level)
     finally:
         del delegate
+    return rig_mod.apply_auto_rig(scene) if rig == "auto" else scene
 
 
 def _usd_diagnostics(delegate) -> list[str]:
@@ -243,8 +240,9 @@ def _usd_diagnostics(delegate) -> list[str]:
     return out
 
 
-def _load(pxr, path: Path, name: str, texture_cache, delegate, subdiv_level: int = DEFAULT_SUBDIV_LEVEL) -> Scene:
-    Usd, UsdGeom, Tf = pxr.Usd, pxr.UsdGeom, pxr.Tf
+def _load(pxr, path: Path, name: str, texture_cache, delegate, rig_layer: Path | None = None,
+          subdiv_level: int = DEFAULT_SUBDIV_LEVEL) -> Scene:
+    Usd, UsdGeom, Tf, Sdf = pxr.Usd, pxr.UsdGeom, pxr.Tf, pxr.Sdf
     if path.suffix.lower() not in USD_SUFFIXES:
         raise SceneError(f"{path}: not a USD file (expected {', '.join(USD_SUFFIXES)})")
     try:
@@ -253,6 +251,16 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate, subdiv_level: int
         raise SceneError(f"{path}: cannot open as USD: {_tf_message(exc)}") from None
     if stage is None:
         raise SceneError(f"{path}: cannot open as USD")
+    rig = None
+    if rig_layer is not None:
+        try:
+            rig = Sdf.Layer.FindOrOpen(str(rig_layer.resolve()))
+        except Tf.ErrorException as exc:
+            raise SceneError(f"--rig {rig_layer}: cannot open as USD: {_tf_message(exc)}") from None
+        if rig is None:
+            raise SceneError(f"--rig {rig_layer}: cannot open as USD")
+        # A sublayer of the session layer: stronger than anything the asset says.
+        stage.GetSessionLayer().subLayerPaths.append(rig.identifier)
     up = UsdGeom.GetStageUpAxis(stage)
     mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
     if up not in ("Y", "Z"):
@@ -273,7 +281,15 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate, subdiv_level: int
     lights: list = []
     cameras: list = []
     subdiv: list[str] = []
+    def from_rig(prim) -> bool:
+        spec = rig.GetPrimAtPath(prim.GetPath()) if rig is not None else None
+        return bool(spec) and spec.specifier == Sdf.SpecifierDef
+
+    rig_parts: list[str] = []
     for prim in _renderable_prims(ctx):
+        if rig is not None and from_rig(prim):
+            kind = "camera" if prim.IsA(UsdGeom.Camera) else "light" if _is_light(pxr, prim) else "geometry"
+            rig_parts.append(f"{kind} {prim.GetPath()} (from {rig_layer.name})")
         if prim.IsA(UsdGeom.Camera):
             cameras.append(prim)
         elif prim.IsA(UsdGeom.PointInstancer):
@@ -320,7 +336,9 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate, subdiv_level: int
     for w in _usd_diagnostics(delegate):
         ctx.warn(w)
     bounds = np.stack([np.min([m.bounds[0] for m in meshes], axis=0), np.max([m.bounds[1] for m in meshes], axis=0)])
-    camera = _camera(ctx, pxr, cameras, bounds)
+    # The rig's own camera wins over the asset's.
+    cameras = [c for c in cameras if from_rig(c)] + [c for c in cameras if not from_rig(c)]
+    camera = _camera(ctx, pxr, cameras, bounds, prefer_listed=rig is not None and any(from_rig(c) for c in cameras))
     for m in meshes:
         if m.instances is not None:
             continue  # (instanced copies: their winding is per copy; not checked)
@@ -339,10 +357,21 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate, subdiv_level: int
         warnings=tuple(ctx.warnings),
         meters_per_unit=mpu,
         up_axis=up,
-        # The level changes only subdivided meshes: recorded only when there is one, so the
-        # keys of stages without subdivision surfaces stay what they were.
-        provenance=stage_provenance(stage, path, ctx.assets, ctx.missing_assets, options={"subdiv_level": ctx.subdiv_level} if subdiv else None),
+        # The subdivision level changes only subdivided meshes: recorded only when there is
+        # one, so the keys of stages without subdivision surfaces stay what they were.
+        provenance=stage_provenance(stage, path, ctx.assets, ctx.missing_assets, options=_options(rig is not None, ctx.subdiv_level if subdiv else None)),
+        rig=tuple(rig_parts),
     )
+
+
+def _options(rig_layer: bool, subdiv_level: int | None) -> dict | None:
+    """Loader options for the key (None when none applies)."""
+    out = {}
+    if rig_layer:
+        out["rig"] = "layer"
+    if subdiv_level is not None:
+        out["subdiv_level"] = subdiv_level
+    return out or None
 
 
 def _renderable_prims(ctx: _Context):
@@ -1151,10 +1180,10 @@ def _bound_camera_path(stage) -> str | None:
     return str(bound) if bound else None
 
 
-def _camera(ctx: _Context, pxr, cameras: list, bounds: np.ndarray) -> Camera:
+def _camera(ctx: _Context, pxr, cameras: list, bounds: np.ndarray, prefer_listed: bool = False) -> Camera:
     UsdGeom = pxr.UsdGeom
     prim = None
-    bound = _bound_camera_path(ctx.stage)
+    bound = None if prefer_listed else _bound_camera_path(ctx.stage)
     if bound:
         candidate = ctx.stage.GetPrimAtPath(bound)
         if candidate and candidate.IsA(UsdGeom.Camera):
