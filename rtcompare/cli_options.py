@@ -65,10 +65,20 @@ def parse_subdiv_level(value) -> int:
     return int(text)
 
 
+def _subdiv_level_type(text: str) -> int:
+    # argparse turns ArgumentTypeError into its one-line "argument --subdiv-level: ..." error.
+    import argparse
+
+    try:
+        return parse_subdiv_level(text)
+    except SettingsError:
+        raise argparse.ArgumentTypeError(f"expected an integer from 0 to {MAX_SUBDIV_LEVEL}, got {text!r}") from None
+
+
 def add_subdiv_level_argument(parser) -> None:
     """Add ``--subdiv-level N`` (refinement steps of subdivision surfaces; 0 = the cage)."""
     parser.add_argument(
-        "--subdiv-level", type=parse_subdiv_level, default=DEFAULT_SUBDIV_LEVEL, metavar="N",
+        "--subdiv-level", type=_subdiv_level_type, default=DEFAULT_SUBDIV_LEVEL, metavar="N",
         help=(f"refine subdivision surfaces (catmullClark, loop, bilinear) N times before rendering "
               f"(0 = draw the cage; default {DEFAULT_SUBDIV_LEVEL}, at most {MAX_SUBDIV_LEVEL})"),
     )

@@ -413,7 +413,7 @@ def test_usd_warnings_become_scene_warnings_not_stderr(tmp_path, capfd):
     assert "not_there" not in capfd.readouterr().err
 
 
-def test_point_instancers_are_skipped_with_their_prototypes(tmp_path):
+def test_point_instancer_prototypes_are_drawn_only_as_instances(tmp_path):
     body = TRIANGLE + """
 def PointInstancer "Scatter"
 {
@@ -427,8 +427,11 @@ def PointInstancer "Scatter"
 }
 """
     scene = load_scene(write_stage(tmp_path, body))
-    assert [m.name for m in scene.meshes] == ["/Tri"]
-    assert any("/Scatter" in w and "PointInstancer" in w for w in scene.warnings)
+    # the prototype is stored once and drawn at the two positions, never in place
+    assert [(m.name, m.instance_count) for m in scene.meshes] == [("/Tri", 1), ("/Scatter/Protos/Tri", 2)]
+    inst = scene.meshes[1]
+    np.testing.assert_allclose(inst.instances[:, :3, 3], [(0, 0, 0), (5, 0, 0)])
+    assert not any("PointInstancer" in w for w in scene.warnings)
 
 
 def test_hole_faces_are_dropped(tmp_path):
