@@ -248,3 +248,12 @@ def test_instanced_scene_hash_differs_from_the_cage(tmp_path):
     b = load_scene(write_stage(tmp_path, INSTANCER.replace("(0, 2, 0), (-2, 0, 0)", "(0, 2.5, 0), (-2, 0, 0)"), name="b"))
     assert a.derived_hash() != b.derived_hash()
     assert a.content_hash() != b.content_hash()
+
+
+def test_point_instancer_stage_key_records_it(tmp_path):
+    # References of such a stage rendered while instancers were skipped are stale; stages
+    # without one keep their keys (no option entry).
+    scene = load_scene(write_stage(tmp_path, INSTANCER))
+    assert ("option", "point_instancer", "1") in scene.provenance
+    plain = load_scene(write_stage(tmp_path, 'def Cube "Box"\n{\n}\n', name="plain"))
+    assert not any(kind == "option" for kind, _, _ in plain.provenance)

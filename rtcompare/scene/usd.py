@@ -30,6 +30,13 @@ Conventions and choices (what a user may want to know):
   normals are ignored, as USD specifies for subdivision surfaces, and smooth normals
   computed on the refined mesh. ``subdiv_level = 0`` keeps the cage (with a warning).
   The level is part of the scene's key only when the stage has a subdivided mesh.
+- PointInstancers: every gprim under a prototype becomes one :class:`Mesh` in its own
+  space with ``instances`` = the world transforms of its copies
+  (``ComputeInstanceTransformsAtTime`` with the prototype root's transform: positions,
+  orientations, scales; ``invisibleIds``/``inactiveIds`` dropped; nested instancers
+  multiply), so both renderers store it once. Prototypes keep their own transforms and
+  materials and are never drawn in place; lights and cameras in prototypes are skipped
+  with a warning; velocities are ignored (every attribute is read at one time).
 - Implicit Cube, Sphere, Cylinder, Cone, Capsule and Plane are tessellated by
   :mod:`rtcompare.scene.shapes`.
 - Only ``default`` and ``render`` purposes are loaded; invisible prims and their
@@ -281,6 +288,7 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate, rig_layer: Path |
     lights: list = []
     cameras: list = []
     subdiv: list[str] = []
+    instancers: list[str] = []
     def from_rig(prim) -> bool:
         spec = rig.GetPrimAtPath(prim.GetPath()) if rig is not None else None
         return bool(spec) and spec.specifier == Sdf.SpecifierDef
@@ -293,6 +301,7 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate, rig_layer: Path |
         if prim.IsA(UsdGeom.Camera):
             cameras.append(prim)
         elif prim.IsA(UsdGeom.PointInstancer):
+            instancers.append(str(prim.GetPath()))
             meshes.extend(_point_instancer(ctx, pxr, prim, ctx.world(prim)[None], subdiv))
         elif prim.IsA(UsdGeom.Gprim):
             if prim.HasAPI(pxr.UsdLux.LightAPI):
@@ -357,20 +366,28 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate, rig_layer: Path |
         warnings=tuple(ctx.warnings),
         meters_per_unit=mpu,
         up_axis=up,
-        # The subdivision level changes only subdivided meshes: recorded only when there is
-        # one, so the keys of stages without subdivision surfaces stay what they were.
-        provenance=stage_provenance(stage, path, ctx.assets, ctx.missing_assets, options=_options(rig is not None, ctx.subdiv_level if subdiv else None)),
+        # The subdivision level changes only subdivided meshes and PointInstancers were skipped
+        # before version 1 of their loading: each is recorded only when the stage has one, so
+        # the keys of other stages (every committed one) stay what they were.
+        provenance=stage_provenance(stage, path, ctx.assets, ctx.missing_assets,
+                                    options=_options(rig is not None, ctx.subdiv_level if subdiv else None, bool(instancers))),
         rig=tuple(rig_parts),
     )
 
 
-def _options(rig_layer: bool, subdiv_level: int | None) -> dict | None:
+#: Version of PointInstancer loading, in the key of stages that have one (0: skipped).
+POINT_INSTANCER_VERSION = 1
+
+
+def _options(rig_layer: bool, subdiv_level: int | None, instancers: bool = False) -> dict | None:
     """Loader options for the key (None when none applies)."""
     out = {}
     if rig_layer:
         out["rig"] = "layer"
     if subdiv_level is not None:
         out["subdiv_level"] = subdiv_level
+    if instancers:
+        out["point_instancer"] = POINT_INSTANCER_VERSION
     return out or None
 
 
