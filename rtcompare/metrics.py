@@ -246,3 +246,124 @@ def abs_error_map(image: np.ndarray, reference: np.ndarray, *, channel_axis: int
     """
     a, b = _check_pair(image, reference, channel_axis)
     return np.abs(a - b).mean(axis=2)
+
+
+def _gaussian_window() -> np.ndarray:
+    """(11, 11) float64 normalised Gaussian weights of the SSIM window (σ = 1.5, truncate 3.5, as scikit-image)."""
+    radius = int(3.5 * SSIM_SIGMA + 0.5)
+    x = np.arange(-radius, radius + 1, dtype=np.float64)
+    g = np.exp(-0.5 * (x / SSIM_SIGMA) ** 2)
+    g /= g.sum()
+    return np.outer(g, g)
+
+
+def ssim_ceiling_map(reference: np.ndarray, variance: np.ndarray, *, data_range: float, channel_axis: int | None) -> np.ndarray:
+    """Per-pixel expected SSIM of the noise-free image against a noisy reference.
+
+    Parameters
+    ----------
+    reference : (H, W) or (H, W, C) float
+        The reference y = z + n in metric space (display values or the scalar AOV).
+    variance : same shape as ``reference``, float
+        Per-pixel variance of its noise n, in the same space (0 where exact).
+    data_range : float
+    channel_axis : {None, -1}
+
+    Returns
+    -------
+    (H, W) float64
+        Local SSIM the converged image z is expected to score (channel maps averaged).
+
+    Notes
+    -----
+    Wang et al. (2004) SSIM with the window of :func:`ssim_map` (normalised Gaussian
+    weights wᵢ, σ = 1.5, population statistics, C1 = (K1·L)², C2 = (K2·L)²). Let the
+    reference be y = z + n with independent zero-mean noise of variance vᵢ, and
+    write a = Σ wᵢ vᵢ and b = Σ wᵢ² vᵢ. Over the noise,
+
+        E[μ_y] = μ_z,   E[μ_y²] = μ_z² + b,
+        E[σ_zy] = σ_z²,  E[σ_y²] = σ_z² + a − b,
+
+    so, taking the ratio of expectations (first order in the noise),
+
+        SSIM(z, y) ≈ (2μ_z² + C1) / (2μ_z² + b + C1) · (2σ_z² + C2) / (2σ_z² + (a − b) + C2).
+
+    z is unknown; its local moments are estimated from the reference itself,
+    μ_z² = max(μ_y² − b, 0) and σ_z² = max(σ_y² − (a − b), 0). In a flat region
+    (σ_z = 0) the ceiling is C2 / (C2 + a − b) ≈ C2 / (C2 + σ²): a reference with
+    σ = 0.005 caps SSIM near 0.97 however good the image.
+
+    This is the score of the converged image. An image that does not know the
+    reference's noise cannot do better in expectation, except by a second-order
+    amount (a slightly contrast-stretched z trades structure for the noise term);
+    the reference itself would score 1, and a denoised copy of it could exceed the
+    ceiling, which is why the ceiling bounds renderers, not post-processed references.
+    """
+    from scipy.ndimage import correlate
+
+    y = _as_hwc(reference, "reference").astype(np.float64)
+    v = _as_hwc(variance, "variance").astype(np.float64)
+    if y.shape != v.shape:
+        raise MetricError(f"reference and variance differ in shape: {y.shape} vs {v.shape}")
+    if channel_axis is None and y.shape[2] != 1:
+        raise MetricError(f"channel_axis=None needs a single-channel image, got {y.shape[2]} channels")
+    if min(y.shape[:2]) < 11:
+        raise MetricError(f"SSIM needs images of at least 11×11 pixels (the Gaussian window), got {y.shape[1]}×{y.shape[0]}")
+    w = _gaussian_window()
+    c1 = (SSIM_K1 * data_range) ** 2
+    c2 = (SSIM_K2 * data_range) ** 2
+    out = np.zeros(y.shape[:2], dtype=np.float64)
+    v = np.maximum(v, 0.0)
+    for c in range(y.shape[2]):
+        yc, vc = y[:, :, c], v[:, :, c]
+        # scikit-image filters with mode="reflect" (scipy's gaussian_filter); so do we.
+        mu = correlate(yc, w, mode="reflect")
+        var_y = correlate(yc * yc, w, mode="reflect") - mu * mu
+        a = correlate(vc, w, mode="reflect")
+        b = correlate(vc, w * w, mode="reflect")
+        mu_z2 = np.maximum(mu * mu - b, 0.0)
+        noise = np.maximum(a - b, 0.0)
+        var_z = np.maximum(var_y - noise, 0.0)
+        out += (2 * mu_z2 + c1) / (2 * mu_z2 + b + c1) * (2 * var_z + c2) / (2 * var_z + noise + c2)
+    return out / y.shape[2]
+
+
+def ssim_ceiling(reference: np.ndarray, variance: np.ndarray, mask: np.ndarray | None = None, *, data_range: float, channel_axis: int | None) -> float:
+    """The best SSIM an image can be expected to reach against a noisy reference, over the mask.
+
+    Parameters
+    ----------
+    reference : (H, W) or (H, W, C) float
+        In metric space.
+    variance : same shape, float
+        Per-pixel noise variance of ``reference`` in metric space. Pixels whose
+        values the scorer copies into both images (outside the mask) carry 0.
+    mask : (H, W) or (H, W, 1) bool, optional
+    data_range : float
+    channel_axis : {None, -1}
+
+    Returns
+    -------
+    float
+        Mean of :func:`ssim_ceiling_map` over the mask, in (0, 1].
+
+    Notes
+    -----
+    See :func:`ssim_ceiling_map` for the derivation (Wang et al. 2004 SSIM, the
+    expected score of the converged image). Two scores closer than ``1 − ceiling``
+    cannot be ranked by this reference: that is the amount its noise takes from a
+    perfect image, and images with errors of their own lose less of it.
+    """
+    cmap = ssim_ceiling_map(reference, variance, data_range=data_range, channel_axis=channel_axis)
+    m = _as_mask(mask, cmap.shape)
+    return float(cmap[m].mean())
+
+
+def within_noise(a: float, b: float, ceiling: float | None) -> bool:
+    """Whether two SSIM scores against one reference are closer than its noise allows ranking.
+
+    ``|a − b| < 1 − ceiling`` (see :func:`ssim_ceiling`); False without a ceiling.
+    """
+    if ceiling is None or not all(math.isfinite(x) for x in (a, b, ceiling)):
+        return False
+    return abs(a - b) < (1.0 - ceiling)

@@ -96,6 +96,10 @@ class Score:
     floor_ssim, floor_psnr : float or None
         The reference's own noise floor (SSIM / PSNR of the reference against
         the truth, estimated from two independent halves), as stored.
+    ceiling_ssim : float or None
+        The best SSIM an image can be expected to reach against this reference over
+        this effect's mask, from the reference's per-pixel variance
+        (:func:`rtcompare.metrics.ssim_ceiling`); None when the reference has no variance.
     settings_digest : str
         :meth:`RenderSettings.digest` of the settings the GL image was rendered with.
     mask_fraction : float
@@ -118,6 +122,7 @@ class Score:
     psnr: float
     floor_ssim: float | None = None
     floor_psnr: float | None = None
+    ceiling_ssim: float | None = None
     settings_digest: str = ""
     mask_fraction: float = 1.0
     gl_timings: Mapping[str, float] = field(default_factory=dict)
@@ -148,6 +153,7 @@ class Score:
             "psnr": _json_float(self.psnr),
             "floor_ssim": _json_float(self.floor_ssim),
             "floor_psnr": _json_float(self.floor_psnr),
+            "ceiling_ssim": _json_float(self.ceiling_ssim),
             "settings_digest": self.settings_digest,
             "mask_fraction": self.mask_fraction,
             "gl_timings_ms": dict(self.gl_timings),
@@ -167,6 +173,7 @@ class Score:
             psnr=_from_json_float(d["psnr"]),
             floor_ssim=_from_json_float(d.get("floor_ssim")),
             floor_psnr=_from_json_float(d.get("floor_psnr")),
+            ceiling_ssim=_from_json_float(d.get("ceiling_ssim")),
             settings_digest=d.get("settings_digest", ""),
             mask_fraction=float(d.get("mask_fraction", 1.0)),
             gl_timings=dict(d.get("gl_timings_ms", {})),
@@ -319,6 +326,7 @@ def score_images(
         )
     floor_psnr = _opt_float(getattr(reference, "floor_psnr", None))
     floor_ssim = _opt_float(getattr(reference, "floor_ssim", None))
+    ceiling = reference_ceiling(reference, eff, display_params, mask)
     warnings = []
     target = floor_target(reference)
     if floor_psnr is not None and floor_psnr < target:
@@ -331,6 +339,7 @@ def score_images(
         psnr=psnr,
         floor_ssim=floor_ssim,
         floor_psnr=floor_psnr,
+        ceiling_ssim=ceiling,
         settings_digest=settings_digest,
         mask_fraction=float(mask.mean()),
         gl_timings=dict(gl_timings or {}),
@@ -339,6 +348,64 @@ def score_images(
         warnings=tuple(warnings),
         maps=maps,
     )
+
+
+#: (ids of the reference image and variance, effect, display, mask digest) -> ((image, variance) kept alive, ceiling).
+_CEILINGS: dict[tuple, tuple[tuple, float | None]] = {}
+_CEILINGS_MAX = 64
+
+
+def metric_variance(reference: ReferenceLike, effect: Effect, display: DisplayParams) -> np.ndarray | None:
+    """(H, W, C) float64 per-pixel variance of the reference in the effect's metric space, or None.
+
+    Display values: the variance is carried through the display transform by its secant
+    over ±σ, (f(x + σ) − f(x − σ))² / 4, which is f'(x)²·σ² where f is smooth and goes to
+    0 where f clips (a clipped pixel is exact on display).
+    """
+    var = getattr(reference, "variance", None)
+    if var is None:
+        return None
+    v = np.asarray(var, dtype=np.float64)
+    if v.ndim == 2:
+        v = v[:, :, None]
+    c = effect.channels
+    v = np.maximum(v[:, :, :c], 0.0)
+    if effect.space != SPACE_DISPLAY:
+        return v
+    x = np.asarray(reference.image, dtype=np.float64)
+    x = (x[:, :, None] if x.ndim == 2 else x)[:, :, :c]
+    sd = np.sqrt(v)
+    hi = display.apply(x + sd).astype(np.float64)
+    lo = display.apply(np.maximum(x - sd, 0.0)).astype(np.float64)
+    return (hi - lo) ** 2 / 4.0
+
+
+def reference_ceiling(reference: ReferenceLike, effect: Effect, display: DisplayParams, mask: np.ndarray) -> float | None:
+    """:func:`rtcompare.metrics.ssim_ceiling` of ``reference`` for ``effect`` over ``mask`` (cached).
+
+    Pixels outside the mask are copied from the reference into the scored image, so they
+    carry no noise; None when the reference has no variance.
+    """
+    img = reference.image
+    var = getattr(reference, "variance", None)
+    key = (id(img), id(var), effect.name, repr(display), hash(np.packbits(mask).tobytes()))
+    hit = _CEILINGS.get(key)
+    if hit is not None and hit[0][0] is img and hit[0][1] is var:
+        return hit[1]
+    v = metric_variance(reference, effect, display)
+    if v is None:
+        ceiling = None
+    else:
+        x = np.asarray(img, dtype=np.float64)
+        x = (x[:, :, None] if x.ndim == 2 else x)[:, :, : effect.channels]
+        y = display.apply(x) if effect.space == SPACE_DISPLAY else x
+        if effect.mask != MASK_ALL:
+            v = np.where(mask[:, :, None], v, 0.0)
+        ceiling = metrics.ssim_ceiling(y, v, mask, data_range=effect.data_range, channel_axis=effect.channel_axis)
+    if len(_CEILINGS) >= _CEILINGS_MAX:
+        _CEILINGS.clear()
+    _CEILINGS[key] = ((img, var), ceiling)
+    return ceiling
 
 
 def floor_target(reference: Any) -> float:

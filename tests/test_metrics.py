@@ -139,3 +139,73 @@ def test_data_range_and_channel_axis_are_keyword_only():
         metrics.masked_psnr(a, a, None, 1.0, None)  # type: ignore[misc]
     with pytest.raises(TypeError):
         metrics.masked_ssim(a, a, None)  # type: ignore[call-arg]
+
+
+# ------------------------------------------------------------------ SSIM ceiling (issue 13)
+
+
+def _truth(h=96, w=96):
+    yy, xx = np.mgrid[0:h, 0:w] / h
+    return (0.3 + 0.4 * xx + 0.2 * np.sin(12 * yy) + 0.2 * (xx > 0.6))[..., None], xx[..., None]
+
+
+def test_ssim_ceiling_of_an_exact_reference_is_one():
+    z, _ = _truth()
+    assert metrics.ssim_ceiling(z, np.zeros_like(z), data_range=1.0, channel_axis=None) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_ssim_ceiling_of_a_flat_field_is_the_closed_form():
+    """σ_z = 0: C2 / (C2 + σ²(1 − Σw²)) times the luminance term (2μ² + C1) / (2μ² + σ²Σw² + C1)."""
+    s, mu = 0.01, 0.5
+    y = np.full((40, 40, 1), mu)
+    v = np.full_like(y, s * s)
+    w2 = float((metrics._gaussian_window() ** 2).sum())
+    c1, c2 = (metrics.SSIM_K1) ** 2, (metrics.SSIM_K2) ** 2
+    mu_z2 = mu * mu - s * s * w2
+    want = (2 * mu_z2 + c1) / (2 * mu_z2 + s * s * w2 + c1) * c2 / (c2 + s * s * (1 - w2))
+    assert metrics.ssim_ceiling(y, v, data_range=1.0, channel_axis=None) == pytest.approx(want, rel=1e-9)
+
+
+@pytest.mark.parametrize("sigma", [0.002, 0.005, 0.01])
+def test_ssim_ceiling_matches_the_ssim_of_the_truth_against_noisy_references(sigma):
+    """Known truth z, Gaussian noise of known (spatially varying) variance: the ceiling
+    estimated from one noisy reference equals the mean SSIM(z, z + n) over many draws."""
+    rng = np.random.default_rng(7)
+    z, xx = _truth()
+    v = sigma**2 * (0.5 + xx)
+    draws = [metrics.masked_ssim(z, z + rng.normal(size=z.shape) * np.sqrt(v), None, data_range=1.0, channel_axis=None) for _ in range(12)]
+    y = z + rng.normal(size=z.shape) * np.sqrt(v)
+    ceiling = metrics.ssim_ceiling(y, v, data_range=1.0, channel_axis=None)
+    assert ceiling == pytest.approx(np.mean(draws), abs=max(4 * np.std(draws), 2e-4))
+    assert ceiling < 1.0
+
+
+def test_ssim_ceiling_colour_and_mask():
+    rng = np.random.default_rng(1)
+    z, xx = _truth(64, 64)
+    z3 = np.concatenate([z, 0.8 * z, 0.5 * z], axis=2)
+    v = np.full_like(z3, 0.01**2)
+    v[:, :32] = 0.0  # exact left half
+    mask = np.zeros((64, 64), bool)
+    mask[:, :20] = True
+    assert metrics.ssim_ceiling(z3, v, mask, data_range=1.0, channel_axis=-1) == pytest.approx(1.0, abs=1e-9)
+    mask[:] = False
+    mask[:, 44:] = True
+    assert metrics.ssim_ceiling(z3, v, mask, data_range=1.0, channel_axis=-1) < 0.99
+    with pytest.raises(metrics.MetricError):
+        metrics.ssim_ceiling(z3, v[:, :, :1], data_range=1.0, channel_axis=-1)
+    with pytest.raises(metrics.MetricError):
+        metrics.ssim_ceiling(z3, v, data_range=1.0, channel_axis=None)
+    del rng
+
+
+def test_within_noise_and_ties():
+    from rtcompare.report.pipeline import mark_ties
+
+    assert metrics.within_noise(0.960, 0.958, 0.997)  # 0.002 < 0.003
+    assert not metrics.within_noise(0.960, 0.950, 0.997)
+    assert not metrics.within_noise(0.960, 0.959, None)
+    assert mark_ties([0.95, 0.96, 0.958, 0.80], 0.997) == [False, True, True, False]
+    assert mark_ties([0.95, 0.96, 0.94], 0.997) == [False, False, False]  # a clear win
+    assert mark_ties([0.96], 0.5) == [False]
+    assert mark_ties([0.96, float("nan"), 0.9599], 0.999) == [True, False, True]

@@ -131,8 +131,8 @@ def test_report_json(report):
 def test_summary_markdown(report):
     out, _, _ = report
     md = (out / "summary.md").read_text(encoding="utf-8")
-    assert "## shadows" in md and "| scene | none | hard | pcf | pcss | reference floor |" in md
-    row = next(line for line in md.splitlines() if line.startswith("| alpha |") and "**" in line and line.count("|") == 7)
+    assert "## shadows" in md and "| scene | none | hard | pcf | pcss | reference floor | SSIM ceiling |" in md
+    row = next(line for line in md.splitlines() if line.startswith("| alpha |") and "**" in line and line.count("|") == 8)
     assert row.split("|")[5].strip().startswith("**")  # pcss column bold
     assert "ghost" in md and "## Skipped (1): this report is partial" in md
     assert "rtcompare references build ghost" in md

@@ -1,5 +1,6 @@
 """Scoring (rtcompare.scoring) with a synthetic renderer and store: masks, spaces, planning, errors."""
 
+import dataclasses
 import json
 import math
 
@@ -201,3 +202,22 @@ def test_score_scene_and_public_score(monkeypatch, store, scene, tmp_path):
     s2 = scoring.score("synthetic", "shadows", "pcf", profile, keep_maps=True)
     assert s2.settings_digest == RenderSettings().replace(**{"pcf.radius": 4.0, "shadows.technique": "pcf"}).digest()
     assert s2.maps is not None
+
+
+def test_scores_carry_the_references_ssim_ceiling(store):
+    """Issue 13: each score has the reference's SSIM ceiling; noisier references have lower
+    ones, the display transform carries the variance (shading), and a better reference
+    moves a noisy-reference score toward its ceiling."""
+    aovs, refs = _gl_from_refs(store)
+    for eff in EFFECTS:
+        s = score_images(aovs, refs[eff.ref_aov], eff, DisplayParams())
+        assert s.ceiling_ssim is not None and 0.9 < s.ceiling_ssim < 1.0, eff.name  # σ = 1e-3 linear
+        assert Score.from_dict(s.to_dict()).ceiling_ssim == pytest.approx(s.ceiling_ssim)
+    ref = refs["shading"]
+    ceilings = []
+    for var in (1e-6, 1e-4, 1e-3):
+        noisy = dataclasses.replace(ref, variance=np.full_like(ref.image, var))
+        ceilings.append(score_images(aovs, noisy, "shading", DisplayParams()).ceiling_ssim)
+    assert ceilings[0] > ceilings[1] > ceilings[2]
+    # no variance stored: no ceiling
+    assert score_images(aovs, dataclasses.replace(ref, variance=None), "shading", DisplayParams()).ceiling_ssim is None

@@ -147,7 +147,7 @@ def summary_tables(data: ReportData) -> list[dict[str, Any]]:
             if sec is None:
                 continue
             cells = {r.technique: r for r in sec.rows}
-            rows.append({"scene": sc, "cells": cells, "floor_ssim": sec.floor_ssim, "floor_psnr": sec.floor_psnr})
+            rows.append({"scene": sc, "cells": cells, "floor_ssim": sec.floor_ssim, "floor_psnr": sec.floor_psnr, "ceiling_ssim": sec.ceiling_ssim})
         if rows:
             out.append({"effect": eff, "techniques": eff.techniques, "rows": rows})
     return out
@@ -200,7 +200,7 @@ def report_json(data: ReportData) -> dict[str, Any]:
 
 
 def summary_markdown(data: ReportData) -> str:
-    """One Markdown table per effect: scene × technique SSIM / PSNR, best in bold, noise floor last."""
+    """One Markdown table per effect: scene × technique SSIM / PSNR, best in bold (ties marked ≈), noise floor and SSIM ceiling last."""
     lines = [
         f"# rtcompare report — {data.created}", "",
         f"Profile: {data.profile_source} (settings {data.profile.digest()}), wall time {data.wall_s:.1f} s.", "",
@@ -209,7 +209,7 @@ def summary_markdown(data: ReportData) -> str:
     for table in summary_tables(data):
         eff = table["effect"]
         techs = [t.name for t in table["techniques"]]
-        lines += [f"## {eff.name}", "", eff.description, "", "| scene | " + " | ".join(techs) + " | reference floor |", "|---" * (len(techs) + 2) + "|"]
+        lines += [f"## {eff.name}", "", eff.description, "", "| scene | " + " | ".join(techs) + " | reference floor | SSIM ceiling |", "|---" * (len(techs) + 3) + "|"]
         for row in table["rows"]:
             cells = []
             for t in techs:
@@ -218,11 +218,16 @@ def summary_markdown(data: ReportData) -> str:
                     cells.append("skipped" if r is not None and r.skip is not None else "–")
                     continue
                 txt = f"{fmt_ssim(r.score.ssim)} / {fmt_psnr(r.score.psnr)} dB"
-                cells.append(f"**{txt}**" if r.best else txt)
+                cells.append(f"**{txt}**" if r.best else (f"≈ {txt}" if r.tie else txt))
             floor = f"{fmt_ssim(row['floor_ssim'])} / {fmt_psnr(row['floor_psnr'])} dB"
-            lines.append(f"| {_md(row['scene'].name)} | " + " | ".join(cells) + f" | {floor} |")
+            lines.append(f"| {_md(row['scene'].name)} | " + " | ".join(cells) + f" | {floor} | {fmt_ssim(row['ceiling_ssim'])} |")
         lines.append("")
-    lines += ["SSIM / PSNR over each effect's mask; **bold**: best SSIM of the row.", ""]
+    lines += [
+        "SSIM / PSNR over each effect's mask; **bold**: best SSIM of the row; ≈: tied for best, "
+        "within the reference's noise (1 − SSIM ceiling) of each other. SSIM ceiling: the SSIM the "
+        "converged image is expected to score against this reference (rtcompare.metrics.ssim_ceiling).",
+        "",
+    ]
     if data.skipped:
         lines += [f"## Skipped ({len(data.skipped)}): this report is partial", ""]
         for sk in data.skipped:

@@ -20,6 +20,7 @@ neither a built-in nor a file is bad input and still raises.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import time
@@ -54,6 +55,25 @@ class Row:
     err_png: str = ""
     ssim_png: str = ""
     best: bool = False
+    # Within the reference's noise (1 − ceiling) of the row's best SSIM, with another
+    # score: the reference cannot rank them, so nobody wins (``best`` stays False).
+    tie: bool = False
+
+
+def mark_ties(ssims: list[float], ceiling: float | None) -> list[bool]:
+    """Which scores of a row tie for first place, given the reference's SSIM ceiling.
+
+    The best and the second best tie when they are within noise of each other
+    (:func:`rtcompare.metrics.within_noise`: closer than 1 − ceiling); every score
+    within noise of the best then shares the tie. No ceiling, or fewer than two
+    scores: no tie.
+    """
+    from ..metrics import within_noise
+
+    finite = sorted((x for x in ssims if math.isfinite(x)), reverse=True)
+    if len(finite) < 2 or not within_noise(finite[0], finite[1], ceiling):
+        return [False] * len(ssims)
+    return [math.isfinite(x) and within_noise(finite[0], x, ceiling) for x in ssims]
 
 
 @dataclass
@@ -63,6 +83,7 @@ class EffectSection:
     err_vmax: float = 1.0
     floor_ssim: float | None = None
     floor_psnr: float | None = None
+    ceiling_ssim: float | None = None
 
     @property
     def scored(self) -> list[Row]:
@@ -376,6 +397,9 @@ def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, n_ready: int
         scored = [by_pair[(eff.name, t.name)] for t in eff.techniques if (eff.name, t.name) in by_pair]
         sec.err_vmax = images.error_scale([s.maps.abs_error for s in scored], [s.maps.mask for s in scored])
         best = max((s.ssim for s in scored), default=None)
+        sec.ceiling_ssim = next((s.ceiling_ssim for s in scored if s.ceiling_ssim is not None), None)
+        tied = mark_ties([s.ssim for s in scored], sec.ceiling_ssim)
+        tied_ssims = {s.ssim for s, t in zip(scored, tied) if t}
         for t in eff.techniques:
             s = by_pair.get((eff.name, t.name))
             sk = skip_of.get((eff.name, t.name))
@@ -393,7 +417,8 @@ def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, n_ready: int
                         submit(f"{img_rel}/ssim_{eff.name}_{t.name}.png", images.apply_colormap(m.ssim, images.SSIM_MIN, 1.0, images.SSIM_CMAP, m.mask)),
                     )
                 row.err_png, row.ssim_png = map_images[key]
-                row.best = best is not None and len(scored) > 1 and s.ssim == best
+                row.tie = s.ssim in tied_ssims
+                row.best = best is not None and len(scored) > 1 and s.ssim == best and not row.tie
             sec.rows.append(row)
         rep.effects.append(sec)
     rep.reference_backend = reference_backends(scorer.loaded_references)
