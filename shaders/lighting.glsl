@@ -107,7 +107,8 @@ void main() {
     float ndh = max(dot(n, h), 0.0);
     vec3 fres = f0;
 #if FRESNEL
-    fres = f0 + (1.0 - f0) * pow(1.0 - max(dot(v, h), 0.0), 5.0);
+    // clamp: with the light at the eye v = h, and dot(v, h) can round above 1: pow(< 0, 5) is NaN
+    fres = f0 + (1.0 - f0) * pow(1.0 - clamp(dot(v, h), 0.0, 1.0), 5.0);
 #endif
     vec3 brdf = kd_r.rgb / PI + fres * ((expo + 8.0) / (8.0 * PI) * pow(ndh, expo));
     vec3 radiance = brdf * irr;

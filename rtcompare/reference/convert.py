@@ -28,7 +28,9 @@ Conventions (verified by the tests in ``tests/test_reference_convert.py``)
   ``specular = F0 / 0.08`` (F0 from the material's ior, 0.04 for ior 1.5 ↔ specular 0.5);
   the specular workflow maps the luminance of ``specular_color`` to ``specular`` with
   metallic 0 (principled has no coloured dielectric F0). Normal maps: ``normalmap`` with the
-  tangent-space texture re-encoded to [0, 1]. Cut-outs: ``mask`` with a binary,
+  tangent-space texture re-encoded to [0, 1]; triangles with mirrored uvs (tangent sign −1) get
+  the map with green negated, because Mitsuba's normal-map frame is always right-handed while
+  the Scene's bitangent follows +v (``_Builder._mesh_parts``). Cut-outs: ``mask`` with a binary,
   nearest-filtered opacity (opacity >= threshold), i.e. an alpha test, not a blend.
   Every BSDF is ``twosided`` (both renderers shade back faces).
 - SphereLight → ``sphere`` + ``area`` (radiance as given; ``treat_as_point`` → ``point`` of
@@ -200,7 +202,9 @@ class _Builder:
                 data = np.repeat(data[:, :, :1], 3, axis=2) if data.shape[2] < 3 else data[:, :, :3]
             else:
                 data = data[:, :, :1]
-            if kind == "normal":
+            if kind == "normal_mirrored":
+                data = data * np.array([1.0, -1.0, 1.0], np.float32)  # see _mesh_parts
+            if kind in ("normal", "normal_mirrored"):
                 data = data * 0.5 + 0.5  # normalmap decodes 2x − 1
             elif kind == "cutout":
                 raise AssertionError("cut-outs use _cutout_bitmap")
@@ -236,7 +240,7 @@ class _Builder:
 
     # ------------------------------------------------------------------ materials
 
-    def _bsdf(self, mat: Material) -> dict:
+    def _bsdf(self, mat: Material, mirrored: bool = False) -> dict:
         if mat.use_specular_workflow:
             spec = mat.specular_color
             if isinstance(spec, Texture):
@@ -257,7 +261,7 @@ class _Builder:
             "specular": specular,
         }
         if mat.normal is not None:
-            bsdf = {"type": "normalmap", "normalmap": self._texture(mat.normal, "normal", 3), "bsdf": bsdf}
+            bsdf = {"type": "normalmap", "normalmap": self._texture(mat.normal, "normal_mirrored" if mirrored else "normal", 3), "bsdf": bsdf}
         bsdf = {"type": "twosided", "bsdf": bsdf}
         if mat.opacity_threshold > 0.0:
             if isinstance(mat.opacity, Texture):
@@ -286,21 +290,45 @@ class _Builder:
 
     # ------------------------------------------------------------------ shapes
 
-    def _mesh(self, index: int, emission: bool):
+    def _mesh_parts(self, index: int, emission: bool) -> dict:
+        """``{name: mi.Mesh}`` of one Scene mesh: one shape, or two when a normal map meets mirrored uvs.
+
+        Mitsuba's ``normalmap`` builds its frame as (s, n × s, n) with s = ∂p/∂u: always
+        right-handed. The Scene's tangent frame (MikkTSpace-style, what GL uses) is
+        (t, w·(n × t), n), whose bitangent follows +v; where the uvs are mirrored
+        (tangent sign w = −1) the two differ by the sign of the bitangent, i.e. of the
+        map's green channel. Those triangles therefore become a shape of their own whose
+        normal map has green negated, and both renderers perturb towards the same side.
+        """
+        m = self.scene.meshes[index]
+        mat = self.scene.materials[m.material]
+        if mat.normal is None or m.tangents is None or m.uvs is None:
+            return {f"mesh{index}": self._mesh(index, emission, m.indices)}
+        w = np.asarray(m.tangents, dtype=np.float64)[:, 3][np.asarray(m.indices)]
+        mirrored = w.sum(axis=1) < 0.0  # a triangle's corners share one handedness but for degenerate uvs
+        if not mirrored.any():
+            return {f"mesh{index}": self._mesh(index, emission, m.indices)}
+        parts = {}
+        if (~mirrored).any():
+            parts[f"mesh{index}"] = self._mesh(index, emission, m.indices[~mirrored])
+        parts[f"mesh{index}m"] = self._mesh(index, emission, m.indices[mirrored], mirrored=True)
+        return parts
+
+    def _mesh(self, index: int, emission: bool, faces: np.ndarray, mirrored: bool = False):
         mi = self.mi
         m = self.scene.meshes[index]
         mat = self.scene.materials[m.material]
         props = mi.Properties()
-        props["bsdf"] = mi.load_dict(self._bsdf(mat))
+        props["bsdf"] = mi.load_dict(self._bsdf(mat, mirrored))
         if emission:
             em = self._emission(mat)
             if em is not None:
                 props["emitter"] = mi.load_dict(em)
         has_uv = m.uvs is not None
         mesh = mi.Mesh(
-            f"mesh{index}",
+            f"mesh{index}" + ("m" if mirrored else ""),
             vertex_count=int(m.positions.shape[0]),
-            face_count=int(m.indices.shape[0]),
+            face_count=int(faces.shape[0]),
             props=props,
             has_vertex_normals=True,
             has_vertex_texcoords=has_uv,
@@ -308,7 +336,7 @@ class _Builder:
         params = mi.traverse(mesh)
         params["vertex_positions"] = mi.Float(np.ascontiguousarray(m.positions, dtype=np.float32).reshape(-1))
         params["vertex_normals"] = mi.Float(np.ascontiguousarray(m.normals, dtype=np.float32).reshape(-1))
-        params["faces"] = mi.UInt32(np.ascontiguousarray(m.indices, dtype=np.uint32).reshape(-1))
+        params["faces"] = mi.UInt32(np.ascontiguousarray(faces, dtype=np.uint32).reshape(-1))
         if has_uv:
             params["vertex_texcoords"] = mi.Float(np.ascontiguousarray(m.uvs, dtype=np.float32).reshape(-1))
         params.update()
@@ -387,7 +415,7 @@ class _Builder:
         if meshes:
             for i in range(len(self.scene.meshes)):
                 if self.scene.meshes[i].triangle_count:
-                    d[f"mesh{i}"] = self._mesh(i, emission)
+                    d.update(self._mesh_parts(i, emission))
         if lights:
             d.update(self._lights())
         if dome:

@@ -1,0 +1,180 @@
+"""GL and reference agree where the technique is exact: texture lookups (issue 13, item 2).
+
+With a material whose principled BSDF *is* Lambert and a light that makes Blinn-Phong's
+and principled's differences vanish, the two renderers' ``shading`` AOVs must agree to
+≥ 45 dB; what is left to differ is only how each side looks up a texture (texel centre,
+V flip, wrap modes, st scale/offset, filtering, minification, tangent frames).
+
+The exact case: ``ior = 1`` (F0 = 0: neither side has a specular lobe), metallic 0, and a
+point light at the camera, so that at every pixel the light and view directions coincide
+(θ_d = 0). principled's diffuse is then base/π·[(1 − F_L/2)(1 − F_V/2) + R_R·(F_L + F_V +
+F_L·F_V·(R_R − 1))] with R_R = 2·roughness·cos²θ_d = 0.5 at roughness 0.25, which is
+exactly base/π for every F_L = F_V: Lambert, like GL's diffuse term.
+
+Neither side mipmaps: the reference traces one primary ray through each pixel centre and
+Mitsuba's ``bitmap`` has no ray differentials, so GL samples bilinearly without mipmaps
+(``LINEAR``/``LINEAR``) and both alias a minified texture in the same way, texel by texel.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from rtcompare import metrics
+from rtcompare.color import DisplayParams
+from rtcompare.gl import render_gl
+from rtcompare.reference import render_reference
+from rtcompare.scene import load_scene
+from rtcompare.scene import model as M
+from rtcompare.scene import shapes as S
+from rtcompare.settings import RenderSettings
+
+pytestmark = [pytest.mark.gl, pytest.mark.mitsuba]
+
+SIZE = 64
+MIN_PSNR = 45.0
+SETTINGS = RenderSettings().replace(**{"shadows.technique": "none", "ao.technique": "none"})
+
+
+def exact_material(mat: M.Material) -> M.Material:
+    """``mat`` with its textures and normal map, but a BSDF on which both renderers agree exactly."""
+    return dataclasses.replace(
+        mat, roughness=0.25, metallic=0.0, ior=1.0, use_specular_workflow=False, emissive_color=(0.0, 0.0, 0.0), opacity=1.0, opacity_threshold=0.0
+    )
+
+
+def headlight_scene(scene: M.Scene, brightness: float = 1.5) -> M.Scene:
+    """``scene`` with exact materials, lit only by a point light at its camera."""
+    eye = np.asarray(scene.camera.position, dtype=np.float64)
+    lo, hi = scene.bounds
+    d = float(np.linalg.norm((lo + hi) / 2.0 - eye))
+    r = 1e-3 * d
+    radiance = brightness * d * d / (math.pi * r * r)  # E = L·π·r²/d² ≈ brightness at the scene
+    light = M.SphereLight("headlight", tuple(eye), r, (radiance,) * 3, treat_as_point=True)
+    return dataclasses.replace(scene, materials=tuple(exact_material(m) for m in scene.materials), lights=(light,))
+
+
+def gl_vs_reference(scene: M.Scene, size: int = SIZE) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """(PSNR on display values over the covered pixels, GL display, reference display, mask)."""
+    gl = render_gl(scene, SETTINGS, size, size).aovs
+    ref = render_reference(scene, "shading", size, size, SETTINGS, spp=2)
+    dp = DisplayParams.for_scene(scene, SETTINGS)
+    a, b = dp.apply(gl["shading"]), dp.apply(ref.image)
+    mask = (ref.mask[:, :, 0] > 0.5) & (gl["mask"][:, :, 0] > 0.5)
+    assert mask.mean() > 0.2, "the test scene should fill the frame"
+    return metrics.masked_psnr(a, b, mask, data_range=1.0, channel_axis=-1), a, b, mask
+
+
+def checker(n: int, cell: int) -> np.ndarray:
+    """(n, n, 3) coloured checker with ``cell``-texel squares and a red top-left corner block."""
+    y, x = np.mgrid[0:n, 0:n]
+    c = ((x // cell + y // cell) % 2).astype(np.float32)
+    img = np.stack([0.1 + 0.8 * c, 0.15 + 0.5 * c, 0.9 - 0.8 * c], axis=-1)
+    img[: max(1, n // 8), : max(1, n // 8)] = (1.0, 0.0, 0.0)  # an orientation mark: a V flip shows
+    return img
+
+
+def plane_scene(tex: M.Texture, uv_scale=(1.0, 1.0), uv_offset=(0.0, 0.0), tilt_deg: float = 25.0, normal: M.Texture | None = None, mirror_u: bool = False) -> M.Scene:
+    g = S.tessellate_plane(1.0, 1.0, axis="Z", segments=2)
+    uv = np.asarray(g.uvs, dtype=np.float64) * np.asarray(uv_scale) + np.asarray(uv_offset)
+    if mirror_u:
+        uv[:, 0] = uv_scale[0] + 2 * uv_offset[0] - uv[:, 0]
+    g = dataclasses.replace(g, uvs=uv)
+    mesh = S.make_mesh("plane", g, S.rotate("X", -tilt_deg) @ S.rotate("Y", 15.0))
+    mat = M.Material("checker", diffuse_color=tex, roughness=0.25, ior=1.0, normal=normal)
+    cam = M.Camera("cam", S.look_at((0.0, 0.0, 1.25), (0.0, 0.0, 0.0)), 40.0, 40.0)
+    return headlight_scene(M.Scene("checker", (mesh,), (mat,), (), cam))
+
+
+CASES = {
+    # 16 texels over ~55 pixels: each texel ~3.5 pixels wide (texel centres, V flip, bilinear weights)
+    "magnified": dict(tex=dict(n=16, cell=1)),
+    # 256 one-texel squares over ~55 pixels: ~5 texels per pixel, aliased the same way on both sides
+    "minified": dict(tex=dict(n=256, cell=1)),
+    "repeat_scaled_offset": dict(tex=dict(n=32, cell=2, wrap="repeat"), uv_scale=(2.5, 1.75), uv_offset=(-0.7, 0.35)),
+    "clamp_scaled_offset": dict(tex=dict(n=32, cell=2, wrap="clamp"), uv_scale=(2.5, 1.75), uv_offset=(-0.7, 0.35)),
+    "mirror_scaled_offset": dict(tex=dict(n=32, cell=2, wrap="mirror"), uv_scale=(2.5, 1.75), uv_offset=(-0.7, 0.35)),
+    "black_scaled_offset": dict(tex=dict(n=32, cell=2, wrap="black"), uv_scale=(2.5, 1.75), uv_offset=(-0.7, 0.35)),
+    "grazing": dict(tex=dict(n=64, cell=1), tilt_deg=70.0),
+}
+
+
+BLACK_XFAIL = pytest.mark.xfail(
+    strict=True,
+    reason="Mitsuba's bitmap has no 'black' wrap mode: the converter uses clamp (and warns); GL returns black outside [0, 1]",
+)
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, marks=BLACK_XFAIL) if c.startswith("black") else c for c in sorted(CASES)])
+def test_checker_texture_gl_matches_reference(case):
+    spec = dict(CASES[case])
+    t = spec.pop("tex")
+    wrap = t.get("wrap", "repeat")
+    tex = M.Texture(checker(t["n"], t["cell"]), wrap_s=wrap, wrap_t=wrap)
+    psnr, a, b, mask = gl_vs_reference(plane_scene(tex, **spec))
+    assert psnr >= MIN_PSNR, f"{case}: GL vs reference shading {psnr:.1f} dB < {MIN_PSNR} dB (max |Δ| {np.abs(a - b)[mask].max():.3f})"
+
+
+def _bumps(n: int = 64) -> M.Texture:
+    """Tangent-space normals tilted along +u in one half of each cell and +v in the other."""
+    y, x = np.mgrid[0:n, 0:n]
+    t = np.zeros((n, n, 3), np.float32)
+    s = math.sin(0.5)
+    t[..., 0] = np.where((x // 8) % 2 == 0, s, -s)
+    t[..., 1] = np.where((y // 8) % 2 == 0, 0.6 * s, -0.6 * s)
+    t[..., 2] = 1.0
+    t /= np.linalg.norm(t, axis=-1, keepdims=True)
+    return M.Texture(t)
+
+
+@pytest.mark.parametrize("mirror_u", [False, True], ids=["uv", "mirrored_uv"])
+def test_normal_map_frames_agree(mirror_u):
+    """Mirrored uvs flip the tangent frame's handedness (tangent w = −1): both renderers must
+    perturb the normal towards the same side (Mitsuba's normalmap frame is right-handed, so
+    the converter negates green on those triangles)."""
+    tex = M.Texture(np.full((4, 4, 3), 0.7, np.float32))
+    scene = plane_scene(tex, normal=_bumps(), mirror_u=mirror_u, tilt_deg=35.0)
+    # light off the view axis, so that a wrong tilt changes the shading: the test is then
+    # not exact for the BRDF, but the normal map's structure must agree closely
+    assert (np.asarray(scene.meshes[0].tangents)[:, 3] < 0).all() == mirror_u
+    psnr, *_ = gl_vs_reference(scene)
+    assert psnr >= MIN_PSNR, f"GL vs reference shading with a normal map ({'mirrored' if mirror_u else 'plain'} uvs): {psnr:.1f} dB"
+
+
+# ------------------------------------------------------------------ usd-wg test assets (by path)
+
+WG = {
+    "TextureCoordinateTest": "TextureCoordinateTest/TextureCoordinateTest.usda",
+    "TextureTransformTest": "TextureTransformTest/TextureTransformTest.usd",
+    "NormalsTextureBiasAndScale": "NormalsTextureBiasAndScale/NormalsTextureBiasAndScale.usda",
+}
+
+
+WG_XFAIL = {
+    "TextureTransformTest": "UsdTransform2d (st scale/rotation/offset) is not implemented: the loader warns and both "
+    "renderers use the primvar as it is, so they agree with each other but not with the asset",
+    "NormalsTextureBiasAndScale": "its steep normal maps (tilts up to 69°) on rotated faces tilt some normals away from "
+    "the viewer: GL shades those 0 while Mitsuba's principled evaluates them as seen from behind (bright rims), and "
+    "their neighbours still differ (37.5 dB without those 8 % of pixels)",
+}
+
+
+@pytest.mark.shared
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=WG_XFAIL[n])) if n in WG_XFAIL else n for n in sorted(WG)])
+def test_usd_wg_texture_assets_gl_matches_reference(shared_scenes, name):
+    """The USD working group's texture assets, with their geometry, uvs, textures, wrap
+    modes, transforms and normal maps, under the exact BSDF and a headlight."""
+    path = shared_scenes / "usd-wg-test-assets" / WG[name]
+    if not path.is_file():
+        pytest.skip(f"{path} is not there (../shared/scenes/usd-wg-test-assets)")
+    loaded = load_scene(path)
+    unsupported = [w for w in loaded.warnings if "UsdTransform2d" in w]
+    assert not unsupported, unsupported[0]
+    scene = headlight_scene(loaded)
+    assert any(isinstance(getattr(m, f), M.Texture) for m in scene.materials for f in ("diffuse_color", "normal")), "the asset should be textured"
+    psnr, a, b, mask = gl_vs_reference(scene, 128)
+    assert psnr >= MIN_PSNR, f"{name}: GL vs reference shading {psnr:.1f} dB < {MIN_PSNR} dB (max |Δ| {np.abs(a - b)[mask].max():.3f})"
