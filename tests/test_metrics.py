@@ -209,3 +209,11 @@ def test_within_noise_and_ties():
     assert mark_ties([0.95, 0.96, 0.94], 0.997) == [False, False, False]  # a clear win
     assert mark_ties([0.96], 0.5) == [False]
     assert mark_ties([0.96, float("nan"), 0.9599], 0.999) == [True, False, True]
+
+
+def test_one_image_scored_twice_is_not_a_tie():
+    """``default`` is the same render as ``pcss``: equal scores of one image are no rivals."""
+    from rtcompare.report.pipeline import mark_ties
+
+    assert mark_ties([0.96, 0.90, 0.96], 0.997, ["a", "b", "a"]) == [False, False, False]
+    assert mark_ties([0.96, 0.959, 0.96], 0.997, ["a", "b", "a"]) == [True, True, True]

@@ -60,17 +60,24 @@ class Row:
     tie: bool = False
 
 
-def mark_ties(ssims: list[float], ceiling: float | None) -> list[bool]:
+def mark_ties(ssims: list[float], ceiling: float | None, renders: list[str] | None = None) -> list[bool]:
     """Which scores of a row tie for first place, given the reference's SSIM ceiling.
 
     The best and the second best tie when they are within noise of each other
     (:func:`rtcompare.metrics.within_noise`: closer than 1 − ceiling); every score
-    within noise of the best then shares the tie. No ceiling, or fewer than two
-    scores: no tie.
+    within noise of the best then shares the tie. ``renders`` (e.g. settings digests)
+    names the image each score is of: scores of one image count once (``default`` is
+    often the same render as a named technique, and is not its rival). No ceiling, or
+    fewer than two distinct images: no tie.
     """
     from ..metrics import within_noise
 
-    finite = sorted((x for x in ssims if math.isfinite(x)), reverse=True)
+    renders = renders if renders is not None else [str(i) for i in range(len(ssims))]
+    distinct: dict[str, float] = {}
+    for x, r in zip(ssims, renders):
+        if math.isfinite(x):
+            distinct.setdefault(r, x)
+    finite = sorted(distinct.values(), reverse=True)
     if len(finite) < 2 or not within_noise(finite[0], finite[1], ceiling):
         return [False] * len(ssims)
     return [math.isfinite(x) and within_noise(finite[0], x, ceiling) for x in ssims]
@@ -398,7 +405,7 @@ def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, n_ready: int
         sec.err_vmax = images.error_scale([s.maps.abs_error for s in scored], [s.maps.mask for s in scored])
         best = max((s.ssim for s in scored), default=None)
         sec.ceiling_ssim = next((s.ceiling_ssim for s in scored if s.ceiling_ssim is not None), None)
-        tied = mark_ties([s.ssim for s in scored], sec.ceiling_ssim)
+        tied = mark_ties([s.ssim for s in scored], sec.ceiling_ssim, [s.settings_digest for s in scored])
         tied_ssims = {s.ssim for s, t in zip(scored, tied) if t}
         for t in eff.techniques:
             s = by_pair.get((eff.name, t.name))
