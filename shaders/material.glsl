@@ -7,6 +7,9 @@
 
 #default TEX_FLAGS 0
 uniform ivec2 u_wrap[NUM_SLOTS];
+// Texture.st_transform per slot (UsdTransform2d), rows (a, b, c) and (d, e, f): applied before the wrap.
+uniform vec3 u_st_s[NUM_SLOTS];
+uniform vec3 u_st_t[NUM_SLOTS];
 uniform vec3 u_diffuse;
 uniform float u_metallic;
 uniform float u_dielectric_f0;  // from the material's ior (rtcompare.gl.maths.dielectric_f0)
@@ -32,6 +35,8 @@ float wrap1(float x, int mode, inout bool black) {
 
 vec4 tex(sampler2D s, vec2 st, int slot) {
     bool black = false;
+    vec3 h = vec3(st, 1.0);
+    st = vec2(dot(u_st_s[slot], h), dot(u_st_t[slot], h));
     ivec2 w = u_wrap[slot];
     vec2 uv = vec2(wrap1(st.x, w.x, black), wrap1(st.y, w.y, black));
     return black ? vec4(0.0) : texture(s, uv);

@@ -100,6 +100,8 @@ CASES = {
     "mirror_scaled_offset": dict(tex=dict(n=32, cell=2, wrap="mirror"), uv_scale=(2.5, 1.75), uv_offset=(-0.7, 0.35)),
     "black_scaled_offset": dict(tex=dict(n=32, cell=2, wrap="black"), uv_scale=(2.5, 1.75), uv_offset=(-0.7, 0.35)),
     "grazing": dict(tex=dict(n=64, cell=1), tilt_deg=70.0),
+    # UsdTransform2d: scale 1.5, 30° rotation, offset, then the wrap (Texture.st_transform)
+    "st_transform_mirror": dict(tex=dict(n=32, cell=2, wrap="mirror", rot=30.0)),
 }
 
 
@@ -115,8 +117,27 @@ def test_checker_texture_gl_matches_reference(case):
     t = spec.pop("tex")
     wrap = t.get("wrap", "repeat")
     tex = M.Texture(checker(t["n"], t["cell"]), wrap_s=wrap, wrap_t=wrap)
+    if "rot" in t:
+        c, s = math.cos(math.radians(t["rot"])), math.sin(math.radians(t["rot"]))
+        tex = dataclasses.replace(tex, st_transform=((1.5 * c, -1.5 * s, 0.3), (1.5 * s, 1.5 * c, -0.2)))
     psnr, a, b, mask = gl_vs_reference(plane_scene(tex, **spec))
     assert psnr >= MIN_PSNR, f"{case}: GL vs reference shading {psnr:.1f} dB < {MIN_PSNR} dB (max |Δ| {np.abs(a - b)[mask].max():.3f})"
+
+
+@pytest.mark.shared
+def test_usd_transform2d_is_loaded(shared_scenes):
+    """UsdTransform2d (scale, then rotation in degrees counter-clockwise, then translation) becomes
+    Texture.st_transform; the loader no longer falls back to the bare primvar."""
+    path = shared_scenes / "usd-wg-test-assets" / "TextureTransformTest" / "TextureTransformTest.usd"
+    if not path.is_file():
+        pytest.skip(f"{path} is not there")
+    scene = load_scene(path)
+    by_name = {m.name.rsplit("/", 1)[-1]: m.diffuse_color for m in scene.materials}
+    np.testing.assert_allclose(by_name["Offset_U_53148"].st_transform, ((1, 0, 0.5), (0, 1, 0)), atol=1e-7)
+    np.testing.assert_allclose(by_name["Scale_53156"].st_transform, ((1.5, 0, 0), (0, 1.5, -0.5)), atol=1e-7)
+    c, s = math.cos(math.radians(22.5)), math.sin(math.radians(22.5))
+    np.testing.assert_allclose(by_name["Rotation_53154"].st_transform, ((c, -s, 0.38268343), (s, c, 0.0761205)), atol=1e-6)
+    assert not [w for w in scene.warnings if "UsdTransform2d" in w]
 
 
 def _bumps(n: int = 64) -> M.Texture:
@@ -155,8 +176,6 @@ WG = {
 
 
 WG_XFAIL = {
-    "TextureTransformTest": "UsdTransform2d (st scale/rotation/offset) is not implemented: the loader warns and both "
-    "renderers use the primvar as it is, so they agree with each other but not with the asset",
     "NormalsTextureBiasAndScale": "its steep normal maps (tilts up to 69°) on rotated faces tilt some normals away from "
     "the viewer: GL shades those 0 while Mitsuba's principled evaluates them as seen from behind (bright rims), and "
     "their neighbours still differ (37.5 dB without those 8 % of pixels)",

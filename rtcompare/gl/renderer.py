@@ -445,16 +445,21 @@ class Renderer:
     def _bind_material(self, prog, mat: Material, first_unit: int = 0) -> None:
         flags = 0
         wraps = np.zeros((len(SLOTS), 2), np.int32)
+        st_s = np.tile(np.array([1.0, 0.0, 0.0], np.float32), (len(SLOTS), 1))
+        st_t = np.tile(np.array([0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
         for i, slot in enumerate(SLOTS):
             value = getattr(mat, _SLOT_FIELDS[slot])
             tex = value if isinstance(value, Texture) else None
             if tex is not None:
                 flags |= 1 << i
                 wraps[i] = (WRAPS.index(tex.wrap_s), WRAPS.index(tex.wrap_t))
+                st_s[i], st_t[i] = tex.st_transform
                 prog.bind_sampler(f"u_tex_{slot}", self._texture(tex), first_unit + i)
             else:
                 prog.bind_sampler(f"u_tex_{slot}", self._white, first_unit + i)
         prog.set("u_wrap", wraps)
+        prog.set("u_st_s", st_s)
+        prog.set("u_st_t", st_t)
         prog["u_diffuse"] = mat.diffuse_color if not isinstance(mat.diffuse_color, Texture) else (1.0, 1.0, 1.0)
         prog["u_metallic"] = mat.metallic if not isinstance(mat.metallic, Texture) else 0.0
         prog["u_dielectric_f0"] = maths.dielectric_f0(mat.ior)

@@ -24,6 +24,7 @@ Conventions (verified by the tests in ``tests/test_reference_convert.py``)
 - Textures become ``bitmap`` textures from the decoded float arrays (``raw``: float
   bitmaps are never sRGB-decoded again). Mitsuba looks up row 0 at v = 0 while the
   Scene's row 0 is the top of the image (st t = 1), so rows are flipped once here.
+  ``Texture.st_transform`` (UsdTransform2d) is the bitmap's ``to_uv``.
 - Materials: ``principled`` with base_color, metallic, roughness and
   ``specular = F0 / 0.08`` (F0 from the material's ior, 0.04 for ior 1.5 ↔ specular 0.5);
   the specular workflow maps the luminance of ``specular_color`` to ``specular`` with
@@ -226,7 +227,13 @@ class _Builder:
             "raw": True,
             "wrap_mode": self._wrap(tex),
             "filter_type": "bilinear",
+            "to_uv": self._to_uv(tex),
         }
+
+    def _to_uv(self, tex: Texture):
+        """``Texture.st_transform`` (UsdTransform2d) as the bitmap's ``to_uv``, applied before the wrap as in GL."""
+        (a, b, c), (d, e, f) = tex.st_transform
+        return self.mi.ScalarTransform3f([[a, b, c], [d, e, f], [0.0, 0.0, 1.0]])
 
     def _color(self, value, kind: str = "color"):
         if isinstance(value, Texture):
@@ -272,6 +279,7 @@ class _Builder:
                     "raw": True,
                     "wrap_mode": self._wrap(mat.opacity),
                     "filter_type": "nearest",
+                    "to_uv": self._to_uv(mat.opacity),
                 }
                 bsdf = {"type": "mask", "opacity": opacity, "bsdf": bsdf}
             elif mat.opacity < mat.opacity_threshold:

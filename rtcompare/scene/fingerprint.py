@@ -65,7 +65,7 @@ def _mesh_summary(mesh: Mesh) -> dict[str, Any]:
 
 
 def _texture_summary(tex: Texture) -> dict[str, Any]:
-    return {
+    out = {
         "shape": list(tex.shape),
         "mean": _nums(tex.mean),
         "channels": tex.channels,
@@ -73,6 +73,9 @@ def _texture_summary(tex: Texture) -> dict[str, Any]:
         "wrap": [tex.wrap_s, tex.wrap_t],
         "uv_set": tex.uv_set,
     }
+    if tex.has_st_transform:  # only then: fingerprints of untransformed textures stay as they were
+        out["st_transform"] = [_nums(row) for row in tex.st_transform]
+    return out
 
 
 def _value(v) -> Any:

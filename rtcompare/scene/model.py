@@ -98,6 +98,10 @@ class Texture:
         Addressing outside [0, 1] (USD's ``useMetadata`` resolves to ``repeat``).
     uv_set : str
         Name of the primvar the texture coordinates come from (normally ``"st"``).
+    st_transform : ((3,) float, (3,) float)
+        Affine map of the coordinates before the lookup and the wrap (UsdTransform2d):
+        ``s' = a·s + b·t + c``, ``t' = d·s + e·t + f`` for rows ``(a, b, c), (d, e, f)``.
+        Identity by default.
     """
 
     data: np.ndarray
@@ -107,6 +111,7 @@ class Texture:
     wrap_s: str = "repeat"
     wrap_t: str = "repeat"
     uv_set: str = "st"
+    st_transform: tuple = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
 
     def __post_init__(self) -> None:
         data = np.asarray(self.data, dtype=np.float32)
@@ -118,6 +123,15 @@ class Texture:
         for wrap in (self.wrap_s, self.wrap_t):
             if wrap not in WRAP_MODES:
                 raise ValueError(f"texture {self.source}: unknown wrap mode {wrap!r}")
+        m = np.asarray(self.st_transform, dtype=np.float64)
+        if m.shape != (2, 3) or not np.all(np.isfinite(m)):
+            raise ValueError(f"texture {self.source}: st_transform must be 2×3 finite, got {m.shape}")
+        object.__setattr__(self, "st_transform", tuple(tuple(float(x) for x in row) for row in m))
+
+    @property
+    def has_st_transform(self) -> bool:
+        """Whether :attr:`st_transform` is not the identity."""
+        return self.st_transform != ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
 
     @property
     def shape(self) -> tuple[int, int, int]:

@@ -61,6 +61,7 @@ Conventions and choices (what a user may want to know):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -692,12 +693,19 @@ def _texture_input(ctx: _Context, pxr, key: str, name: str, kind: str, tex, outp
             ctx.warn(f"material {key}: texture {tex.GetPath()}: unknown {w} {mode!r}; using repeat")
         wraps.append(_WRAP.get(mode, "repeat"))
     uv_set = "st"
+    st_transform = None
     st_inp = tex.GetInput("st")
     if st_inp:
         conn = _connected_output(pxr, st_inp)
         if conn is not None:
             reader = conn[0]
-            if (reader.GetIdAttr().Get() or "").startswith("UsdPrimvarReader"):
+            if (reader.GetIdAttr().Get() or "") == "UsdTransform2d":
+                st_transform = _transform2d(ctx, reader)
+                inner = _connected_output(pxr, reader.GetInput("in")) if reader.GetInput("in") else None
+                reader = inner[0] if inner is not None else None
+            if reader is None:
+                pass
+            elif (reader.GetIdAttr().Get() or "").startswith("UsdPrimvarReader"):
                 uv_set = str(_input_value(ctx, reader.GetInput("varname")) or "st")
             else:
                 ctx.warn(f"material {key}: texture {tex.GetPath()}: st comes from {reader.GetIdAttr().Get()}; using primvar st")
@@ -761,7 +769,23 @@ def _texture_input(ctx: _Context, pxr, key: str, name: str, kind: str, tex, outp
             wrap_t=texture.wrap_t,
             uv_set=texture.uv_set,
         )
+    if st_transform is not None:
+        texture = dataclasses.replace(texture, st_transform=st_transform)
     return texture
+
+
+def _transform2d(ctx: _Context, shader) -> tuple:
+    """UsdTransform2d as the 2×3 affine st' = T + R(rotation)·(S ⊙ st) (UsdPreviewSurface spec:
+    scale, then a counter-clockwise rotation in degrees, then the translation)."""
+    def vec(name, default):
+        v = _input_value(ctx, shader.GetInput(name)) if shader.GetInput(name) else None
+        return default if v is None else v
+
+    sx, sy = (float(x) for x in vec("scale", (1.0, 1.0)))
+    rot = math.radians(float(vec("rotation", 0.0)))
+    tx, ty = (float(x) for x in vec("translation", (0.0, 0.0)))
+    c, s = math.cos(rot), math.sin(rot)
+    return ((c * sx, -s * sy, tx), (s * sx, c * sy, ty))
 
 
 # --------------------------------------------------------------------------- lights
