@@ -3,13 +3,16 @@
 // sides of a branch, so a sampler behind a uniform test costs a texture fetch
 // per fragment even when unused; a define compiles it out. Texture rows were flipped on upload, so st (0, 0) is the
 // bottom-left texel as USD defines it. Hardware wrap does "repeat"/"clamp";
-// "mirror" and "black" are applied here per slot (u_wrap[slot]).
+// "mirror" is applied here per slot (u_wrap[slot]); "black" through a border texel (u_border).
 
 #default TEX_FLAGS 0
 uniform ivec2 u_wrap[NUM_SLOTS];
 // Texture.st_transform per slot (UsdTransform2d), rows (a, b, c) and (d, e, f): applied before the wrap.
 uniform vec3 u_st_s[NUM_SLOTS];
 uniform vec3 u_st_t[NUM_SLOTS];
+// "black" wrap: the texture has a black border texel on that axis (rtcompare.scene.textures.black_border)
+// and the wrapped st maps into its inner texels: (scale_s, offset_s, scale_t, offset_t).
+uniform vec4 u_border[NUM_SLOTS];
 uniform vec3 u_diffuse;
 uniform float u_metallic;
 uniform float u_dielectric_f0;  // from the material's ior (rtcompare.gl.maths.dielectric_f0)
@@ -27,19 +30,18 @@ uniform sampler2D u_tex_opacity;
 uniform sampler2D u_tex_emissive;
 uniform sampler2D u_tex_specular;
 
-float wrap1(float x, int mode, inout bool black) {
+float wrap1(float x, int mode) {
     if (mode == WRAP_MIRROR) return 1.0 - abs(mod(x, 2.0) - 1.0);
-    if (mode == WRAP_BLACK && (x < 0.0 || x > 1.0)) black = true;
-    return x;
+    return x;  // repeat: hardware; clamp and black: clamp-to-edge (black through its border texel)
 }
 
 vec4 tex(sampler2D s, vec2 st, int slot) {
-    bool black = false;
     vec3 h = vec3(st, 1.0);
     st = vec2(dot(u_st_s[slot], h), dot(u_st_t[slot], h));
     ivec2 w = u_wrap[slot];
-    vec2 uv = vec2(wrap1(st.x, w.x, black), wrap1(st.y, w.y, black));
-    return black ? vec4(0.0) : texture(s, uv);
+    vec4 b = u_border[slot];
+    vec2 uv = vec2(wrap1(st.x, w.x), wrap1(st.y, w.y));
+    return texture(s, uv * b.xz + b.yw);
 }
 
 bool has_tex(int slot) { return (TEX_FLAGS & (1 << slot)) != 0; }

@@ -105,13 +105,7 @@ CASES = {
 }
 
 
-BLACK_XFAIL = pytest.mark.xfail(
-    strict=True,
-    reason="Mitsuba's bitmap has no 'black' wrap mode: the converter uses clamp (and warns); GL returns black outside [0, 1]",
-)
-
-
-@pytest.mark.parametrize("case", [pytest.param(c, marks=BLACK_XFAIL) if c.startswith("black") else c for c in sorted(CASES)])
+@pytest.mark.parametrize("case", sorted(CASES))
 def test_checker_texture_gl_matches_reference(case):
     spec = dict(CASES[case])
     t = spec.pop("tex")
@@ -138,6 +132,19 @@ def test_usd_transform2d_is_loaded(shared_scenes):
     c, s = math.cos(math.radians(22.5)), math.sin(math.radians(22.5))
     np.testing.assert_allclose(by_name["Rotation_53154"].st_transform, ((c, -s, 0.38268343), (s, c, 0.0761205)), atol=1e-6)
     assert not [w for w in scene.warnings if "UsdTransform2d" in w]
+
+
+def test_black_wrap_is_black_outside_and_blends_over_half_a_texel():
+    """``black`` = clamp-to-border with a black border, on both sides (scene.textures.black_border)."""
+    from rtcompare.scene.textures import black_border
+
+    data = np.ones((4, 8, 1), np.float32)
+    padded, (ss, os_, st, ot) = black_border(data, "black", "clamp")
+    assert padded.shape == (4, 10, 1) and padded[:, 0].max() == 0 and padded[:, -1].max() == 0
+    # s = 0 lands on the edge between the border texel and the first texel: half black
+    assert (0.0 * ss + os_) * 10 == pytest.approx(1.0) and (1.0 * ss + os_) * 10 == pytest.approx(9.0)
+    assert (st, ot) == (1.0, 0.0)
+    assert black_border(data, "repeat", "mirror")[0] is not None and black_border(data, "repeat", "mirror")[1] == (1.0, 0.0, 1.0, 0.0)
 
 
 def _bumps(n: int = 64) -> M.Texture:

@@ -49,6 +49,7 @@ import numpy as np
 from .. import color as _color
 from ..errors import SettingsError
 from ..scene.model import DiskLight, DistantLight, Material, RectLight, Scene, SphereLight, Texture
+from ..scene.textures import black_border, black_border_mapping
 from ..settings import SHADOW_TECHNIQUES, RenderSettings
 from . import maths
 from .context import create_context, describe
@@ -313,7 +314,8 @@ class Renderer:
                 self.warnings.append(f"light {light.name}: unsupported type {type(light).__name__}, skipped")
 
     def _make_texture(self, tex: Texture):
-        data = np.ascontiguousarray(tex.data[::-1], dtype=np.float32)  # row 0 = bottom (st t = 0)
+        padded, _ = black_border(tex.data, tex.wrap_s, tex.wrap_t)
+        data = np.ascontiguousarray(padded[::-1], dtype=np.float32)  # row 0 = bottom (st t = 0)
         h, w, c = data.shape
         t = self.ctx.texture((w, h), c, data.tobytes(), dtype="f4")
         if c == 1:
@@ -447,6 +449,7 @@ class Renderer:
         wraps = np.zeros((len(SLOTS), 2), np.int32)
         st_s = np.tile(np.array([1.0, 0.0, 0.0], np.float32), (len(SLOTS), 1))
         st_t = np.tile(np.array([0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
+        border = np.tile(np.array([1.0, 0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
         for i, slot in enumerate(SLOTS):
             value = getattr(mat, _SLOT_FIELDS[slot])
             tex = value if isinstance(value, Texture) else None
@@ -454,12 +457,14 @@ class Renderer:
                 flags |= 1 << i
                 wraps[i] = (WRAPS.index(tex.wrap_s), WRAPS.index(tex.wrap_t))
                 st_s[i], st_t[i] = tex.st_transform
+                border[i] = black_border_mapping(tex.shape[0], tex.shape[1], tex.wrap_s, tex.wrap_t)
                 prog.bind_sampler(f"u_tex_{slot}", self._texture(tex), first_unit + i)
             else:
                 prog.bind_sampler(f"u_tex_{slot}", self._white, first_unit + i)
         prog.set("u_wrap", wraps)
         prog.set("u_st_s", st_s)
         prog.set("u_st_t", st_t)
+        prog.set("u_border", border)
         prog["u_diffuse"] = mat.diffuse_color if not isinstance(mat.diffuse_color, Texture) else (1.0, 1.0, 1.0)
         prog["u_metallic"] = mat.metallic if not isinstance(mat.metallic, Texture) else 0.0
         prog["u_dielectric_f0"] = maths.dielectric_f0(mat.ior)

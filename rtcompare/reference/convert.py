@@ -24,7 +24,8 @@ Conventions (verified by the tests in ``tests/test_reference_convert.py``)
 - Textures become ``bitmap`` textures from the decoded float arrays (``raw``: float
   bitmaps are never sRGB-decoded again). Mitsuba looks up row 0 at v = 0 while the
   Scene's row 0 is the top of the image (st t = 1), so rows are flipped once here.
-  ``Texture.st_transform`` (UsdTransform2d) is the bitmap's ``to_uv``.
+  ``Texture.st_transform`` (UsdTransform2d) is the bitmap's ``to_uv``; the ``black`` wrap is
+  ``clamp`` on the texture with a black border texel, as in GL (``scene.textures.black_border``).
 - Materials: ``principled`` with base_color, metallic, roughness and
   ``specular = F0 / 0.08`` (F0 from the material's ior, 0.04 for ior 1.5 ↔ specular 0.5);
   the specular workflow maps the luminance of ``specular_color`` to ``specular`` with
@@ -55,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SceneError
+from ..scene.textures import black_border, black_border_mapping
 from ..scene.model import (
     Camera,
     DiskLight,
@@ -203,6 +205,7 @@ class _Builder:
                 data = np.repeat(data[:, :, :1], 3, axis=2) if data.shape[2] < 3 else data[:, :, :3]
             else:
                 data = data[:, :, :1]
+            data = black_border(data, tex.wrap_s, tex.wrap_t)[0]
             if kind == "normal_mirrored":
                 data = data * np.array([1.0, -1.0, 1.0], np.float32)  # see _mesh_parts
             if kind in ("normal", "normal_mirrored"):
@@ -213,12 +216,12 @@ class _Builder:
         return self._bitmaps[key]
 
     def _wrap(self, tex: Texture) -> str:
-        if tex.wrap_s != tex.wrap_t:
+        # "black" is clamp on a bitmap with a black border texel (rtcompare.scene.textures.black_border)
+        modes = {"black": "clamp"}
+        ws, wt = modes.get(tex.wrap_s, tex.wrap_s), modes.get(tex.wrap_t, tex.wrap_t)
+        if ws != wt:
             self.warnings.append(f"{tex.source}: wrap modes {tex.wrap_s}/{tex.wrap_t} differ; Mitsuba uses {tex.wrap_s} for both")
-        if tex.wrap_s == "black":
-            self.warnings.append(f"{tex.source}: wrap mode 'black' is not supported by Mitsuba; using 'clamp'")
-            return "clamp"
-        return tex.wrap_s
+        return ws
 
     def _texture(self, tex: Texture, kind: str, channels: int) -> dict:
         return {
@@ -233,7 +236,9 @@ class _Builder:
     def _to_uv(self, tex: Texture):
         """``Texture.st_transform`` (UsdTransform2d) as the bitmap's ``to_uv``, applied before the wrap as in GL."""
         (a, b, c), (d, e, f) = tex.st_transform
-        return self.mi.ScalarTransform3f([[a, b, c], [d, e, f], [0.0, 0.0, 1.0]])
+        ss, os_, st, ot = black_border_mapping(tex.shape[0], tex.shape[1], tex.wrap_s, tex.wrap_t)
+        # the border mapping after the transform: black wraps are clamps, so it commutes with the wrap
+        return self.mi.ScalarTransform3f([[ss * a, ss * b, ss * c + os_], [st * d, st * e, st * f + ot], [0.0, 0.0, 1.0]])
 
     def _color(self, value, kind: str = "color"):
         if isinstance(value, Texture):
@@ -273,6 +278,7 @@ class _Builder:
         if mat.opacity_threshold > 0.0:
             if isinstance(mat.opacity, Texture):
                 data = (np.asarray(mat.opacity.data[:, :, :1], dtype=np.float32) >= mat.opacity_threshold).astype(np.float32)
+                data = black_border(data, mat.opacity.wrap_s, mat.opacity.wrap_t)[0]
                 opacity: Any = {
                     "type": "bitmap",
                     "bitmap": self.mi.Bitmap(np.ascontiguousarray(data[::-1])),

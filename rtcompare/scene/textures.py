@@ -217,3 +217,37 @@ class TextureCache:
 
 
 __all__ = ["CHANNEL_OUTPUTS", "COLOR_SPACES", "TextureCache", "expand_to_rgba", "read_encoded", "resolve_color_space"]
+
+
+def black_border(data: np.ndarray, wrap_s: str, wrap_t: str) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """Texels and st mapping that give the ``black`` wrap mode with clamp-to-edge addressing.
+
+    ``black`` is GL's CLAMP_TO_BORDER with a black border (as Storm does): bilinear
+    lookups blend the edge texels with black over the outer half texel and read 0 beyond.
+    Both renderers get it the same way: one black texel is added on each side of an axis
+    whose wrap is ``black``, and st is mapped into the inner texels, ``s' = (s·W + 1)/(W + 2)``;
+    clamping then reads the black border anywhere outside [0, 1].
+
+    Parameters
+    ----------
+    data : (H, W, C) float32, row 0 = top
+    wrap_s, wrap_t : str
+
+    Returns
+    -------
+    padded : (H', W', C) float32
+    mapping : (scale_s, offset_s, scale_t, offset_t)
+        ``s' = s·scale_s + offset_s`` (same for t); (1, 0, 1, 0) when neither axis is black.
+    """
+    data = np.asarray(data, dtype=np.float32)
+    ps, pt = int(wrap_s == "black"), int(wrap_t == "black")
+    mapping = black_border_mapping(data.shape[0], data.shape[1], wrap_s, wrap_t)
+    if not (ps or pt):
+        return data, mapping
+    return np.pad(data, ((pt, pt), (ps, ps), (0, 0))), mapping
+
+
+def black_border_mapping(height: int, width: int, wrap_s: str, wrap_t: str) -> tuple[float, float, float, float]:
+    """The ``mapping`` of :func:`black_border` for a ``height`` × ``width`` texture."""
+    ps, pt = int(wrap_s == "black"), int(wrap_t == "black")
+    return (width / (width + 2 * ps), ps / (width + 2 * ps), height / (height + 2 * pt), pt / (height + 2 * pt))
