@@ -51,7 +51,7 @@ AOVS = ("visibility", "ao", "shading", "direct", "color")
 ESTIMATOR_VERSIONS = {"visibility": 1, "ao": 1, "shading": 1, "direct": 1, "color": 1}
 CHANNELS = {"visibility": 1, "ao": 1, "shading": 3, "direct": 3, "color": 3}
 DISPLAY_AOVS = frozenset({"shading", "direct", "color"})
-TARGETS_DB = {"visibility": 45.0, "ao": 45.0, "shading": 45.0, "direct": 45.0, "color": 42.0}
+TARGETS_DB = {"visibility": 60.0, "ao": 60.0, "shading": 55.0, "direct": 55.0, "color": 42.0}
 # Total samples per pixel (both halves) at most, when chosen adaptively.
 MAX_SPP = {"visibility": 8192, "ao": 8192, "shading": 8192, "direct": 8192, "color": 2048}
 PILOT_SPP = 32  # total, both halves
