@@ -24,11 +24,15 @@ Conventions (verified by the tests in ``tests/test_reference_convert.py``)
 - Textures become ``bitmap`` textures from the decoded float arrays (``raw``: float
   bitmaps are never sRGB-decoded again). Mitsuba looks up row 0 at v = 0 while the
   Scene's row 0 is the top of the image (st t = 1), so rows are flipped once here.
+  ``Texture.st_transform`` (UsdTransform2d) is the bitmap's ``to_uv``; the ``black`` wrap is
+  ``clamp`` on the texture with a black border texel, as in GL (``scene.textures.black_border``).
 - Materials: ``principled`` with base_color, metallic, roughness and
   ``specular = F0 / 0.08`` (F0 from the material's ior, 0.04 for ior 1.5 ↔ specular 0.5);
   the specular workflow maps the luminance of ``specular_color`` to ``specular`` with
   metallic 0 (principled has no coloured dielectric F0). Normal maps: ``normalmap`` with the
-  tangent-space texture re-encoded to [0, 1]. Cut-outs: ``mask`` with a binary,
+  tangent-space texture re-encoded to [0, 1]; triangles with mirrored uvs (tangent sign −1) get
+  the map with green negated, because Mitsuba's normal-map frame is always right-handed while
+  the Scene's bitangent follows +v (``_Builder._mesh_parts``). Cut-outs: ``mask`` with a binary,
   nearest-filtered opacity (opacity >= threshold), i.e. an alpha test, not a blend.
   Every BSDF is ``twosided`` (both renderers shade back faces).
 - SphereLight → ``sphere`` + ``area`` (radiance as given; ``treat_as_point`` → ``point`` of
@@ -52,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SceneError
+from ..scene.textures import black_border, black_border_mapping
 from ..scene.model import (
     Camera,
     DiskLight,
@@ -200,7 +205,10 @@ class _Builder:
                 data = np.repeat(data[:, :, :1], 3, axis=2) if data.shape[2] < 3 else data[:, :, :3]
             else:
                 data = data[:, :, :1]
-            if kind == "normal":
+            data = black_border(data, tex.wrap_s, tex.wrap_t)[0]
+            if kind == "normal_mirrored":
+                data = data * np.array([1.0, -1.0, 1.0], np.float32)  # see _mesh_parts
+            if kind in ("normal", "normal_mirrored"):
                 data = data * 0.5 + 0.5  # normalmap decodes 2x − 1
             elif kind == "cutout":
                 raise AssertionError("cut-outs use _cutout_bitmap")
@@ -208,12 +216,12 @@ class _Builder:
         return self._bitmaps[key]
 
     def _wrap(self, tex: Texture) -> str:
-        if tex.wrap_s != tex.wrap_t:
+        # "black" is clamp on a bitmap with a black border texel (rtcompare.scene.textures.black_border)
+        modes = {"black": "clamp"}
+        ws, wt = modes.get(tex.wrap_s, tex.wrap_s), modes.get(tex.wrap_t, tex.wrap_t)
+        if ws != wt:
             self.warnings.append(f"{tex.source}: wrap modes {tex.wrap_s}/{tex.wrap_t} differ; Mitsuba uses {tex.wrap_s} for both")
-        if tex.wrap_s == "black":
-            self.warnings.append(f"{tex.source}: wrap mode 'black' is not supported by Mitsuba; using 'clamp'")
-            return "clamp"
-        return tex.wrap_s
+        return ws
 
     def _texture(self, tex: Texture, kind: str, channels: int) -> dict:
         return {
@@ -222,7 +230,15 @@ class _Builder:
             "raw": True,
             "wrap_mode": self._wrap(tex),
             "filter_type": "bilinear",
+            "to_uv": self._to_uv(tex),
         }
+
+    def _to_uv(self, tex: Texture):
+        """``Texture.st_transform`` (UsdTransform2d) as the bitmap's ``to_uv``, applied before the wrap as in GL."""
+        (a, b, c), (d, e, f) = tex.st_transform
+        ss, os_, st, ot = black_border_mapping(tex.shape[0], tex.shape[1], tex.wrap_s, tex.wrap_t)
+        # the border mapping after the transform: black wraps are clamps, so it commutes with the wrap
+        return self.mi.ScalarTransform3f([[ss * a, ss * b, ss * c + os_], [st * d, st * e, st * f + ot], [0.0, 0.0, 1.0]])
 
     def _color(self, value, kind: str = "color"):
         if isinstance(value, Texture):
@@ -236,7 +252,7 @@ class _Builder:
 
     # ------------------------------------------------------------------ materials
 
-    def _bsdf(self, mat: Material) -> dict:
+    def _bsdf(self, mat: Material, mirrored: bool = False) -> dict:
         if mat.use_specular_workflow:
             spec = mat.specular_color
             if isinstance(spec, Texture):
@@ -257,17 +273,19 @@ class _Builder:
             "specular": specular,
         }
         if mat.normal is not None:
-            bsdf = {"type": "normalmap", "normalmap": self._texture(mat.normal, "normal", 3), "bsdf": bsdf}
+            bsdf = {"type": "normalmap", "normalmap": self._texture(mat.normal, "normal_mirrored" if mirrored else "normal", 3), "bsdf": bsdf}
         bsdf = {"type": "twosided", "bsdf": bsdf}
         if mat.opacity_threshold > 0.0:
             if isinstance(mat.opacity, Texture):
                 data = (np.asarray(mat.opacity.data[:, :, :1], dtype=np.float32) >= mat.opacity_threshold).astype(np.float32)
+                data = black_border(data, mat.opacity.wrap_s, mat.opacity.wrap_t)[0]
                 opacity: Any = {
                     "type": "bitmap",
                     "bitmap": self.mi.Bitmap(np.ascontiguousarray(data[::-1])),
                     "raw": True,
                     "wrap_mode": self._wrap(mat.opacity),
                     "filter_type": "nearest",
+                    "to_uv": self._to_uv(mat.opacity),
                 }
                 bsdf = {"type": "mask", "opacity": opacity, "bsdf": bsdf}
             elif mat.opacity < mat.opacity_threshold:
@@ -286,21 +304,45 @@ class _Builder:
 
     # ------------------------------------------------------------------ shapes
 
-    def _mesh(self, index: int, emission: bool):
+    def _mesh_parts(self, index: int, emission: bool) -> dict:
+        """``{name: mi.Mesh}`` of one Scene mesh: one shape, or two when a normal map meets mirrored uvs.
+
+        Mitsuba's ``normalmap`` builds its frame as (s, n × s, n) with s = ∂p/∂u: always
+        right-handed. The Scene's tangent frame (MikkTSpace-style, what GL uses) is
+        (t, w·(n × t), n), whose bitangent follows +v; where the uvs are mirrored
+        (tangent sign w = −1) the two differ by the sign of the bitangent, i.e. of the
+        map's green channel. Those triangles therefore become a shape of their own whose
+        normal map has green negated, and both renderers perturb towards the same side.
+        """
+        m = self.scene.meshes[index]
+        mat = self.scene.materials[m.material]
+        if mat.normal is None or m.tangents is None or m.uvs is None:
+            return {f"mesh{index}": self._mesh(index, emission, m.indices)}
+        w = np.asarray(m.tangents, dtype=np.float64)[:, 3][np.asarray(m.indices)]
+        mirrored = w.sum(axis=1) < 0.0  # a triangle's corners share one handedness but for degenerate uvs
+        if not mirrored.any():
+            return {f"mesh{index}": self._mesh(index, emission, m.indices)}
+        parts = {}
+        if (~mirrored).any():
+            parts[f"mesh{index}"] = self._mesh(index, emission, m.indices[~mirrored])
+        parts[f"mesh{index}m"] = self._mesh(index, emission, m.indices[mirrored], mirrored=True)
+        return parts
+
+    def _mesh(self, index: int, emission: bool, faces: np.ndarray, mirrored: bool = False):
         mi = self.mi
         m = self.scene.meshes[index]
         mat = self.scene.materials[m.material]
         props = mi.Properties()
-        props["bsdf"] = mi.load_dict(self._bsdf(mat))
+        props["bsdf"] = mi.load_dict(self._bsdf(mat, mirrored))
         if emission:
             em = self._emission(mat)
             if em is not None:
                 props["emitter"] = mi.load_dict(em)
         has_uv = m.uvs is not None
         mesh = mi.Mesh(
-            f"mesh{index}",
+            f"mesh{index}" + ("m" if mirrored else ""),
             vertex_count=int(m.positions.shape[0]),
-            face_count=int(m.indices.shape[0]),
+            face_count=int(faces.shape[0]),
             props=props,
             has_vertex_normals=True,
             has_vertex_texcoords=has_uv,
@@ -308,7 +350,7 @@ class _Builder:
         params = mi.traverse(mesh)
         params["vertex_positions"] = mi.Float(np.ascontiguousarray(m.positions, dtype=np.float32).reshape(-1))
         params["vertex_normals"] = mi.Float(np.ascontiguousarray(m.normals, dtype=np.float32).reshape(-1))
-        params["faces"] = mi.UInt32(np.ascontiguousarray(m.indices, dtype=np.uint32).reshape(-1))
+        params["faces"] = mi.UInt32(np.ascontiguousarray(faces, dtype=np.uint32).reshape(-1))
         if has_uv:
             params["vertex_texcoords"] = mi.Float(np.ascontiguousarray(m.uvs, dtype=np.float32).reshape(-1))
         params.update()
@@ -387,7 +429,7 @@ class _Builder:
         if meshes:
             for i in range(len(self.scene.meshes)):
                 if self.scene.meshes[i].triangle_count:
-                    d[f"mesh{i}"] = self._mesh(i, emission)
+                    d.update(self._mesh_parts(i, emission))
         if lights:
             d.update(self._lights())
         if dome:
