@@ -28,6 +28,7 @@ COMMAND_MODULES = (
     "rtcompare.score_cli",
     "rtcompare.report.cli",
     "rtcompare.thresholds_cli",
+    "rtcompare.tune_cli",
 )
 
 
