@@ -137,13 +137,13 @@ SEARCH_SPACES: dict[tuple[str, str], tuple[Param, ...]] = {
         _i("ao.samples", 8, 64, log=True),
         _i("ao.steps", 1, 8),
         _f("ao.bias", 0.0, 0.05),
-        _f("ao.thickness", 0.05, 1.0, log=True),
+        _f("ao.thickness", 0.0, 1.0),
     ),
     ("ao", "ssao_blur"): (
         _i("ao.samples", 8, 64, log=True),
         _i("ao.steps", 1, 8),
         _f("ao.bias", 0.0, 0.05),
-        _f("ao.thickness", 0.05, 1.0, log=True),
+        _f("ao.thickness", 0.0, 1.0),  # 0 = ao.radius / 2 (the default)
         _i("ao.blur_radius", 0, 6),
         _f("ao.blur_depth_sigma", 0.005, 0.5, log=True),
         _i("ao.noise_size", 2, 8),

@@ -193,6 +193,22 @@ def ensure_references(scene: Any, aovs: Sequence[str], resolution: int, settings
 # --------------------------------------------------------------------------- evaluation
 
 
+#: Passes an effect's GL AOV does not read, switched off while tuning it (the AOV is bit-identical
+#: without them; ``tests/test_tune.py`` checks it): visibility does not read SSAO, AO does not read
+#: the shadow maps, and ``shading`` is the unshadowed, un-occluded direct term.
+UNUSED_PASSES: dict[str, dict[str, str]] = {
+    "shadows": {"ao.technique": "none"},
+    "ao": {"shadows.technique": "none"},
+    "shading": {"ao.technique": "none", "shadows.technique": "none"},
+}
+
+
+def render_settings(effect_name: str, settings: RenderSettings) -> RenderSettings:
+    """``settings`` with the passes ``effect_name`` does not read switched off (a trial's render)."""
+    off = UNUSED_PASSES.get(effect_name)
+    return settings.replace(**off) if off else settings
+
+
 class Evaluator:
     """Renders and scores one effect/technique on a fixed list of scenes, many settings.
 
@@ -258,6 +274,7 @@ class Evaluator:
         """Scene name -> :class:`~rtcompare.scoring.Score` of the effect rendered with ``settings``."""
         from .scoring import RenderJob
 
+        settings = render_settings(self.effect.name, settings)
         job = RenderJob(settings, settings.digest(), ((self.effect, self.technique),))
         return {sc.scene.name: sc.score_job(job)[0][0] for sc in self.scorers}
 
@@ -383,11 +400,27 @@ def open_study(config: TuneConfig, worker: int = 0) -> Any:
 # --------------------------------------------------------------------------- trials
 
 
-def load_scenes(names: Sequence[str]) -> list[Any]:
+def load_scenes(names: Sequence[str], option: str = "--scenes") -> list[Any]:
+    """Load each scene: a built-in name, a ../shared scene's name (``McUsd``) or a USD path.
+
+    Raises
+    ------
+    SceneError
+        The scene cannot be loaded; the message starts with ``option``.
+    """
+    from .errors import SceneError
+    from .scene.builtin import BUILTIN_SCENES, shared_scene_paths
     from .scoring import default_scene_loader
 
     loader = default_scene_loader()
-    return [loader(n) for n in names]
+    shared = shared_scene_paths() if any(n not in BUILTIN_SCENES for n in names) else {}
+    out = []
+    for n in names:
+        try:
+            out.append(loader(shared.get(n, n)))
+        except SceneError as exc:
+            raise SceneError(f"{option}: {exc}") from None
+    return out
 
 
 class Objective:
@@ -490,8 +523,8 @@ def run_tune(config: TuneConfig, out: Path, *, log: Callable[[str], None] = prin
     check_space(params)
     effect, technique = _effect_technique(config)
     base = config.base_settings
-    tuning = load_scenes(config.scenes)
-    held = load_scenes(config.holdout)
+    tuning = load_scenes(config.scenes, "--scenes")
+    held = load_scenes(config.holdout, "--holdout")
     names = [s.name for s in tuning + held]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
@@ -501,6 +534,10 @@ def run_tune(config: TuneConfig, out: Path, *, log: Callable[[str], None] = prin
         for s in tuning + held:
             ensure_references(s, needed_aovs(effect), config.resolution, base, store, log=log)
 
+    if config.storage.startswith("journal:"):
+        from .fsutil import make_dirs
+
+        make_dirs(Path(config.storage[len("journal:"):]).parent, "--storage")
     study = open_study(config)
     before = len(study.trials)
     if before == 0:
@@ -725,9 +762,14 @@ def write_plots(out: Path, study: Any, config: TuneConfig, summary: dict) -> lis
 
     # importances (PED-ANOVA: no scikit-learn needed)
     if len(trials) >= 4:
-        imp = optuna.importance.get_param_importances(
-            study, evaluator=optuna.importance.PedAnovaImportanceEvaluator(), target=lambda t: -t.values[0]  # PED-ANOVA ranks for low targets; we maximise
-        )
+        import warnings
+
+        with warnings.catch_warnings():
+            # PED-ANOVA always warns that it ranks for low targets: the target below is negated for that.
+            warnings.filterwarnings("ignore", message="PedAnovaImportanceEvaluator computes", category=UserWarning)
+            imp = optuna.importance.get_param_importances(
+                study, evaluator=optuna.importance.PedAnovaImportanceEvaluator(), target=lambda t: -t.values[0]
+            )
         fig, ax = plt.subplots(figsize=(6, 0.35 * max(len(imp), 3) + 1))
         keys = list(imp)[::-1]
         ax.barh(keys, [imp[k] for k in keys], color="#4477aa")

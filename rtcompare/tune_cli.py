@@ -120,15 +120,20 @@ def config_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from .fsutil import make_dirs, probe_output_dir
+    from .fsutil import probe_output_dir
     from .tune import make_storage, run_tune
 
     config, out = config_from_args(args)
     probe_output_dir(out.parent, "--out")
-    if args.storage is None:
-        make_dirs(out.parent, "--out")  # the default journal lives beside the profile
-    if not config.storage.startswith("journal:"):
-        make_storage(config.storage)  # a malformed or unreachable URL fails before any rendering
+    # A malformed or unreachable storage fails before any rendering.
+    if config.storage.startswith("journal:"):
+        journal = Path(config.storage[len("journal:"):])
+        if not config.storage[len("journal:"):] or journal.is_dir():
+            from .tune import TuneError
+
+            raise TuneError(f"--storage {config.storage!r}: needs a journal file path, not a folder (journal:study.journal)")
+    else:
+        make_storage(config.storage)
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr)
