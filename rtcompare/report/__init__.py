@@ -39,6 +39,8 @@ def build_report(
     renderer_factory: Callable[[Any], Any] | None = None,
     effects: Sequence[Effect] = EFFECTS,
     progress: bool = True,
+    compare_profile: RenderSettings | None = None,
+    compare_source: str = "",
 ) -> ReportData:
     """Score and write a report folder; returns what it showed.
 
@@ -53,6 +55,9 @@ def build_report(
         The reference store, scene loader and GL renderer (``ReferenceStore()``,
         ``rtcompare.scene.load_scene``, ``rtcompare.gl.Renderer`` by default);
         tests pass fakes.
+    compare_profile : RenderSettings, optional
+        Score everything again with this profile too and add the "tuned vs
+        defaults" section (:mod:`.compare`); ``compare_source`` names its file.
     """
     from .html import write_report
 
@@ -67,5 +72,11 @@ def build_report(
         specs, out, profile or RenderSettings(), store=store, load_scene=load_scene, renderer_factory=renderer_factory,
         profile_source=profile_source, effects=effects, progress=progress,
     )
-    write_report(data, out)
+    compare = None
+    if compare_profile is not None:
+        from .compare import compare_profiles
+
+        compare = compare_profiles(data, specs, compare_profile, compare_source or "compare profile", store=store,
+                                   load_scene=load_scene, renderer_factory=renderer_factory, effects=effects)
+    write_report(data, out, compare=compare)
     return data

@@ -24,6 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("scenes", nargs="*", metavar="SCENE", help="built-in scene names or USD files (default: all)")
     p.add_argument("--out", default="reports/latest", metavar="DIR", help="report folder (default: reports/latest)")
     p.add_argument("--profile", metavar="P", help="settings profile (TOML) the techniques are applied on")
+    p.add_argument("--compare-profile", metavar="P", help="also score everything with this profile (e.g. a 'rtcompare tune' result) and add a 'tuned vs defaults' section")
     p.add_argument("--references", metavar="DIR", help="reference store (default: the repository's references/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--check-browser", action="store_true", help="afterwards, open every page in headless Chromium and fail if an image or script did not load")
@@ -42,7 +43,9 @@ def run(args: argparse.Namespace) -> int:
     from .. import scoring
 
     store = scoring.store_at(args.references) if args.references else None
-    data = build_report(args.scenes or None, out, profile, profile_source=args.profile or "defaults", store=store, progress=not args.no_progress)
+    compare = RenderSettings.load(args.compare_profile) if args.compare_profile else None
+    data = build_report(args.scenes or None, out, profile, profile_source=args.profile or "defaults", store=store, progress=not args.no_progress,
+                        compare_profile=compare, compare_source=args.compare_profile or "")
     n_scored = sum(1 for s in data.scenes if not s.skipped)
     print(f"rtcompare: wrote {out / 'index.html'} ({len(data.scores)} scores, {n_scored} scene(s)) in {time.perf_counter() - t0:.1f} s")
     status = 0

@@ -67,8 +67,11 @@ def _env():
     return env
 
 
-def write_report(data: ReportData, out: Path) -> dict[str, Path]:
-    """Write every file of the report into ``out``; returns the main paths."""
+def write_report(data: ReportData, out: Path, compare: Any = None) -> dict[str, Path]:
+    """Write every file of the report into ``out``; returns the main paths.
+
+    ``compare`` (a :class:`.compare.ProfileComparison`) adds the "tuned vs defaults" section.
+    """
     make_dirs(out, "--out")
     env = _env()
     scene_names = [s.name for s in data.scenes if not s.skipped]
@@ -85,15 +88,22 @@ def write_report(data: ReportData, out: Path) -> dict[str, Path]:
 
     summary = summary_tables(data)
     common = dict(data=data, version=__version__, error_cmap=images.ERROR_CMAP, ssim_cmap=images.SSIM_CMAP, ssim_min=images.SSIM_MIN)
-    index = env.get_template("index.html.j2").render(charts=charts, summary=summary, root="", **common)
+    index = env.get_template("index.html.j2").render(charts=charts, summary=summary, root="", compare=compare, **common)
     write_text(out / "index.html", index)
     for sc in data.scenes:
         if sc.skipped:
             continue
         page = env.get_template("scene.html.j2").render(scene=sc, timing_columns=timing_columns(sc), root="../", **common)
         write_text(out / "scenes" / f"{sc.slug}.html", page)
-    write_text(out / "report.json", json.dumps(report_json(data), indent=1, allow_nan=False) + "\n")
-    write_text(out / "summary.md", summary_markdown(data))
+    doc = report_json(data)
+    md = summary_markdown(data)
+    if compare is not None:
+        from .compare import markdown
+
+        doc["compare_profile"] = compare.to_dict()
+        md += "\n".join(markdown(compare, data.profile_source)) + "\n"
+    write_text(out / "report.json", json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    write_text(out / "summary.md", md)
     prune(out, data, charts)
     return {"index": out / "index.html", "json": out / "report.json", "summary": out / "summary.md"}
 
