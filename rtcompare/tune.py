@@ -567,7 +567,8 @@ def run_tune(config: TuneConfig, out: Path, *, log: Callable[[str], None] = prin
     new = [t for t in trials if t.number >= before]
     durations = [t.user_attrs.get("seconds") for t in new if t.user_attrs.get("seconds") is not None]
     best = best_trial(study, config.objectives)
-    best_settings = base.replace(**best.params)
+    # Rounded to 4 significant digits for a readable profile; the scores below are the rounded profile's.
+    best_settings = base.replace(**round_params(best.params))
 
     with Evaluator(tuning + held, effect, technique, store) as ev:
         gl_info = ev.gl_info
@@ -600,7 +601,7 @@ def run_tune(config: TuneConfig, out: Path, *, log: Callable[[str], None] = prin
         "median_trial_per_scene_s": round(statistics.median(durations) / len(tuning), 4) if durations else None,
         "gl": gl_info,
         "search_space": [dataclasses.asdict(p) for p in params],
-        "best": {"trial": best.number, "values": list(best.values), "params": best.params},
+        "best": {"trial": best.number, "values": list(best.values), "params": best.params, "profile_params": round_params(best.params)},
         "pareto": [{"trial": t.number, "values": list(t.values), "params": t.params} for t in study.best_trials] if len(config.objectives) > 1 else [],
         "defaults": {"tuning": part(base_scores, tuning_names), "holdout": part(base_scores, held_names),
                      "mean_tuning": _mean(part(base_scores, tuning_names)), "mean_holdout": _mean(part(base_scores, held_names))},
@@ -612,6 +613,16 @@ def run_tune(config: TuneConfig, out: Path, *, log: Callable[[str], None] = prin
     }
     write_outputs(out, best_settings, summary, study, config, log=log)
     return TuneResult(best_settings, summary, warnings)
+
+
+def round_params(params: dict[str, Any], digits: int = 4) -> dict[str, Any]:
+    """Floats rounded to ``digits`` significant digits (ints, bools and strings as they are)."""
+    out = {}
+    for k, v in params.items():
+        if isinstance(v, float) and v != 0.0 and math.isfinite(v):
+            v = round(v, digits - 1 - int(math.floor(math.log10(abs(v)))))
+        out[k] = v
+    return out
 
 
 def _best_text(study: Any, objectives: Sequence[str]) -> str:

@@ -234,7 +234,8 @@ def test_tune_end_to_end_writes_a_profile_the_other_commands_accept(tmp_path, ca
             assert set(summary[which][part]) == set(summary[part if part == "holdout" else "scenes"])
     # trial 0 is the defaults, so the best can never be below them on the tuning scenes
     assert summary["tuned"]["mean_tuning"]["ssim"] >= summary["defaults"]["mean_tuning"]["ssim"]
-    assert summary["best"]["values"][0] == pytest.approx(summary["tuned"]["mean_tuning"]["ssim"], abs=1e-5)
+    # the profile holds the best trial's values rounded to 4 digits: its score is the trial's within rounding
+    assert summary["best"]["values"][0] == pytest.approx(summary["tuned"]["mean_tuning"]["ssim"], abs=2e-3)
     for p in summary["plots"]:
         assert Path(p).is_file() and Path(p).read_bytes()[:4] == b"\x89PNG"
     settings = RenderSettings.load(out)
@@ -295,3 +296,8 @@ def test_two_separate_commands_on_one_sqlite_study(tmp_path):
         assert p.returncode == 0, err
     workers = _assert_no_trial_lost_or_duplicated(_trials(storage, "shared"), 7)
     assert len(workers) == 2
+
+
+def test_params_are_rounded_to_four_significant_digits():
+    r = tune.round_params({"a": 0.0089194165, "b": 20554.012, "c": 43, "d": True, "e": 0.0, "f": 2.719518})
+    assert r == {"a": 0.008919, "b": 20550.0, "c": 43, "d": True, "e": 0.0, "f": 2.72}
