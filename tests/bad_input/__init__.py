@@ -368,6 +368,35 @@ def _options() -> list[Case]:
     ]
 
 
+def _tune_args(d: Path, *more: str) -> list[str]:
+    return ["tune", "--effect", "shadows", "--technique", "pcss", "--scenes", "box_on_plane", "--quiet",
+            "--references", str(d / "refs"), "--out", str(d / "tuned.toml"), *more]
+
+
+def _tune() -> list[Case]:
+    def swap(d: Path, option: str, value: str) -> list[str]:
+        args = _tune_args(d)
+        args[args.index(option) + 1] = value
+        return args
+
+    return [
+        Case("tune_unknown_effect", lambda d: swap(d, "--effect", "glow"), ("--effect", "glow", "shadows")),
+        Case("tune_unknown_technique", lambda d: swap(d, "--technique", "raytraced"), ("--technique", "raytraced", "pcss")),
+        Case("tune_no_search_space", lambda d: swap(d, "--effect", "full"), ("--effect full --technique pcss", "no search space", "shadows/pcss")),
+        Case("tune_unknown_scene", lambda d: swap(d, "--scenes", "box_on_plan"), ("--scenes", "box_on_plan", "built-in")),
+        Case("tune_holdout_is_a_tuning_scene", lambda d: _tune_args(d, "--holdout", "box_on_plane"), ("--scenes/--holdout", "box_on_plane", "twice")),
+        Case("tune_trials_zero", lambda d: _tune_args(d, "--trials", "0"), ("--trials 0", ">= 1")),
+        Case("tune_trials_not_a_number", lambda d: _tune_args(d, "--trials", "many"), ("--trials", "invalid int value", "'many'")),
+        Case("tune_workers_more_than_trials", lambda d: _tune_args(d, "--trials", "2", "--workers", "3"), ("--workers 3", "--trials 2")),
+        Case("tune_metric_unknown", lambda d: _tune_args(d, "--metric", "lpips"), ("--metric", "lpips", "ssim, psnr, both")),
+        Case("tune_storage_malformed", lambda d: _tune_args(d, "--storage", "not a url"), ("--storage", "not a url", "sqlite:///")),
+        Case("tune_storage_unknown_database", lambda d: _tune_args(d, "--storage", "nosuchdb://u:secret@host/db"), ("--storage", "nosuchdb", "no database driver")),
+        Case("tune_storage_sqlite_folder_missing", lambda d: _tune_args(d, "--storage", f"sqlite:///{d}/nowhere/s.db"), ("--storage", "{d}/nowhere", "does not exist")),
+        Case("tune_out_not_toml", lambda d: swap(d, "--out", str(d / "tuned.txt")), ("--out", "{d}/tuned.txt", ".toml")),
+        Case("tune_profile_missing", lambda d: _tune_args(d, "--profile", str(d / "base.toml")), ("{d}/base.toml", "no such settings file")),
+    ]
+
+
 def _outputs() -> list[Case]:
     return [
         Case("out_under_a_regular_file", lambda d: render_builtin(d)[:3] + [str(_regular_file(d) / "sub")] + render_builtin(d)[4:],
@@ -446,6 +475,6 @@ def _environment() -> list[Case]:
     ]
 
 
-CASES: list[Case] = [*_scene_files(), *_meshes(), *_lights(), *_cameras(), *_profiles(), *_options(), *_outputs(), *_names(), *_environment()]
+CASES: list[Case] = [*_scene_files(), *_meshes(), *_lights(), *_cameras(), *_profiles(), *_options(), *_tune(), *_outputs(), *_names(), *_environment()]
 
 assert len({c.id for c in CASES}) == len(CASES), "duplicate case ids"
