@@ -45,6 +45,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenes", nargs="*", metavar="SCENE",
                    help="scenes to score (default: every built-in scene, plus McUsd when ../shared/scenes is there)")
     p.add_argument("--file", default=None, metavar="TOML", help="thresholds file (default: references/thresholds.toml)")
+    p.add_argument("--profile", default=None, metavar="P",
+                   help="settings profile (TOML) to score with (default: the defaults, which the committed thresholds hold)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -55,8 +57,8 @@ def default_scenes() -> list[str | Path]:
     return [*BUILTIN_SCENES, *shared_scene_paths().values()]
 
 
-def measure(scenes, *, progress: bool = True, only: list[str] | None = None):
-    """Score every (effect, technique) on ``scenes`` with the default settings.
+def measure(scenes, *, progress: bool = True, only: list[str] | None = None, profile=None):
+    """Score every (effect, technique) on ``scenes`` with ``profile`` (the default settings).
 
     Returns
     -------
@@ -71,7 +73,7 @@ def measure(scenes, *, progress: bool = True, only: list[str] | None = None):
     from .settings import RenderSettings
     from .thresholds import Measured, match
 
-    profile = RenderSettings()
+    profile = profile if profile is not None else RenderSettings()
     pairs = select()
     jobs = plan(pairs, profile)
     store = ReferenceStore()
@@ -101,6 +103,12 @@ def _path(args) -> Path:
     return Path(args.file) if args.file else DEFAULT_PATH
 
 
+def _profile(args):
+    from .settings import RenderSettings
+
+    return RenderSettings.load(args.profile) if getattr(args, "profile", None) else RenderSettings()
+
+
 def _fmt(x: float, nd: int) -> str:
     return "inf" if math.isinf(x) else f"{x:.{nd}f}"
 
@@ -113,7 +121,7 @@ def run_check(args: argparse.Namespace) -> int:
     if not table:
         print(f"rtcompare: {path}: no thresholds yet; create them with: rtcompare thresholds update", file=sys.stderr)
         return 1
-    scores = measure(args.scenes or default_scenes(), progress=not args.no_progress)
+    scores = measure(args.scenes or default_scenes(), progress=not args.no_progress, profile=_profile(args))
     short = th.check(table, scores)
     scored = {m.key for m in scores}
     unthresholded = sorted(scored - set(table))
@@ -143,8 +151,9 @@ def run_update(args: argparse.Namespace) -> int:
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v >= 0):  # before any rendering, too
             raise th.ThresholdsError(f"--{name.replace('_', '-')} {v}: must be a finite number >= 0")
+    profile = _profile(args)  # a bad profile fails before any rendering
     table = th.load(path)
-    scores = measure(args.scenes or default_scenes(), progress=not args.no_progress, only=args.only or None)
+    scores = measure(args.scenes or default_scenes(), progress=not args.no_progress, only=args.only or None, profile=profile)
     date, commit = th.provenance()
     plan = th.plan_update(
         table, scores,

@@ -20,6 +20,20 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
+def pytest_addoption(parser):
+    parser.addoption("--profile", default=None, metavar="TOML",
+                     help="rtcompare settings profile the regression tests render with (e.g. a 'rtcompare tune' result; default: the defaults)")
+
+
+@pytest.fixture(scope="session")
+def profile(request):
+    """The ``--profile`` settings (``RenderSettings()`` without it)."""
+    from rtcompare.settings import RenderSettings
+
+    path = request.config.getoption("--profile")
+    return RenderSettings.load(path) if path else RenderSettings()
+
+
 def shared_scenes_dir() -> Path:
     env = os.environ.get("RTCOMPARE_SHARED_SCENES")
     return Path(env) if env else REPO.parent / "shared" / "scenes"

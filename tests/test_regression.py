@@ -105,11 +105,12 @@ def table():
 
 @pytest.mark.parametrize("scene_name", _scene_ids())
 @pytest.mark.parametrize("effect,technique", _pairs())
-def test_threshold(thresholds_renderer, session, table, scene_name, effect, technique, tmp_path_factory):
+def test_threshold(thresholds_renderer, session, table, profile, scene_name, effect, technique, tmp_path_factory):
     from rtcompare.testing import assert_effect
 
     scene = session.scene(scene_name)
-    assert_effect(scene, effect, technique, thresholds=table, store=session.store,
+    # `pytest --profile P.toml` holds a profile (a tuned one) to the same thresholds
+    assert_effect(scene, effect, technique, settings=profile, thresholds=table, store=session.store,
                   renderer=_CachingRenderer(session, scene_name))
 
 

@@ -393,6 +393,8 @@ def _tune() -> list[Case]:
         Case("tune_storage_unknown_database", lambda d: _tune_args(d, "--storage", "nosuchdb://u:secret@host/db"), ("--storage", "nosuchdb", "no database driver")),
         Case("tune_storage_sqlite_folder_missing", lambda d: _tune_args(d, "--storage", f"sqlite:///{d}/nowhere/s.db"), ("--storage", "{d}/nowhere", "does not exist")),
         Case("tune_out_not_toml", lambda d: swap(d, "--out", str(d / "tuned.txt")), ("--out", "{d}/tuned.txt", ".toml")),
+        Case("thresholds_profile_missing", lambda d: ["thresholds", "check", "box_on_plane", "--file", str(d / "t.toml"), "--profile", str(d / "p.toml")],
+             ("{d}/p.toml", "no such settings file")),
         Case("tune_profile_missing", lambda d: _tune_args(d, "--profile", str(d / "base.toml")), ("{d}/base.toml", "no such settings file")),
     ]
 
