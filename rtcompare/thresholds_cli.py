@@ -117,11 +117,12 @@ def run_check(args: argparse.Namespace) -> int:
     from . import thresholds as th
 
     path = _path(args)
+    profile = _profile(args)  # a bad profile fails before anything else
     table = th.load(path)
     if not table:
         print(f"rtcompare: {path}: no thresholds yet; create them with: rtcompare thresholds update", file=sys.stderr)
         return 1
-    scores = measure(args.scenes or default_scenes(), progress=not args.no_progress, profile=_profile(args))
+    scores = measure(args.scenes or default_scenes(), progress=not args.no_progress, profile=profile)
     short = th.check(table, scores)
     scored = {m.key for m in scores}
     unthresholded = sorted(scored - set(table))
