@@ -301,3 +301,20 @@ def test_two_separate_commands_on_one_sqlite_study(tmp_path):
 def test_params_are_rounded_to_four_significant_digits():
     r = tune.round_params({"a": 0.0089194165, "b": 20554.012, "c": 43, "d": True, "e": 0.0, "f": 2.719518})
     assert r == {"a": 0.008919, "b": 20550.0, "c": 43, "d": True, "e": 0.0, "f": 2.72}
+
+
+@pytest.mark.gl
+@pytest.mark.mitsuba
+@pytest.mark.slow
+def test_two_objectives_list_the_pareto_front_and_plot_it(tmp_path, capsys):
+    out = tmp_path / "both.toml"
+    assert main(_tune_args(tmp_path, "--metric", "both", "--trials", "5", "--timeout", "600", "--out", str(out))) == 0
+    text = capsys.readouterr().out
+    assert "Pareto front (mean over the tuning scenes):" in text
+    summary = json.loads(out.with_suffix(".json").read_text())
+    assert summary["objectives"] == ["ssim", "psnr"] and summary["pareto"]
+    front = {t["trial"] for t in summary["pareto"]}
+    assert summary["best"]["trial"] in front
+    for t in summary["pareto"]:  # no front member is dominated by another
+        assert not any(o["values"][0] >= t["values"][0] and o["values"][1] >= t["values"][1] and o["values"] != t["values"] for o in summary["pareto"])
+    assert Path(f"{out.with_suffix('')}.pareto.png").is_file()
