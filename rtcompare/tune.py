@@ -609,7 +609,7 @@ def run_tune(config: TuneConfig, out: Path, *, log: Callable[[str], None] = prin
                   "mean_tuning": _mean(part(best_scores, tuning_names)), "mean_holdout": _mean(part(best_scores, held_names))},
         "beats_defaults_everywhere": beats_everywhere(base_scores, best_scores, config.objectives),
         "warnings": warnings,
-        "profile": str(out),
+        "profile": out.name,
     }
     write_outputs(out, best_settings, summary, study, config, log=log)
     return TuneResult(best_settings, summary, warnings)
@@ -692,7 +692,7 @@ def write_outputs(out: Path, settings: RenderSettings, summary: dict, study: Any
 
     write_text(out, profile_text(settings, summary))
     plots = write_plots(out, study, config, summary)
-    summary["plots"] = [str(p) for p in plots]
+    summary["plots"] = [p.name for p in plots]  # beside the JSON, so the folder can move
     write_text(out.with_suffix(".json"), json.dumps(summary, indent=1) + "\n")
 
 

@@ -237,7 +237,7 @@ def test_tune_end_to_end_writes_a_profile_the_other_commands_accept(tmp_path, ca
     # the profile holds the best trial's values rounded to 4 digits: its score is the trial's within rounding
     assert summary["best"]["values"][0] == pytest.approx(summary["tuned"]["mean_tuning"]["ssim"], abs=2e-3)
     for p in summary["plots"]:
-        assert Path(p).is_file() and Path(p).read_bytes()[:4] == b"\x89PNG"
+        assert (out.parent / p).is_file() and (out.parent / p).read_bytes()[:4] == b"\x89PNG"
     settings = RenderSettings.load(out)
     assert settings.shadows.technique == "pcss"
     # the profile is accepted by score
