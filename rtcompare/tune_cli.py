@@ -147,6 +147,10 @@ def run(args: argparse.Namespace) -> int:
         print("Pareto front (mean over the tuning scenes):")
         for t in sorted(s["pareto"], key=lambda t: t["values"][0]):
             print(f"  trial {t['trial']:4d}  SSIM {t['values'][0]:.4f}  PSNR {t['values'][1]:.2f} dB")
+    worse = [n for part in ("tuning", "holdout") for n, d in s["defaults"][part].items()
+             if any(s["tuned"][part][n][m] <= d[m] for m in s["objectives"])]
+    print("the tuned profile beats the defaults on every scene" if not worse else
+          f"the tuned profile does not beat the defaults on: {', '.join(worse)}")
     print(f"wrote {out}, {out.with_suffix('.json')}" + "".join(f", {p}" for p in s.get("plots", [])))
     rate = s["trials_per_s"]
     med = s["median_trial_s"]

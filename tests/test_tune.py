@@ -236,6 +236,8 @@ def test_tune_end_to_end_writes_a_profile_the_other_commands_accept(tmp_path, ca
     assert summary["tuned"]["mean_tuning"]["ssim"] >= summary["defaults"]["mean_tuning"]["ssim"]
     # the profile holds the best trial's values rounded to 4 digits: its score is the trial's within rounding
     assert summary["best"]["values"][0] == pytest.approx(summary["tuned"]["mean_tuning"]["ssim"], abs=2e-3)
+    verdict = "beats the defaults on every scene" if summary["beats_defaults_everywhere"] else "does not beat the defaults on: "
+    assert verdict in captured.out
     for p in summary["plots"]:
         assert (out.parent / p).is_file() and (out.parent / p).read_bytes()[:4] == b"\x89PNG"
     settings = RenderSettings.load(out)
