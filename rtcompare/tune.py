@@ -89,6 +89,8 @@ class TuneConfig:
         :meth:`RenderSettings.to_dict` of the base profile (before the technique).
     references : str
         Root of the reference store at ``resolution``.
+    rig : str
+        ``--rig``: ``auto``, ``none`` or a rig layer's path (:mod:`rtcompare.scene.rig`).
     """
 
     effect: str
@@ -105,6 +107,7 @@ class TuneConfig:
     workers: int = 1
     base: dict = field(default_factory=dict)
     references: str = ""
+    rig: str = "auto"
 
     @property
     def base_settings(self) -> RenderSettings:
@@ -400,7 +403,7 @@ def open_study(config: TuneConfig, worker: int = 0) -> Any:
 # --------------------------------------------------------------------------- trials
 
 
-def load_scenes(names: Sequence[str], option: str = "--scenes") -> list[Any]:
+def load_scenes(names: Sequence[str], option: str = "--scenes", rig: str = "auto") -> list[Any]:
     """Load each scene: a built-in name, a ../shared scene's name (``McUsd``) or a USD path.
 
     Raises
@@ -410,9 +413,9 @@ def load_scenes(names: Sequence[str], option: str = "--scenes") -> list[Any]:
     """
     from .errors import SceneError
     from .scene.builtin import BUILTIN_SCENES, shared_scene_paths
-    from .scoring import default_scene_loader
+    from .scoring import default_scene_loader, with_rig
 
-    loader = default_scene_loader()
+    loader = with_rig(default_scene_loader(), rig)
     shared = shared_scene_paths() if any(n not in BUILTIN_SCENES for n in names) else {}
     out = []
     for n in names:
@@ -458,7 +461,7 @@ def _split(total: int, workers: int) -> list[int]:
 def worker_main(config: TuneConfig, worker: int, n_trials: int) -> None:
     """One worker process: load the study, render the scenes, run ``n_trials`` trials."""
     study = open_study(config, worker)
-    scenes = load_scenes(config.scenes)
+    scenes = load_scenes(config.scenes, "--scenes", config.rig)
     effect, technique = _effect_technique(config)
     store = reference_store(config.resolution, config.references or None)
     with Evaluator(scenes, effect, technique, store) as ev:
@@ -523,8 +526,8 @@ def run_tune(config: TuneConfig, out: Path, *, log: Callable[[str], None] = prin
     check_space(params)
     effect, technique = _effect_technique(config)
     base = config.base_settings
-    tuning = load_scenes(config.scenes, "--scenes")
-    held = load_scenes(config.holdout, "--holdout")
+    tuning = load_scenes(config.scenes, "--scenes", config.rig)
+    held = load_scenes(config.holdout, "--holdout", config.rig)
     names = [s.name for s in tuning + held]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:

@@ -53,6 +53,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--references", default=None, metavar="DIR", help="reference store at --resolution (default: the cache above)")
     p.add_argument("--out", dest="out_profile", default="tuned.toml", metavar="OUT.toml", help="the best profile (default tuned.toml)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from .cli_options import add_rig_argument
+
+    add_rig_argument(p)
     p.set_defaults(func=run)
 
 
@@ -71,6 +74,7 @@ def _names(value: str, option: str, *, required: bool) -> tuple[str, ...]:
 
 def config_from_args(args: argparse.Namespace):
     """Validate the options and make the :class:`~rtcompare.tune.TuneConfig` (TuneError naming the option)."""
+    from .cli_options import parse_rig
     from .effects import EffectError, get_effect
     from .search_space import SEARCH_SPACES, space_for
     from .settings import RenderSettings
@@ -115,7 +119,7 @@ def config_from_args(args: argparse.Namespace):
     return TuneConfig(
         effect=eff.name, technique=args.technique, scenes=scenes, holdout=holdout, trials=args.trials,
         timeout=args.timeout, metric=args.metric, resolution=args.resolution, storage=storage, study=study,
-        seed=args.seed, workers=args.workers, base=base.to_dict(), references=args.references or "",
+        seed=args.seed, workers=args.workers, base=base.to_dict(), references=args.references or "", rig=parse_rig(args.rig),
     ), out
 
 
