@@ -34,11 +34,15 @@ Conventions (verified by the tests in ``tests/test_reference_convert.py``)
 - Textures become ``bitmap`` textures from the decoded float arrays (``raw``: float
   bitmaps are never sRGB-decoded again). Mitsuba looks up row 0 at v = 0 while the
   Scene's row 0 is the top of the image (st t = 1), so rows are flipped once here.
+  ``Texture.st_transform`` (UsdTransform2d) is the bitmap's ``to_uv``; the ``black`` wrap is
+  ``clamp`` on the texture with a black border texel, as in GL (``scene.textures.black_border``).
 - Materials: ``principled`` with base_color, metallic, roughness and
   ``specular = F0 / 0.08`` (F0 from the material's ior, 0.04 for ior 1.5 ↔ specular 0.5);
   the specular workflow maps the luminance of ``specular_color`` to ``specular`` with
   metallic 0 (principled has no coloured dielectric F0). Normal maps: ``normalmap`` with the
-  tangent-space texture re-encoded to [0, 1]. Cut-outs: ``mask`` with a binary,
+  tangent-space texture re-encoded to [0, 1]; triangles with mirrored uvs (tangent sign −1) get
+  the map with green negated, because Mitsuba's normal-map frame is always right-handed while
+  the Scene's bitangent follows +v (``_Builder._mesh_parts``). Cut-outs: ``mask`` with a binary,
   nearest-filtered opacity (opacity >= threshold), i.e. an alpha test, not a blend.
   Every BSDF is ``twosided`` (both renderers shade back faces).
 - SphereLight → ``sphere`` + ``area`` (radiance as given; ``treat_as_point`` → ``point`` of
@@ -62,6 +66,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SceneError
+from ..scene.textures import black_border, black_border_mapping
 from ..scene.model import (
     Camera,
     DiskLight,
@@ -214,7 +219,10 @@ class _Builder:
                 data = np.repeat(data[:, :, :1], 3, axis=2) if data.shape[2] < 3 else data[:, :, :3]
             else:
                 data = data[:, :, :1]
-            if kind == "normal":
+            data = black_border(data, tex.wrap_s, tex.wrap_t)[0]
+            if kind == "normal_mirrored":
+                data = data * np.array([1.0, -1.0, 1.0], np.float32)  # see _mesh_parts
+            if kind in ("normal", "normal_mirrored"):
                 data = data * 0.5 + 0.5  # normalmap decodes 2x − 1
             elif kind == "cutout":
                 raise AssertionError("cut-outs use _cutout_bitmap")
@@ -222,12 +230,12 @@ class _Builder:
         return self._bitmaps[key]
 
     def _wrap(self, tex: Texture) -> str:
-        if tex.wrap_s != tex.wrap_t:
+        # "black" is clamp on a bitmap with a black border texel (rtcompare.scene.textures.black_border)
+        modes = {"black": "clamp"}
+        ws, wt = modes.get(tex.wrap_s, tex.wrap_s), modes.get(tex.wrap_t, tex.wrap_t)
+        if ws != wt:
             self.warnings.append(f"{tex.source}: wrap modes {tex.wrap_s}/{tex.wrap_t} differ; Mitsuba uses {tex.wrap_s} for both")
-        if tex.wrap_s == "black":
-            self.warnings.append(f"{tex.source}: wrap mode 'black' is not supported by Mitsuba; using 'clamp'")
-            return "clamp"
-        return tex.wrap_s
+        return ws
 
     def _texture(self, tex: Texture, kind: str, channels: int) -> dict:
         return {
@@ -236,7 +244,15 @@ class _Builder:
             "raw": True,
             "wrap_mode": self._wrap(tex),
             "filter_type": "bilinear",
+            "to_uv": self._to_uv(tex),
         }
+
+    def _to_uv(self, tex: Texture):
+        """``Texture.st_transform`` (UsdTransform2d) as the bitmap's ``to_uv``, applied before the wrap as in GL."""
+        (a, b, c), (d, e, f) = tex.st_transform
+        ss, os_, st, ot = black_border_mapping(tex.shape[0], tex.shape[1], tex.wrap_s, tex.wrap_t)
+        # the border mapping after the transform: black wraps are clamps, so it commutes with the wrap
+        return self.mi.ScalarTransform3f([[ss * a, ss * b, ss * c + os_], [st * d, st * e, st * f + ot], [0.0, 0.0, 1.0]])
 
     def _color(self, value, kind: str = "color"):
         if isinstance(value, Texture):
@@ -250,7 +266,7 @@ class _Builder:
 
     # ------------------------------------------------------------------ materials
 
-    def _bsdf(self, mat: Material) -> dict:
+    def _bsdf(self, mat: Material, mirrored: bool = False) -> dict:
         if mat.use_specular_workflow:
             spec = mat.specular_color
             if isinstance(spec, Texture):
@@ -271,17 +287,19 @@ class _Builder:
             "specular": specular,
         }
         if mat.normal is not None:
-            bsdf = {"type": "normalmap", "normalmap": self._texture(mat.normal, "normal", 3), "bsdf": bsdf}
+            bsdf = {"type": "normalmap", "normalmap": self._texture(mat.normal, "normal_mirrored" if mirrored else "normal", 3), "bsdf": bsdf}
         bsdf = {"type": "twosided", "bsdf": bsdf}
         if mat.opacity_threshold > 0.0:
             if isinstance(mat.opacity, Texture):
                 data = (np.asarray(mat.opacity.data[:, :, :1], dtype=np.float32) >= mat.opacity_threshold).astype(np.float32)
+                data = black_border(data, mat.opacity.wrap_s, mat.opacity.wrap_t)[0]
                 opacity: Any = {
                     "type": "bitmap",
                     "bitmap": self.mi.Bitmap(np.ascontiguousarray(data[::-1])),
                     "raw": True,
                     "wrap_mode": self._wrap(mat.opacity),
                     "filter_type": "nearest",
+                    "to_uv": self._to_uv(mat.opacity),
                 }
                 bsdf = {"type": "mask", "opacity": opacity, "bsdf": bsdf}
             elif mat.opacity < mat.opacity_threshold:
@@ -300,17 +318,41 @@ class _Builder:
 
     # ------------------------------------------------------------------ shapes
 
-    def _mesh(self, index: int, emission: bool, bake: bool = False):
+    def _mesh_parts(self, index: int, emission: bool, bake: bool = False) -> dict:
+        """``{name: mi.Mesh}`` of one Scene mesh: one shape, or two when a normal map meets mirrored uvs.
+
+        Mitsuba's ``normalmap`` builds its frame as (s, n × s, n) with s = ∂p/∂u: always
+        right-handed. The Scene's tangent frame (MikkTSpace-style, what GL uses) is
+        (t, w·(n × t), n), whose bitangent follows +v; where the uvs are mirrored
+        (tangent sign w = −1) the two differ by the sign of the bitangent, i.e. of the
+        map's green channel. Those triangles therefore become a shape of their own whose
+        normal map has green negated, and both renderers perturb towards the same side.
+        """
+        m = self.scene.meshes[index]
+        mat = self.scene.materials[m.material]
+        if mat.normal is None or m.tangents is None or m.uvs is None:
+            return {f"mesh{index}": self._mesh(index, emission, m.indices, bake=bake)}
+        w = np.asarray(m.tangents, dtype=np.float64)[:, 3][np.asarray(m.indices)]
+        mirrored = w.sum(axis=1) < 0.0  # a triangle's corners share one handedness but for degenerate uvs
+        if not mirrored.any():
+            return {f"mesh{index}": self._mesh(index, emission, m.indices, bake=bake)}
+        parts = {}
+        if (~mirrored).any():
+            parts[f"mesh{index}"] = self._mesh(index, emission, m.indices[~mirrored], bake=bake)
+        parts[f"mesh{index}m"] = self._mesh(index, emission, m.indices[mirrored], mirrored=True, bake=bake)
+        return parts
+
+    def _mesh(self, index: int, emission: bool, faces: np.ndarray, mirrored: bool = False, bake: bool = False):
         mi = self.mi
         m = self.scene.meshes[index]
         mat = self.scene.materials[m.material]
         props = mi.Properties()
-        props["bsdf"] = mi.load_dict(self._bsdf(mat))
-        positions, normals, faces, uvs = m.positions, m.normals, m.indices, m.uvs
+        props["bsdf"] = mi.load_dict(self._bsdf(mat, mirrored))
+        positions, normals, uvs = m.positions, m.normals, m.uvs
         if bake:
             from ..scene.geometry import bake_instances
 
-            positions, normals, faces = bake_instances(m.positions, m.normals, m.indices, m.instances)
+            positions, normals, faces = bake_instances(m.positions, m.normals, faces, m.instances)
             uvs = np.tile(m.uvs, (m.instance_count, 1)) if m.uvs is not None else None
         if emission and m.instances is not None and not bake:
             if self._emission(mat) is not None:
@@ -321,7 +363,7 @@ class _Builder:
                 props["emitter"] = mi.load_dict(em)
         has_uv = uvs is not None
         mesh = mi.Mesh(
-            f"mesh{index}",
+            f"mesh{index}" + ("m" if mirrored else ""),
             vertex_count=int(positions.shape[0]),
             face_count=int(faces.shape[0]),
             props=props,
@@ -413,17 +455,18 @@ class _Builder:
                 if not m.triangle_count:
                     continue
                 if m.instances is None:
-                    d[f"mesh{i}"] = self._mesh(i, emission)
+                    d.update(self._mesh_parts(i, emission))
                 elif 0 < m.instance_count * m.triangle_count <= INSTANCE_BAKE_LIMIT:
-                    d[f"mesh{i}"] = self._mesh(i, emission, bake=True)
+                    d.update(self._mesh_parts(i, emission, bake=True))
                 elif m.instance_count:
-                    d[f"group{i}"] = {"type": "shapegroup", "mesh": self._mesh(i, emission)}
-                    for k, xf in enumerate(m.instances):
-                        d[f"mesh{i}_instance{k}"] = {
-                            "type": "instance",
-                            "shapegroup": {"type": "ref", "id": f"group{i}"},
-                            "to_world": self.mi.ScalarTransform4f([[float(x) for x in row] for row in xf]),
-                        }
+                    for name, part in self._mesh_parts(i, emission).items():
+                        d[f"group_{name}"] = {"type": "shapegroup", "mesh": part}
+                        for k, xf in enumerate(m.instances):
+                            d[f"{name}_instance{k}"] = {
+                                "type": "instance",
+                                "shapegroup": {"type": "ref", "id": f"group_{name}"},
+                                "to_world": self.mi.ScalarTransform4f([[float(x) for x in row] for row in xf]),
+                            }
         if lights:
             d.update(self._lights())
         if dome:

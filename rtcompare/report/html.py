@@ -67,8 +67,11 @@ def _env():
     return env
 
 
-def write_report(data: ReportData, out: Path) -> dict[str, Path]:
-    """Write every file of the report into ``out``; returns the main paths."""
+def write_report(data: ReportData, out: Path, compare: Any = None) -> dict[str, Path]:
+    """Write every file of the report into ``out``; returns the main paths.
+
+    ``compare`` (a :class:`.compare.ProfileComparison`) adds the "tuned vs defaults" section.
+    """
     make_dirs(out, "--out")
     env = _env()
     scene_names = [s.name for s in data.scenes if not s.skipped]
@@ -85,15 +88,22 @@ def write_report(data: ReportData, out: Path) -> dict[str, Path]:
 
     summary = summary_tables(data)
     common = dict(data=data, version=__version__, error_cmap=images.ERROR_CMAP, ssim_cmap=images.SSIM_CMAP, ssim_min=images.SSIM_MIN)
-    index = env.get_template("index.html.j2").render(charts=charts, summary=summary, root="", **common)
+    index = env.get_template("index.html.j2").render(charts=charts, summary=summary, root="", compare=compare, **common)
     write_text(out / "index.html", index)
     for sc in data.scenes:
         if sc.skipped:
             continue
         page = env.get_template("scene.html.j2").render(scene=sc, timing_columns=timing_columns(sc), root="../", **common)
         write_text(out / "scenes" / f"{sc.slug}.html", page)
-    write_text(out / "report.json", json.dumps(report_json(data), indent=1, allow_nan=False) + "\n")
-    write_text(out / "summary.md", summary_markdown(data))
+    doc = report_json(data)
+    md = summary_markdown(data)
+    if compare is not None:
+        from .compare import markdown
+
+        doc["compare_profile"] = compare.to_dict()
+        md += "\n".join(markdown(compare, data.profile_source)) + "\n"
+    write_text(out / "report.json", json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    write_text(out / "summary.md", md)
     prune(out, data, charts)
     return {"index": out / "index.html", "json": out / "report.json", "summary": out / "summary.md"}
 
@@ -147,7 +157,7 @@ def summary_tables(data: ReportData) -> list[dict[str, Any]]:
             if sec is None:
                 continue
             cells = {r.technique: r for r in sec.rows}
-            rows.append({"scene": sc, "cells": cells, "floor_ssim": sec.floor_ssim, "floor_psnr": sec.floor_psnr})
+            rows.append({"scene": sc, "cells": cells, "floor_ssim": sec.floor_ssim, "floor_psnr": sec.floor_psnr, "ceiling_ssim": sec.ceiling_ssim})
         if rows:
             out.append({"effect": eff, "techniques": eff.techniques, "rows": rows})
     return out
@@ -200,7 +210,7 @@ def report_json(data: ReportData) -> dict[str, Any]:
 
 
 def summary_markdown(data: ReportData) -> str:
-    """One Markdown table per effect: scene × technique SSIM / PSNR, best in bold, noise floor last."""
+    """One Markdown table per effect: scene × technique SSIM / PSNR, best in bold (ties marked ≈), noise floor and SSIM ceiling last."""
     lines = [
         f"# rtcompare report — {data.created}", "",
         f"Profile: {data.profile_source} (settings {data.profile.digest()}), wall time {data.wall_s:.1f} s.", "",
@@ -209,7 +219,7 @@ def summary_markdown(data: ReportData) -> str:
     for table in summary_tables(data):
         eff = table["effect"]
         techs = [t.name for t in table["techniques"]]
-        lines += [f"## {eff.name}", "", eff.description, "", "| scene | " + " | ".join(techs) + " | reference floor |", "|---" * (len(techs) + 2) + "|"]
+        lines += [f"## {eff.name}", "", eff.description, "", "| scene | " + " | ".join(techs) + " | reference floor | SSIM ceiling |", "|---" * (len(techs) + 3) + "|"]
         for row in table["rows"]:
             cells = []
             for t in techs:
@@ -218,11 +228,16 @@ def summary_markdown(data: ReportData) -> str:
                     cells.append("skipped" if r is not None and r.skip is not None else "–")
                     continue
                 txt = f"{fmt_ssim(r.score.ssim)} / {fmt_psnr(r.score.psnr)} dB"
-                cells.append(f"**{txt}**" if r.best else txt)
+                cells.append(f"**{txt}**" if r.best else (f"≈ {txt}" if r.tie else txt))
             floor = f"{fmt_ssim(row['floor_ssim'])} / {fmt_psnr(row['floor_psnr'])} dB"
-            lines.append(f"| {_md(row['scene'].name)} | " + " | ".join(cells) + f" | {floor} |")
+            lines.append(f"| {_md(row['scene'].name)} | " + " | ".join(cells) + f" | {floor} | {fmt_ssim(row['ceiling_ssim'])} |")
         lines.append("")
-    lines += ["SSIM / PSNR over each effect's mask; **bold**: best SSIM of the row.", ""]
+    lines += [
+        "SSIM / PSNR over each effect's mask; **bold**: best SSIM of the row; ≈: tied for best, "
+        "within the reference's noise (1 − SSIM ceiling) of each other. SSIM ceiling: the SSIM the "
+        "converged image is expected to score against this reference (rtcompare.metrics.ssim_ceiling).",
+        "",
+    ]
     if data.skipped:
         lines += [f"## Skipped ({len(data.skipped)}): this report is partial", ""]
         for sk in data.skipped:
