@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .errors import RtcompareError
-from .settings import AO_TECHNIQUES, SHADOW_TECHNIQUES, RenderSettings
+from .settings import AO_TECHNIQUES, SHADING_MODELS, SHADOW_TECHNIQUES, RenderSettings
 
 MASK_GEOMETRY = "geometry"
 MASK_GEOMETRY_LIT = "geometry_lit"
@@ -137,7 +137,8 @@ class Effect:
 
 
 _SHADOW_LABELS = {"none": "no shadows", "hard": "hard shadow map", "pcf": "PCF", "pcss": "PCSS"}
-_AO_LABELS = {"none": "no AO", "ssao": "SSAO", "ssao_blur": "SSAO + bilateral blur"}
+_AO_LABELS = {"none": "no AO", "ssao": "SSAO", "ssao_blur": "SSAO + bilateral blur", "gtao": "GTAO + bilateral blur"}
+_MODEL_LABELS = {"blinn_phong": "Blinn-Phong", "ggx": "GGX / Cook-Torrance"}
 
 
 def _shadow_techniques() -> tuple[Technique, ...]:
@@ -146,6 +147,10 @@ def _shadow_techniques() -> tuple[Technique, ...]:
 
 def _ao_techniques() -> tuple[Technique, ...]:
     return tuple(Technique(t, (("ao.technique", t),), _AO_LABELS.get(t, t)) for t in AO_TECHNIQUES)
+
+
+def _shading_techniques() -> tuple[Technique, ...]:
+    return tuple(Technique(m, (("shading.model", m),), _MODEL_LABELS.get(m, m)) for m in SHADING_MODELS)
 
 
 DEFAULT_TECHNIQUE = Technique("default", (), "profile as it is")
@@ -160,8 +165,8 @@ EFFECTS: tuple[Effect, ...] = (
         space=SPACE_DISPLAY,
         channels=3,
         gl_is_display=False,
-        techniques=(DEFAULT_TECHNIQUE,),
-        description="Direct lighting without shadows: Blinn-Phong against the principled BSDF.",
+        techniques=(DEFAULT_TECHNIQUE,) + _shading_techniques(),
+        description="Direct lighting without shadows: the shading model (Blinn-Phong, GGX) against the principled BSDF.",
     ),
     Effect(
         name="shadows",
@@ -182,7 +187,7 @@ EFFECTS: tuple[Effect, ...] = (
         space=SPACE_DISPLAY,
         channels=3,
         gl_is_display=False,
-        techniques=(DEFAULT_TECHNIQUE,) + _shadow_techniques(),
+        techniques=(DEFAULT_TECHNIQUE,) + _shadow_techniques() + _shading_techniques(),
         description="Direct lighting with shadows, on display values.",
     ),
     Effect(
@@ -204,7 +209,7 @@ EFFECTS: tuple[Effect, ...] = (
         space=SPACE_DISPLAY,
         channels=3,
         gl_is_display=True,
-        techniques=(DEFAULT_TECHNIQUE,) + _shadow_techniques(),
+        techniques=(DEFAULT_TECHNIQUE,) + _shadow_techniques() + _shading_techniques(),
         description="The final image against the path-traced image, every pixel, on display values.",
     ),
 )

@@ -38,7 +38,8 @@ from .errors import SettingsError
 from .fsutil import write_text
 
 SHADOW_TECHNIQUES = ("none", "hard", "pcf", "pcss")
-AO_TECHNIQUES = ("none", "ssao", "ssao_blur")
+AO_TECHNIQUES = ("none", "ssao", "ssao_blur", "gtao")
+SHADING_MODELS = ("blinn_phong", "ggx")
 SPHERE_SHADOW_MAPS = ("cube", "perspective")
 KERNELS = ("poisson", "rotated_disk")
 TRANSFERS = ("srgb", "gamma")
@@ -169,7 +170,11 @@ class AOSettings:
 
     Attributes
     ----------
-    technique : {"none", "ssao", "ssao_blur"}
+    technique : {"none", "ssao", "ssao_blur", "gtao"}
+        ``gtao``: ground-truth AO (Jimenez et al. 2016), a horizon search in
+        ``gtao_slices`` screen-space slices with the cosine-weighted integral,
+        then the same depth-aware blur as ``ssao_blur`` (``blur_radius``,
+        ``blur_depth_sigma``) over its ``noise_size`` rotation tile.
     samples : int
         Hemisphere kernel size: cosine-distributed ray directions per pixel.
         32 by default: raw ``ssao`` (one kernel for all pixels) needs them to
@@ -191,13 +196,17 @@ class AOSettings:
         on all six built-in scenes against their references, R did not
         (halos behind the thin poles of contact_shadows and distant_sun).
     noise_size : int, pixels
-        Side of the tiled per-pixel rotation pattern (``ssao_blur`` only: raw
-        ``ssao`` uses one kernel for all pixels).
+        Side of the tiled per-pixel rotation pattern (of the SSAO kernel, of
+        the GTAO slices and steps).
     blur_radius : int, pixels
         Half-width of the depth-aware blur (``ssao_blur``); 2 (5 taps) spans
         the 4-pixel noise tile without smearing the occlusion gradient.
     blur_depth_sigma : float
         Relative depth difference at which the bilateral weight falls to e^-½.
+    gtao_slices : int
+        GTAO: screen-space slice directions per pixel (each searched both ways).
+    gtao_steps : int
+        GTAO: depth-buffer samples per side of a slice, out to ``radius``.
     """
 
     technique: str = "ssao_blur"
@@ -209,6 +218,8 @@ class AOSettings:
     blur_radius: int = 2
     blur_depth_sigma: float = 0.05
     noise_size: int = 4
+    gtao_slices: int = 4
+    gtao_steps: int = 8
 
     @property
     def effective_thickness(self) -> float:
@@ -225,19 +236,28 @@ class AOSettings:
         _check(0 <= self.blur_radius <= 32, f"{prefix}.blur_radius", f"must be in [0, 32] (got {self.blur_radius})")
         _check(self.blur_depth_sigma > 0.0, f"{prefix}.blur_depth_sigma", f"must be > 0 (got {self.blur_depth_sigma})")
         _check(1 <= self.noise_size <= 64, f"{prefix}.noise_size", f"must be in [1, 64] (got {self.noise_size})")
+        _check(1 <= self.gtao_slices <= 64, f"{prefix}.gtao_slices", f"must be in [1, 64] (got {self.gtao_slices})")
+        _check(1 <= self.gtao_steps <= 128, f"{prefix}.gtao_steps", f"must be in [1, 128] (got {self.gtao_steps})")
 
 
 @dataclass(frozen=True)
 class ShadingSettings:
-    """Blinn-Phong shading, ambient term and display transform.
+    """Shading model, ambient term and display transform.
 
-    The Blinn-Phong exponent comes from roughness through α = roughness², then
+    ``model = "blinn_phong"``: the normalised Blinn-Phong lobe of DESIGN.md. The Blinn-Phong exponent comes from roughness through α = roughness², then
     n = 2/α² − 2 (Walter et al. 2007's Beckmann-to-Phong mapping), clamped to
     [exponent_min, exponent_max].
 
+    ``model = "ggx"``: Cook-Torrance with the GGX distribution (α = roughness²),
+    separable Smith visibility and Schlick Fresnel, over Burley's diffuse —
+    the principled BSDF of the references without sheen and clearcoat
+    (:func:`rtcompare.gl.maths.ggx_brdf`). Both take the same metal/rough inputs.
+
     Attributes
     ----------
+    model : {"blinn_phong", "ggx"}
     exponent_min, exponent_max : float
+        Blinn-Phong only.
     roughness_floor : float
         Roughness below this is raised to it (a perfect mirror has no finite exponent).
     fresnel : bool
@@ -247,7 +267,9 @@ class ShadingSettings:
         (Karis 2013, "Real Shading in Unreal Engine 4"), so that an area light's
         highlight on a smooth surface has the size of its reflection instead of
         a point's; the normalised lobe keeps the energy. False: n from
-        roughness alone.
+        roughness alone. Blinn-Phong only: with GGX it cost 10 dB of shading
+        PSNR on box_on_plane (29.5 vs 39.5) and 8 dB on material_grid, GGX's
+        long tails already spread a point light's highlight.
     ambient : {"dome", "constant"}
         The ambient radiance is the scene's DomeLight average, or ``ambient_color``.
     ambient_color : (3,) float, W m⁻² sr⁻¹
@@ -257,6 +279,7 @@ class ShadingSettings:
     gamma : float
     """
 
+    model: str = "blinn_phong"
     exponent_min: float = 1.0
     exponent_max: float = 16384.0
     roughness_floor: float = 0.02
@@ -269,6 +292,7 @@ class ShadingSettings:
     gamma: float = 2.2
 
     def validate(self, prefix: str = "shading") -> None:
+        _check(self.model in SHADING_MODELS, f"{prefix}.model", f"must be one of {', '.join(SHADING_MODELS)} (got {self.model!r})")
         _check(0.0 < self.exponent_min < self.exponent_max, f"{prefix}.exponent_min", "must satisfy 0 < exponent_min < exponent_max")
         _check(0.0 <= self.roughness_floor < 1.0, f"{prefix}.roughness_floor", "must be in [0, 1)")
         _check(self.ambient in AMBIENT_SOURCES, f"{prefix}.ambient", f"must be one of {', '.join(AMBIENT_SOURCES)}")

@@ -8,12 +8,16 @@
 // Units (DESIGN.md, "Radiometry"): sphere light I = L pi r^2 and E = I cos / d^2
 // (cos smoothed across the horizon while the light's disk straddles it);
 // disk/rect lights as points of intensity L A cos(theta_light); distant light E cos.
-// BRDF: kd / pi + F (n + 8) / (8 pi) (N.H)^n, n from roughness (maths.blinn_phong_exponent).
+// BRDF (SHADING_MODEL): blinn_phong: kd / pi + F (n + 8) / (8 pi) (N.H)^n, n from
+// roughness (maths.blinn_phong_exponent); ggx: Burley's diffuse + Cook-Torrance
+// F D G / (4 N.L N.V) with the GGX D and separable Smith G (maths.ggx_* ; the
+// Disney/principled BRDF the references use, without sheen and clearcoat).
 #include "common.glsl"
 #include "fullscreen.glsl"
 
 #default LIGHT_KIND LIGHT_SPHERE
 #default FRESNEL 1
+#default SHADING_MODEL SHADING_BLINN_PHONG
 // SPLIT 1: write (radiance, w) and (V, view depth) unblended, so that V can be
 // denoised (ao_blur.glsl) before light_accumulate.glsl adds the light in.
 #default SPLIT 0
@@ -31,8 +35,10 @@ uniform vec3 u_eye;
 uniform vec3 u_light_pos;
 uniform vec3 u_light_dir;      // distant: travel direction; disk/rect: emission normal
 uniform vec3 u_light_power;    // sphere/disk/rect: intensity W/sr (disk/rect: on-axis); distant: irradiance
+#if SHADING_MODEL == SHADING_BLINN_PHONG
 uniform float u_exponent_min;
 uniform float u_exponent_max;
+#endif
 uniform float u_roughness_floor;
 uniform float u_light_radius;      // metres (sphere/disk/rect), 0 for points
 uniform float u_light_tan_half;    // distant: tan of the angular radius
@@ -103,13 +109,32 @@ void main() {
     float ang = u_light_radius * inversesqrt(d2);
 #endif
     if (u_widen != 0) alpha = min(alpha + 0.5 * ang, 1.0);
-    float expo = clamp(2.0 / (alpha * alpha) - 2.0, u_exponent_min, u_exponent_max);
     float ndh = max(dot(n, h), 0.0);
     vec3 fres = f0;
 #if FRESNEL
     fres = f0 + (1.0 - f0) * pow(1.0 - max(dot(v, h), 0.0), 5.0);
 #endif
+#if SHADING_MODEL == SHADING_GGX
+    // Cook-Torrance with GGX (Trowbridge-Reitz) D and separable Smith G1 (Walter
+    // et al. 2007). The renderer never widens alpha for GGX (u_widen = 0).
+    float ndl = max(dot(n, l), 1e-4);
+    float ndv = max(dot(n, v), 1e-4);
+    float a0 = max(r * r, 1e-4);
+    float a2 = max(alpha * alpha, 1e-8);
+    float dd = ndh * ndh * (a2 - 1.0) + 1.0;
+    float D = a2 / (PI * dd * dd);
+    float b2 = a0 * a0;
+    float G = (2.0 * ndl / (ndl + sqrt(b2 + (1.0 - b2) * ndl * ndl))) * (2.0 * ndv / (ndv + sqrt(b2 + (1.0 - b2) * ndv * ndv)));
+    // Burley 2012 diffuse with retro-reflection, as principled has it.
+    float fl = pow(1.0 - ndl, 5.0), fv = pow(1.0 - ndv, 5.0);
+    float ldh = max(dot(l, h), 0.0);
+    float rr = 2.0 * kd_r.a * ldh * ldh;
+    float burley = (1.0 - 0.5 * fl) * (1.0 - 0.5 * fv) + rr * (fl + fv + fl * fv * (rr - 1.0));
+    vec3 brdf = kd_r.rgb / PI * burley + fres * (D * G / (4.0 * ndl * ndv));
+#else
+    float expo = clamp(2.0 / (alpha * alpha) - 2.0, u_exponent_min, u_exponent_max);
     vec3 brdf = kd_r.rgb / PI + fres * ((expo + 8.0) / (8.0 * PI) * pow(ndh, expo));
+#endif
     vec3 radiance = brdf * irr;
     float w = luminance(e) * cos_v;
     float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy);

@@ -49,7 +49,7 @@ import numpy as np
 from .. import color as _color
 from ..errors import SettingsError
 from ..scene.model import DiskLight, DistantLight, Material, RectLight, Scene, SphereLight, Texture
-from ..settings import SHADOW_TECHNIQUES, RenderSettings
+from ..settings import SHADING_MODELS, SHADOW_TECHNIQUES, RenderSettings
 from . import maths
 from .context import create_context, describe
 from .shaders import ProgramCache
@@ -76,6 +76,7 @@ SHARED_CONSTANTS = {
     **{f"SLOT_{s.upper()}": i for i, s in enumerate(SLOTS)},
     **{f"WRAP_{w.upper()}": i for i, w in enumerate(WRAPS)},
     **{f"SHADOW_{t.upper()}": i for i, t in enumerate(SHADOW_TECHNIQUES)},
+    **{f"SHADING_{m.upper()}": i for i, m in enumerate(SHADING_MODELS)},
     **{f"MAP_{k.upper()}": i for i, k in enumerate(MAP_KINDS)},
     **{f"LIGHT_{k.upper()}": i for i, k in enumerate(LIGHT_KINDS)},
 }
@@ -618,22 +619,22 @@ class Renderer:
                     self._fullscreen(prog)
                     ctx.disable(moderngl.BLEND)
 
-        # 4. SSAO
+        # 4. SSAO / GTAO
         ao_tex = self._white
         ao = settings.ao
         if ao.technique != "none":
             with timed("ssao"):
-                prog = self.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps)
+                if ao.technique == "gtao":
+                    prog = self.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps)
+                else:
+                    prog = self.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps)
+                    prog.set_array("u_kernel", self._kernel("hemisphere", ao.samples))
                 fbo = f["fbo_ao_raw"]
                 fbo.use()
                 fbo.viewport = (0, 0, w, h)
                 prog.bind_sampler("g_depth", f["g_depth"], 0)
                 prog.bind_sampler("g_vnormal", f["g_vnormal"], 1)
-                # Raw SSAO uses one kernel for every pixel: without the blur,
-                # per-pixel rotation only turns banding into noise, which costs
-                # more SSIM against the reference than the banding does.
-                prog.bind_sampler("u_noise", self._noise(ao.noise_size if ao.technique == "ssao_blur" else 1), 2)
-                prog.set_array("u_kernel", self._kernel("hemisphere", ao.samples))
+                prog.bind_sampler("u_noise", self._noise(ao.noise_size), 2)
                 prog.set("u_view_rotation", view[:3, :3])
                 self._set_camera(prog, cam_uniforms)
                 prog["u_radius"] = ao.radius
@@ -641,7 +642,7 @@ class Renderer:
                 prog["u_thickness"] = ao.effective_thickness
                 self._fullscreen(prog)
             ao_tex = f["ao_raw"]
-            if ao.technique == "ssao_blur" and ao.blur_radius > 0:
+            if ao.technique in ("ssao_blur", "gtao") and ao.blur_radius > 0:
                 with timed("ao_blur"):
                     self._separable_blur(ao.blur_radius, ao.blur_depth_sigma, "ao_raw", "ao_tmp", "ao_blur", w, h)
                 ao_tex = f["ao_blur"]
@@ -829,6 +830,7 @@ class Renderer:
             BLOCKER_TAPS=blocker_taps,
             FILTER_TAPS=filter_taps,
             FRESNEL=int(settings.shading.fresnel),
+            SHADING_MODEL=SHARED_CONSTANTS[f"SHADING_{settings.shading.model.upper()}"],
             SPLIT=int(split),
         )
         self._set_camera(prog, self._cam_uniforms)
@@ -836,10 +838,13 @@ class Renderer:
             prog.bind_sampler("g_" + name, f["g_" + name], unit)
         prog["u_eye"] = eye
         sd = settings.shading
-        prog["u_exponent_min"] = sd.exponent_min
-        prog["u_exponent_max"] = sd.exponent_max
+        if sd.model == "blinn_phong":
+            prog["u_exponent_min"] = sd.exponent_min
+            prog["u_exponent_max"] = sd.exponent_max
         prog["u_roughness_floor"] = sd.roughness_floor
-        prog["u_widen"] = int(sd.light_size_widening)
+        # Widening is Blinn-Phong's: GGX's long-tailed lobe matches the
+        # principled references better without it (settings.ShadingSettings).
+        prog["u_widen"] = int(sd.light_size_widening and sd.model == "blinn_phong")
         prog["u_light_radius"] = float(self._light_radius(light))
         prog["u_light_tan_half"] = math.tan(light.half_angle) if isinstance(light, DistantLight) else 0.0
         if isinstance(light, DistantLight):

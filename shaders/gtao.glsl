@@ -1,0 +1,114 @@
+#version 400 core
+// Pass 4a (ao.technique = "gtao"): ground-truth ambient occlusion, Jimenez,
+// Wu, Pesce and Jarabo 2016, "Practical Realtime Strategies for Accurate
+// Indirect Occlusion", in the form of Intel's XeGTAO.
+//
+// For each pixel, GTAO_SLICES planes through the view vector v (screen-space
+// directions rotated per pixel by a tiled noise). In each slice the normal is
+// projected (length |n_p|, angle g from v) and two horizons are searched in
+// the depth buffer, GTAO_STEPS samples each way out to the world radius R:
+// a sample counts when it is within R of the receiver (the reference's rays
+// are R long) and above its tangent plane by more than the bias. With the
+// horizon angles h0 <= g <= h1 clamped to the normal's hemisphere, the slice's
+// cosine-weighted visible arc is, in closed form (the paper's eq. 10),
+//     a(h) = (cos g + 2 h sin g - cos(2 h - g)) / 4,  vis = |n_p| (a(h0) + a(h1)).
+// Averaged over slice directions this is exactly the reference's quantity,
+// cosine-weighted hemisphere visibility within R, where the occluders form a
+// height field in the depth buffer (rays under a horizon point closer than R
+// hit the surface through it closer than R). The slice average is divided by
+// the same average for an open hemisphere (|n_p| (cos g + g sin g) per slice):
+// a ratio estimator, 1 exactly on an open plane whatever the slice count, and
+// with the quadrature error of the few slices cancelled to first order.
+// Output: (AO, view depth) for the depth-aware blur (ao_blur.glsl).
+#include "common.glsl"
+#include "fullscreen.glsl"
+
+#default GTAO_SLICES 4
+#default GTAO_STEPS 8
+
+#if defined(FRAGMENT_SHADER)
+uniform sampler2D g_depth;
+uniform sampler2D g_vnormal;
+uniform sampler2D u_noise;     // (slice rotation, step jitter) in [0, 1), tiled
+uniform mat3 u_view_rotation;  // view-from-world rotation
+uniform float u_radius;
+uniform float u_bias;
+uniform float u_thickness;     // each depth sample is a slab this thick behind its surface
+
+out vec2 o_ao;
+
+// Cosine-weighted measure of the slice's arc from v (angle 0) to angle h,
+// for a normal at angle g in the slice: the paper's closed form, signed like h.
+float arc(float h, float g) { return 0.25 * (cos(g) + 2.0 * h * sin(g) - cos(2.0 * h - g)); }
+
+// Occluded sectors of one side of the slice as a 32-bit mask over equal
+// cosine-weighted measure (u = arc(theta) / arc(edge)): each depth sample
+// within R hides the angles between its front surface and a point
+// `u_thickness` behind it (Therrien et al. 2023's visibility bitmask, so that
+// thin occluders are not taken as infinitely deep height fields).
+uint side_mask(vec3 p, vec3 pv, vec3 n, vec3 v, vec2 dir, float sgn, float g, float edge, float r_px, float jitter) {
+    uint bits = 0u;
+    float r2 = u_radius * u_radius;
+    float inv_edge = 1.0 / max(abs(arc(edge, g)), 1e-9);
+    for (int j = 0; j < GTAO_STEPS; ++j) {
+        // Offsets from 1 pixel to r_px, squared spacing: occluders near the
+        // receiver (creases) matter most for the cosine-weighted integral.
+        float t = (float(j) + jitter) / float(GTAO_STEPS);
+        vec2 frag = gl_FragCoord.xy + dir * mix(1.0, r_px, t * t);
+        if (any(lessThan(frag, vec2(0.0))) || any(greaterThanEqual(frag, u_frame_size))) break;
+        ivec2 tp = ivec2(frag);
+        float zq = texelFetch(g_depth, tp, 0).r;
+        if (zq <= 0.0) continue;  // background: nothing there
+        vec3 q = view_position(vec2(tp) + 0.5, zq);
+        vec3 d = q - p;
+        float d2 = dot(d, d);
+        if (d2 >= r2 || dot(d, n) <= u_bias) continue;
+        vec3 db = d + normalize(q) * u_thickness;  // the slab's back, away from the eye
+        float tf = sgn * acos(clamp(dot(d, v) * inversesqrt(d2), -1.0, 1.0));
+        float tb = sgn * acos(clamp(dot(normalize(db), v), -1.0, 1.0));
+        float uf = clamp(arc(sgn * min(sgn * tf, sgn * edge), g) * inv_edge, 0.0, 1.0);
+        float ub = clamp(arc(sgn * min(sgn * tb, sgn * edge), g) * inv_edge, 0.0, 1.0);
+        float lo = min(uf, ub), hi = max(uf, ub);
+        uint first = uint(clamp(floor(lo * 32.0), 0.0, 32.0));
+        uint count = uint(clamp(ceil((hi - lo) * 32.0), 0.0, 32.0 - float(first)));
+        uint run = count >= 32u ? 0xFFFFFFFFu : (1u << count) - 1u;
+        bits |= first >= 32u ? 0u : run << first;
+    }
+    return bits;
+}
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    float depth = texelFetch(g_depth, px, 0).r;
+    if (depth <= 0.0) { o_ao = vec2(1.0, 0.0); return; }
+    vec3 p = view_position(gl_FragCoord.xy, depth);
+    vec3 n = normalize(u_view_rotation * texelFetch(g_vnormal, px, 0).xyz);
+    vec3 v = normalize(-p);
+    vec2 noise = texelFetch(u_noise, px % textureSize(u_noise, 0), 0).rg;
+    // R in pixels at the receiver's depth (square pixels: either axis).
+    float r_px = u_radius * u_proj_scale.y * 0.5 * u_frame_size.y / depth;
+    float vis = 0.0;
+    float open = 0.0;
+    for (int s = 0; s < GTAO_SLICES; ++s) {
+        float phi = PI * (float(s) + noise.r) / float(GTAO_SLICES);
+        vec2 dir = vec2(cos(phi), sin(phi));
+        // The view-space direction whose projection moves along `dir`.
+        vec3 d3 = normalize(vec3(dir / (u_proj_scale * u_frame_size), 0.0));
+        vec3 ortho = d3 - dot(d3, v) * v;
+        vec3 axis = normalize(cross(ortho, v));
+        vec3 np = n - axis * dot(n, axis);
+        float np_len = length(np);
+        if (np_len < 1e-6) continue;
+        float cos_g = clamp(dot(np, v) / np_len, 0.0, 1.0);
+        float g = (dot(ortho, np) < 0.0 ? -1.0 : 1.0) * acos(cos_g);
+        // Each side: the arc from v to the hemisphere's edge, less its occluded sectors.
+        float e1 = g + 0.5 * PI, e0 = g - 0.5 * PI;
+        float w1 = arc(e1, g), w0 = arc(e0, g);
+        uint m1 = side_mask(p, p, n, v, dir, 1.0, g, e1, r_px, noise.g);
+        uint m0 = side_mask(p, p, n, v, -dir, -1.0, g, e0, r_px, noise.g);
+        vis += np_len * (w1 * (1.0 - float(bitCount(m1)) / 32.0) + w0 * (1.0 - float(bitCount(m0)) / 32.0));
+        open += np_len * (w1 + w0);
+    }
+    o_ao = vec2(open > 0.0 ? clamp(vis / open, 0.0, 1.0) : 1.0, depth);
+}
+#endif
