@@ -1,6 +1,7 @@
 // Pass 1: G-buffer. View depth (0 = no geometry), normal-mapped shading normal +
 // coverage, spec/gloss diffuse + roughness, F0 + metallic, smooth vertex normal,
-// camera-facing face normal, base colour and emission.
+// camera-facing face normal, base colour and emission. The smooth normal's w is 1
+// on alpha-tested (cut-out) materials: sheets with no thickness, for GTAO.
 #include "common.glsl"
 
 #default CUTOUT 0
@@ -89,7 +90,7 @@ void main() {
     o_normal = vec4(ns, 1.0);
     o_kd = vec4(kd, rough);
     o_f0 = vec4(f0, metallic);
-    o_vnormal = vec4(n, 0.0);
+    o_vnormal = vec4(n, float(CUTOUT));  // alpha-tested: a sheet, no thickness (gtao.glsl)
     o_fnormal = vec4(fn, 0.0);
     o_albedo = vec4(base, 1.0);
     o_emission = vec4(emission, 0.0);

@@ -29,11 +29,12 @@
 #if defined(FRAGMENT_SHADER)
 uniform sampler2D g_depth;
 uniform sampler2D g_vnormal;
+uniform sampler2D g_back_depth; // nearest back surface behind each pixel (back_depth.glsl), 0 = none
 uniform sampler2D u_noise;     // (slice rotation, step jitter) in [0, 1), tiled
 uniform mat3 u_view_rotation;  // view-from-world rotation
 uniform float u_radius;
 uniform float u_bias;
-uniform float u_thickness;     // each depth sample is a slab this thick behind its surface
+uniform float u_thickness;     // slab depth of a sample with no back surface behind it
 
 out vec2 o_ao;
 
@@ -50,6 +51,9 @@ uint side_mask(vec3 p, vec3 pv, vec3 n, vec3 v, vec2 dir, float sgn, float g, fl
     uint bits = 0u;
     float r2 = u_radius * u_radius;
     float inv_edge = 1.0 / max(abs(arc(edge, g)), 1e-9);
+    float u_prev = -1.0;  // front of the previous sample, when it was an occluder
+    float t_prev = 0.0;   // its thickness
+    float z_prev = 0.0;
     for (int j = 0; j < GTAO_STEPS; ++j) {
         // Offsets from 1 pixel to r_px, squared spacing: occluders near the
         // receiver (creases) matter most for the cosine-weighted integral.
@@ -58,17 +62,32 @@ uint side_mask(vec3 p, vec3 pv, vec3 n, vec3 v, vec2 dir, float sgn, float g, fl
         if (any(lessThan(frag, vec2(0.0))) || any(greaterThanEqual(frag, u_frame_size))) break;
         ivec2 tp = ivec2(frag);
         float zq = texelFetch(g_depth, tp, 0).r;
-        if (zq <= 0.0) continue;  // background: nothing there
+        if (zq <= 0.0) { u_prev = -1.0; continue; }  // background: nothing there
         vec3 q = view_position(vec2(tp) + 0.5, zq);
         vec3 d = q - p;
         float d2 = dot(d, d);
-        if (d2 >= r2 || dot(d, n) <= u_bias) continue;
-        vec3 db = d + normalize(q) * u_thickness;  // the slab's back, away from the eye
+        if (d2 >= r2 || dot(d, n) <= u_bias) { u_prev = -1.0; continue; }
+        // The occluder spans the pixel's ray from its front to the nearest
+        // back surface behind it (none: u_thickness).
+        // Cut-out sheets (leaves: g_vnormal.w = 1) are as thin as the bias.
+        float zb = texelFetch(g_back_depth, tp, 0).r;
+        float thick = texelFetch(g_vnormal, tp, 0).w > 0.5 ? u_bias : (zb > zq ? zb - zq : u_thickness);
+        vec3 db = q * ((zq + thick) / zq) - p;
         float tf = sgn * acos(clamp(dot(d, v) * inversesqrt(d2), -1.0, 1.0));
         float tb = sgn * acos(clamp(dot(normalize(db), v), -1.0, 1.0));
         float uf = clamp(arc(sgn * min(sgn * tf, sgn * edge), g) * inv_edge, 0.0, 1.0);
         float ub = clamp(arc(sgn * min(sgn * tb, sgn * edge), g) * inv_edge, 0.0, 1.0);
         float lo = min(uf, ub), hi = max(uf, ub);
+        // Successive occluders closer in depth than the thinner one is thick
+        // are one body: it also hides the sector between them (the steps
+        // are sparse; a sphere or a wall is not a row of slabs).
+        if (u_prev >= 0.0 && abs(zq - z_prev) < min(thick, t_prev)) {
+            lo = min(lo, u_prev);
+            hi = max(hi, u_prev);
+        }
+        u_prev = uf;
+        t_prev = thick;
+        z_prev = zq;
         uint first = uint(clamp(floor(lo * 32.0), 0.0, 32.0));
         uint count = uint(clamp(ceil((hi - lo) * 32.0), 0.0, 32.0 - float(first)));
         uint run = count >= 32u ? 0xFFFFFFFFu : (1u << count) - 1u;

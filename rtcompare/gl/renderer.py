@@ -55,7 +55,7 @@ from .context import create_context, describe
 from .shaders import ProgramCache
 
 AOV_NAMES = ("shading", "visibility", "direct", "ao", "color", "display", "depth", "normal", "albedo", "mask")
-PASS_NAMES = ("gbuffer", "shadow_maps", "lighting", "shadow_denoise", "ssao", "ao_blur", "composite", "readback")
+PASS_NAMES = ("gbuffer", "shadow_maps", "lighting", "shadow_denoise", "back_depth", "ssao", "ao_blur", "composite", "readback")
 
 # Material input slots, in the order of the bits of u_tex_flags.
 SLOTS = ("diffuse", "metallic", "roughness", "normal", "opacity", "emissive", "specular")
@@ -364,6 +364,9 @@ class Renderer:
         for n in ("ao_raw", "ao_tmp", "ao_blur"):
             f[n] = ctx.texture((w, h), 2, dtype="f4")  # (AO, view depth)
             f["fbo_" + n] = ctx.framebuffer([f[n]])
+        f["back_depth"] = ctx.texture((w, h), 1, dtype="f4")
+        f["back_zbuffer"] = ctx.depth_renderbuffer((w, h))
+        f["fbo_back"] = ctx.framebuffer([f["back_depth"]], f["back_zbuffer"])
         f["color"] = ctx.texture((w, h), 4, dtype="f4")
         f["fbo_color"] = ctx.framebuffer([f["color"]])
         import moderngl
@@ -623,9 +626,25 @@ class Renderer:
         ao_tex = self._white
         ao = settings.ao
         if ao.technique != "none":
+            if ao.technique == "gtao":
+                with timed("back_depth"):
+                    fbo = f["fbo_back"]
+                    fbo.use()
+                    fbo.viewport = (0, 0, w, h)
+                    fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+                    ctx.enable(moderngl.DEPTH_TEST)
+                    prog = self.programs.get("back_depth.glsl")
+                    prog.set("u_view_proj", view_proj)
+                    prog.set("u_view", view)
+                    prog["u_eye"] = eye
+                    prog.bind_sampler("g_depth", f["g_depth"], 0)
+                    for g in self._groups:
+                        self._draw(self._vao(g, prog, False), g, view_proj)
+                    ctx.disable(moderngl.DEPTH_TEST)
             with timed("ssao"):
                 if ao.technique == "gtao":
                     prog = self.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps)
+                    prog.bind_sampler("g_back_depth", f["back_depth"], 3)
                 else:
                     prog = self.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps)
                     prog.set_array("u_kernel", self._kernel("hemisphere", ao.samples))

@@ -1,0 +1,39 @@
+// Pass 4a' (GTAO only): view depth of the nearest back-facing surface behind
+// each pixel's visible surface, so that GTAO knows how thick each occluder
+// is along the view ray (a pole is thin, a sphere or a box is not) instead of
+// assuming a height field or one thickness for everything. "Back-facing"
+// uses the smooth normal (meshes are drawn double-sided; USD windings
+// disagree), and fragments at or in front of the visible surface
+// (G-buffer depth) are dropped, so a single plane seen from behind has no
+// back surface of its own. 0 = none found (the clear value).
+#include "common.glsl"
+
+uniform mat4 u_view_proj;
+uniform mat4 u_view;
+uniform vec3 u_eye;
+
+#if defined(VERTEX_SHADER)
+in vec3 in_position;
+in vec3 in_normal;
+out vec3 v_pos;
+out vec3 v_nrm;
+void main() {
+    v_pos = in_position;
+    v_nrm = in_normal;
+    gl_Position = u_view_proj * vec4(in_position, 1.0);
+}
+#endif
+
+#if defined(FRAGMENT_SHADER)
+uniform sampler2D g_depth;
+in vec3 v_pos;
+in vec3 v_nrm;
+out float o_back;
+void main() {
+    if (dot(v_nrm, u_eye - v_pos) > 0.0) discard;  // faces the camera
+    float z = -(u_view * vec4(v_pos, 1.0)).z;
+    float front = texelFetch(g_depth, ivec2(gl_FragCoord.xy), 0).r;
+    if (front <= 0.0 || z <= front * (1.0 + 1e-3)) discard;
+    o_back = z;
+}
+#endif
