@@ -196,8 +196,9 @@ class AOSettings:
         on all six built-in scenes against their references, R did not
         (halos behind the thin poles of contact_shadows and distant_sun).
     noise_size : int, pixels
-        Side of the tiled per-pixel rotation pattern (of the SSAO kernel, of
-        the GTAO slices and steps).
+        Side of the tiled per-pixel rotation pattern of the ``ssao_blur``
+        kernel and of the GTAO slices and steps (raw ``ssao`` uses one kernel
+        for all pixels).
     blur_radius : int, pixels
         Half-width of the depth-aware blur (``ssao_blur``); 2 (5 taps) spans
         the 4-pixel noise tile without smearing the occlusion gradient.

@@ -27,30 +27,43 @@
 #default GTAO_STEPS 8
 
 #if defined(FRAGMENT_SHADER)
+// acos to ~1e-3 rad without a transcendental call (XeGTAO's XeGTAO_FastACos).
+float fast_acos(float x) {
+    float a = abs(x);
+    float r = (-0.156583 * a + 0.5 * PI) * sqrt(max(1.0 - a, 0.0));
+    return x >= 0.0 ? r : PI - r;
+}
+
 uniform sampler2D g_depth;
 uniform sampler2D g_vnormal;
-uniform sampler2D g_back_depth; // nearest back surface behind each pixel (back_depth.glsl), 0 = none
+uniform sampler2D u_depth_thickness; // (view depth, occluder thickness), ao_depth.glsl
 uniform sampler2D u_noise;     // (slice rotation, step jitter) in [0, 1), tiled
 uniform mat3 u_view_rotation;  // view-from-world rotation
 uniform float u_radius;
 uniform float u_bias;
-uniform float u_thickness;     // slab depth of a sample with no back surface behind it
 
 out vec2 o_ao;
 
 // Cosine-weighted measure of the slice's arc from v (angle 0) to angle h,
-// for a normal at angle g in the slice: the paper's closed form, signed like h.
-float arc(float h, float g) { return 0.25 * (cos(g) + 2.0 * h * sin(g) - cos(2.0 * h - g)); }
+// for a normal at angle g in the slice: the paper's closed form
+// (cos g + 2 h sin g - cos(2 h - g)) / 4 (>= 0 on either side), from h's cosine c
+// (cos(2h - g) = (2c^2 - 1) cos g + 2 c sin h sin g). cs = (cos g, sin g).
+float arc_c(float c, float sgn, vec2 cs) {
+    float h = sgn * fast_acos(c);
+    float sh = sgn * sqrt(max(1.0 - c * c, 0.0));
+    return 0.25 * (cs.x + 2.0 * h * cs.y - ((2.0 * c * c - 1.0) * cs.x + 2.0 * c * sh * cs.y));
+}
 
 // Occluded sectors of one side of the slice as a 32-bit mask over equal
 // cosine-weighted measure (u = arc(theta) / arc(edge)): each depth sample
 // within R hides the angles between its front surface and a point
 // `u_thickness` behind it (Therrien et al. 2023's visibility bitmask, so that
 // thin occluders are not taken as infinitely deep height fields).
-uint side_mask(vec3 p, vec3 pv, vec3 n, vec3 v, vec2 dir, float sgn, float g, float edge, float r_px, float jitter) {
+// `edge_c` is the cosine of the hemisphere's edge on this side, `inv_edge`
+// 1 / arc(edge).
+uint side_mask(vec3 p, vec3 n, vec3 v, vec2 dir, float sgn, vec2 cs, float edge_c, float inv_edge, float r_px, float jitter) {
     uint bits = 0u;
     float r2 = u_radius * u_radius;
-    float inv_edge = 1.0 / max(abs(arc(edge, g)), 1e-9);
     float u_prev = -1.0;  // front of the previous sample, when it was an occluder
     float t_prev = 0.0;   // its thickness
     float z_prev = 0.0;
@@ -61,22 +74,22 @@ uint side_mask(vec3 p, vec3 pv, vec3 n, vec3 v, vec2 dir, float sgn, float g, fl
         vec2 frag = gl_FragCoord.xy + dir * mix(1.0, r_px, t * t);
         if (any(lessThan(frag, vec2(0.0))) || any(greaterThanEqual(frag, u_frame_size))) break;
         ivec2 tp = ivec2(frag);
-        float zq = texelFetch(g_depth, tp, 0).r;
+        vec2 zt = texelFetch(u_depth_thickness, tp, 0).rg;
+        float zq = zt.r;
         if (zq <= 0.0) { u_prev = -1.0; continue; }  // background: nothing there
         vec3 q = view_position(vec2(tp) + 0.5, zq);
         vec3 d = q - p;
         float d2 = dot(d, d);
         if (d2 >= r2 || dot(d, n) <= u_bias) { u_prev = -1.0; continue; }
         // The occluder spans the pixel's ray from its front to the nearest
-        // back surface behind it (none: u_thickness).
-        // Cut-out sheets (leaves: g_vnormal.w = 1) are as thin as the bias.
-        float zb = texelFetch(g_back_depth, tp, 0).r;
-        float thick = texelFetch(g_vnormal, tp, 0).w > 0.5 ? u_bias : (zb > zq ? zb - zq : u_thickness);
+        // back surface behind it (ao_depth.glsl).
+        float thick = zt.g;
         vec3 db = q * ((zq + thick) / zq) - p;
-        float tf = sgn * acos(clamp(dot(d, v) * inversesqrt(d2), -1.0, 1.0));
-        float tb = sgn * acos(clamp(dot(normalize(db), v), -1.0, 1.0));
-        float uf = clamp(arc(sgn * min(sgn * tf, sgn * edge), g) * inv_edge, 0.0, 1.0);
-        float ub = clamp(arc(sgn * min(sgn * tb, sgn * edge), g) * inv_edge, 0.0, 1.0);
+        // Angles beyond the hemisphere's edge (cosine below edge_c) clamp to it.
+        float cf = max(clamp(dot(d, v) * inversesqrt(d2), -1.0, 1.0), edge_c);
+        float cb = max(clamp(dot(normalize(db), v), -1.0, 1.0), edge_c);
+        float uf = clamp(arc_c(cf, sgn, cs) * inv_edge, 0.0, 1.0);
+        float ub = clamp(arc_c(cb, sgn, cs) * inv_edge, 0.0, 1.0);
         float lo = min(uf, ub), hi = max(uf, ub);
         // Successive occluders closer in depth than the thinner one is thick
         // are one body: it also hides the sector between them (the steps
@@ -120,11 +133,13 @@ void main() {
         if (np_len < 1e-6) continue;
         float cos_g = clamp(dot(np, v) / np_len, 0.0, 1.0);
         float g = (dot(ortho, np) < 0.0 ? -1.0 : 1.0) * acos(cos_g);
-        // Each side: the arc from v to the hemisphere's edge, less its occluded sectors.
-        float e1 = g + 0.5 * PI, e0 = g - 0.5 * PI;
-        float w1 = arc(e1, g), w0 = arc(e0, g);
-        uint m1 = side_mask(p, p, n, v, dir, 1.0, g, e1, r_px, noise.g);
-        uint m0 = side_mask(p, p, n, v, -dir, -1.0, g, e0, r_px, noise.g);
+        // Each side: the arc from v to the hemisphere's edge (angle g +- pi/2,
+        // cosine -+sin g), less its occluded sectors.
+        vec2 cs = vec2(cos_g, sin(g));
+        float w1 = 0.25 * (cos_g + 2.0 * (g + 0.5 * PI) * cs.y + cos_g);
+        float w0 = 0.25 * (cos_g + 2.0 * (g - 0.5 * PI) * cs.y + cos_g);
+        uint m1 = side_mask(p, n, v, dir, 1.0, cs, -cs.y, 1.0 / max(w1, 1e-9), r_px, noise.g);
+        uint m0 = side_mask(p, n, v, -dir, -1.0, cs, cs.y, 1.0 / max(w0, 1e-9), r_px, noise.g);
         vis += np_len * (w1 * (1.0 - float(bitCount(m1)) / 32.0) + w0 * (1.0 - float(bitCount(m0)) / 32.0));
         open += np_len * (w1 + w0);
     }

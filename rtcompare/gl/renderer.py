@@ -367,6 +367,8 @@ class Renderer:
         f["back_depth"] = ctx.texture((w, h), 1, dtype="f4")
         f["back_zbuffer"] = ctx.depth_renderbuffer((w, h))
         f["fbo_back"] = ctx.framebuffer([f["back_depth"]], f["back_zbuffer"])
+        f["ao_depth"] = ctx.texture((w, h), 2, dtype="f4")  # (view depth, thickness) for GTAO
+        f["fbo_ao_depth"] = ctx.framebuffer([f["ao_depth"]])
         f["color"] = ctx.texture((w, h), 4, dtype="f4")
         f["fbo_color"] = ctx.framebuffer([f["color"]])
         import moderngl
@@ -641,10 +643,19 @@ class Renderer:
                     for g in self._groups:
                         self._draw(self._vao(g, prog, False), g, view_proj)
                     ctx.disable(moderngl.DEPTH_TEST)
+                    fbo = f["fbo_ao_depth"]
+                    fbo.use()
+                    fbo.viewport = (0, 0, w, h)
+                    prog = self.programs.get("ao_depth.glsl")
+                    for unit, name in enumerate(("g_depth", "g_vnormal", "g_back_depth")):
+                        prog.bind_sampler(name, f[name[2:] if name == "g_back_depth" else name], unit)
+                    prog["u_thickness"] = ao.effective_thickness
+                    prog["u_bias"] = ao.bias
+                    self._fullscreen(prog)
             with timed("ssao"):
                 if ao.technique == "gtao":
                     prog = self.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps)
-                    prog.bind_sampler("g_back_depth", f["back_depth"], 3)
+                    prog.bind_sampler("u_depth_thickness", f["ao_depth"], 3)
                 else:
                     prog = self.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps)
                     prog.set_array("u_kernel", self._kernel("hemisphere", ao.samples))
@@ -653,12 +664,17 @@ class Renderer:
                 fbo.viewport = (0, 0, w, h)
                 prog.bind_sampler("g_depth", f["g_depth"], 0)
                 prog.bind_sampler("g_vnormal", f["g_vnormal"], 1)
-                prog.bind_sampler("u_noise", self._noise(ao.noise_size), 2)
+                # Raw SSAO uses one kernel for every pixel: per-pixel rotation
+                # without a blur scored under no AO in SSIM on every built-in
+                # scene (crevices 0.807 vs 0.815, relief 0.803 vs 0.875 at 32
+                # samples; still under at 128), the banding of one kernel less so.
+                prog.bind_sampler("u_noise", self._noise(1 if ao.technique == "ssao" else ao.noise_size), 2)
                 prog.set("u_view_rotation", view[:3, :3])
                 self._set_camera(prog, cam_uniforms)
                 prog["u_radius"] = ao.radius
                 prog["u_bias"] = ao.bias
-                prog["u_thickness"] = ao.effective_thickness
+                if ao.technique != "gtao":
+                    prog["u_thickness"] = ao.effective_thickness
                 self._fullscreen(prog)
             ao_tex = f["ao_raw"]
             if ao.technique in ("ssao_blur", "gtao") and ao.blur_radius > 0:

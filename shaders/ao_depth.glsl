@@ -1,0 +1,25 @@
+// Pass 4a'' (GTAO only): packs what GTAO reads at each depth sample into one
+// texel, (view depth, occluder thickness along the view ray), so that each
+// sample is one fetch: the thickness is back depth - depth (back_depth.glsl),
+// u_thickness where no back surface was found, and the bias for alpha-tested
+// sheets (leaves: g_vnormal.w = 1).
+#include "common.glsl"
+#include "fullscreen.glsl"
+
+#if defined(FRAGMENT_SHADER)
+uniform sampler2D g_depth;
+uniform sampler2D g_vnormal;
+uniform sampler2D g_back_depth;
+uniform float u_thickness;
+uniform float u_bias;
+
+out vec2 o_depth_thickness;
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    float z = texelFetch(g_depth, px, 0).r;
+    float zb = texelFetch(g_back_depth, px, 0).r;
+    float sheet = texelFetch(g_vnormal, px, 0).w;
+    o_depth_thickness = vec2(z, sheet > 0.5 ? u_bias : (zb > z ? zb - z : u_thickness));
+}
+#endif
