@@ -195,3 +195,112 @@ def test_dielectric_f0_from_ior():
     d, s, _ = maths.metal_rough_to_spec_gloss(np.array([0.5, 0.5, 0.5]), 0.0, 0.5, f0_dielectric=0.0)
     np.testing.assert_allclose(s, 0.0)
     np.testing.assert_allclose(d, 0.5)
+
+
+# --------------------------------------------------------------------------- GGX (shading.model = "ggx")
+
+
+def _hemisphere_grid(n_theta=2000, n_phi=256):
+    theta = (np.arange(n_theta) + 0.5) / n_theta * (math.pi / 2)
+    phi = (np.arange(n_phi) + 0.5) / n_phi * (2 * math.pi)
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    dirs = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], axis=-1)
+    dw = np.sin(t) * (math.pi / 2 / n_theta) * (2 * math.pi / n_phi)
+    return dirs, dw
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.2, 0.5, 1.0])
+def test_ggx_ndf_projected_area_is_one(alpha):
+    # ∫ D(h) (N·h) dω_h = 1: the microfacets' projected area is the macro surface's.
+    theta = np.linspace(0.0, math.pi / 2, 400001)
+    f = maths.ggx_ndf(np.cos(theta), alpha) * np.cos(theta) * np.sin(theta) * 2 * math.pi
+    assert np.trapezoid(f, theta) == pytest.approx(1.0, abs=2e-4)
+
+
+def test_smith_g1_matches_the_tangent_form():
+    c = np.linspace(0.01, 1.0, 50)
+    for alpha in (0.1, 0.5, 1.0):
+        tan2 = (1.0 - c * c) / (c * c)
+        np.testing.assert_allclose(maths.smith_g1(c, alpha), 2.0 / (1.0 + np.sqrt(1.0 + alpha**2 * tan2)), rtol=1e-12)
+    assert maths.smith_g1(1.0, 0.7) == pytest.approx(1.0)  # no masking at normal incidence
+    assert maths.smith_g1(0.2, 0.01) == pytest.approx(1.0, abs=1e-3)  # a mirror masks nothing
+
+
+@pytest.mark.parametrize("roughness", [0.2, 0.5, 0.8])
+def test_ggx_specular_lobe_conserves_energy(roughness):
+    # Directional albedo of the specular lobe with F = 1 (f0 = 1, no diffuse)
+    # never exceeds 1. At normal incidence a microfacet tilted by more than 45°
+    # reflects below the horizon, so the albedo is at most the share of
+    # D(h)(N·h) within 45°, tan²45° / (α² + tan²45°) = 1 / (1 + α²) (GGX's CDF),
+    # and masking G1(L) only takes a little more.
+    dirs, dw = _hemisphere_grid()
+    a = roughness**2
+    for theta_v in (0.0, 0.6, 1.2):
+        v = np.array([math.sin(theta_v), 0.0, math.cos(theta_v)])
+        h = dirs + v
+        h /= np.linalg.norm(h, axis=-1, keepdims=True)
+        ndl, ndh = dirs[..., 2], h[..., 2]
+        ndv = v[2]
+        f = maths.ggx_ndf(ndh, a) * maths.smith_g1(ndl, a) * maths.smith_g1(ndv, a) / (4 * ndl * ndv)
+        albedo = float((f * ndl * dw).sum())
+        assert 0.0 < albedo <= 1.0 + 2e-3, (roughness, theta_v, albedo)
+        if theta_v == 0.0:
+            bound = 1.0 / (1.0 + a * a)
+            assert 0.75 * bound < albedo <= bound + 2e-3, (roughness, albedo, bound)
+
+
+def test_ggx_brdf_closed_form_and_limits():
+    n = np.array([0.0, 0.0, 1.0])
+    # A purely diffuse, rough material at normal incidence: Burley's factor at
+    # N·L = N·V = 1 is 1 + R_R (R_R - 1) * 0 = 1, so f = kd / π.
+    f = maths.ggx_brdf(n, n, n, kd=(0.5, 0.5, 0.5), f0=(0.0, 0.0, 0.0), roughness=1.0)
+    np.testing.assert_allclose(f, 0.5 / math.pi, rtol=1e-9)
+    # The specular peak (h = n) of a dielectric: F0 D(1) G1 G1 / 4 with D(1) = 1 / (π α²).
+    l = np.array([math.sin(0.5), 0.0, math.cos(0.5)])
+    v = np.array([-math.sin(0.5), 0.0, math.cos(0.5)])
+    r = 0.4
+    a = r * r
+    expected = 0.04 / (math.pi * a * a) * maths.smith_g1(l[2], a) ** 2 / (4 * l[2] * v[2])
+    got = maths.ggx_brdf(n, l, v, kd=(0.0, 0.0, 0.0), f0=(0.04, 0.04, 0.04), roughness=r, fresnel=False)
+    np.testing.assert_allclose(got, expected, rtol=1e-9)
+
+
+# --------------------------------------------------------------------------- GTAO
+
+
+def test_gtao_open_hemisphere_averages_to_one():
+    # Average over slice directions of |n_p| (cos g + g sin g) is the whole
+    # cosine-weighted hemisphere, 1, for any normal (view vector along the axis).
+    phi = (np.arange(20000) + 0.5) / 20000 * math.pi
+    for n in ([0.0, 0.0, 1.0], [0.3, -0.5, 0.8], [0.9, 0.1, 0.2]):
+        n = np.asarray(n) / np.linalg.norm(n)
+        assert maths.gtao_open_slice(n, [0.0, 0.0, 1.0], phi).mean() == pytest.approx(1.0, abs=1e-6)
+    # Off-axis the screen-space slice angles are not uniform about v: a small
+    # bias that gtao.glsl's ratio to this weight cancels.
+    v = np.array([0.2, 0.1, 1.0]) / np.linalg.norm([0.2, 0.1, 1.0])
+    assert maths.gtao_open_slice([0.3, -0.5, 0.8] / np.linalg.norm([0.3, -0.5, 0.8]), v, phi).mean() == pytest.approx(1.0, abs=0.01)
+
+
+def test_gtao_arc_is_the_slice_integral():
+    # arc(h, g) = ∫_0^h cos(t - g) |sin t| dt, on both sides of the view vector.
+    for g in (-0.7, 0.0, 0.4):
+        for h in (-1.2, -0.3, 0.5, g + math.pi / 2):
+            t = np.linspace(0.0, h, 200001)
+            num = abs(np.trapezoid(np.cos(t - g) * np.abs(np.sin(t)), t))
+            assert maths.gtao_arc(h, g) == pytest.approx(num, abs=1e-8)
+
+
+def test_crease_ao_closed_form():
+    assert maths.crease_ao(0.0, 0.5) == pytest.approx(0.5)
+    assert maths.crease_ao(0.5, 0.5) == pytest.approx(1.0)
+    assert maths.crease_ao(2.0, 0.5) == 1.0
+    # Monte Carlo over cosine-weighted directions
+    rng = np.random.default_rng(1)
+    u = rng.random((400000, 2))
+    r, a = np.sqrt(u[:, 0]), 2 * math.pi * u[:, 1]
+    x, z = r * np.cos(a), np.sqrt(1 - r * r)
+    for dist in (0.1, 0.25, 0.4):
+        # towards the wall (+x) the ray reaches it after dist / x; blocked when < R
+        blocked = (x > 0) & (dist / np.maximum(x, 1e-12) < 0.5)
+        assert maths.crease_ao(dist, 0.5) == pytest.approx(1.0 - blocked.mean(), abs=3e-3)
+    assert z.min() >= 0.0

@@ -400,3 +400,131 @@ def widened_alpha(roughness, angular_radius, *, roughness_floor: float = 0.02):
     r = np.maximum(np.asarray(roughness, dtype=np.float64), roughness_floor)
     out = np.minimum(r * r + 0.5 * np.asarray(angular_radius, dtype=np.float64), 1.0)
     return float(out) if out.ndim == 0 else out
+
+
+# --------------------------------------------------------------------------- GGX
+
+
+def ggx_ndf(n_dot_h, alpha):
+    """GGX (Trowbridge-Reitz) normal distribution D(h) = α² / (π ((N·H)² (α² − 1) + 1)²), 1/sr.
+
+    Normalised so that ∫ D(h) (N·H) dω_h = 1 over the hemisphere (Walter et al. 2007).
+
+    Parameters
+    ----------
+    n_dot_h : float or array, cosine of the half vector's angle to the normal
+    alpha : float or array, α = roughness²
+    """
+    c = np.maximum(np.asarray(n_dot_h, dtype=np.float64), 0.0)
+    a2 = np.asarray(alpha, dtype=np.float64) ** 2
+    d = c * c * (a2 - 1.0) + 1.0
+    return a2 / (math.pi * d * d)
+
+
+def smith_g1(n_dot_x, alpha):
+    """Smith masking of GGX for one direction, 2 (N·X) / (N·X + √(α² + (1 − α²)(N·X)²)).
+
+    The same as 2 / (1 + √(1 + α² tan²θ)); the shader uses this form, and the
+    separable G = G1(L) G1(V) that Mitsuba's microfacet BSDFs use.
+    """
+    c = np.maximum(np.asarray(n_dot_x, dtype=np.float64), 1e-12)
+    a2 = np.asarray(alpha, dtype=np.float64) ** 2
+    return 2.0 * c / (c + np.sqrt(a2 + (1.0 - a2) * c * c))
+
+
+def schlick_fresnel(f0, cos_theta):
+    """Schlick's Fresnel F0 + (1 − F0)(1 − cosθ)⁵; ``f0`` (..., 3) or scalar."""
+    f = np.asarray(f0, dtype=np.float64)
+    w = (1.0 - np.clip(np.asarray(cos_theta, dtype=np.float64), 0.0, 1.0)) ** 5
+    return f + (1.0 - f) * (w[..., None] if f.ndim and np.ndim(w) else w)
+
+
+def burley_diffuse(n_dot_l, n_dot_v, l_dot_h, roughness):
+    """Burley 2012 ("Physically Based Shading at Disney") diffuse factor, × kd/π for the BRDF.
+
+    (1 − ½F_L)(1 − ½F_V) + R_R (F_L + F_V + F_L F_V (R_R − 1)), F_X = (1 − N·X)⁵,
+    R_R = 2 roughness (L·H)²: the diffuse lobe of the principled BSDF (Mitsuba's
+    ``principled`` without sheen, subsurface flatness 0).
+    """
+    fl = (1.0 - np.asarray(n_dot_l, dtype=np.float64)) ** 5
+    fv = (1.0 - np.asarray(n_dot_v, dtype=np.float64)) ** 5
+    rr = 2.0 * np.asarray(roughness, dtype=np.float64) * np.asarray(l_dot_h, dtype=np.float64) ** 2
+    return (1.0 - 0.5 * fl) * (1.0 - 0.5 * fv) + rr * (fl + fv + fl * fv * (rr - 1.0))
+
+
+def ggx_brdf(n, l, v, kd, f0, roughness, *, roughness_floor: float = 0.02, fresnel: bool = True):
+    """The ``shading.model = "ggx"`` BRDF, the CPU twin of lighting.glsl, 1/sr.
+
+    f = kd/π · burley + F · D · G1(L) G1(V) / (4 (N·L)(N·V)), α = max(roughness, floor)².
+
+    Parameters
+    ----------
+    n, l, v : (3,) unit vectors (normal, to the light, to the eye)
+    kd, f0 : (3,) float, the G-buffer's diffuse albedo and F0 (glTF conversion)
+    roughness : float
+
+    Returns
+    -------
+    (3,) float64
+    """
+    n, l, v = (np.asarray(x, dtype=np.float64) for x in (n, l, v))
+    h = l + v
+    h = h / np.linalg.norm(h)
+    ndl = max(float(n @ l), 1e-4)
+    ndv = max(float(n @ v), 1e-4)
+    ndh = max(float(n @ h), 0.0)
+    r = max(float(roughness), roughness_floor)
+    alpha = max(r * r, 1e-4)
+    f = schlick_fresnel(f0, float(v @ h)) if fresnel else np.asarray(f0, dtype=np.float64)
+    spec = ggx_ndf(ndh, alpha) * smith_g1(ndl, alpha) * smith_g1(ndv, alpha) / (4.0 * ndl * ndv)
+    return np.asarray(kd, dtype=np.float64) / math.pi * burley_diffuse(ndl, ndv, max(float(l @ h), 0.0), float(roughness)) + f * spec
+
+
+# --------------------------------------------------------------------------- GTAO
+
+
+def gtao_arc(h, g):
+    """Cosine-weighted measure of a GTAO slice's arc from the view vector to angle ``h``.
+
+    (cos g + 2 h sin g − cos(2h − g)) / 4 for a normal at angle ``g`` from the
+    view vector in the slice (Jimenez et al. 2016, eq. 10); non-negative on
+    either side of the view vector. gtao.glsl evaluates it from cosines.
+    """
+    h = np.asarray(h, dtype=np.float64)
+    g = np.asarray(g, dtype=np.float64)
+    return 0.25 * (np.cos(g) + 2.0 * h * np.sin(g) - np.cos(2.0 * h - g))
+
+
+def gtao_open_slice(normal, view, phi):
+    """A slice's weight |n_p| (arc(g − π/2) + arc(g + π/2)) = |n_p| (cos g + g sin g) with nothing occluded.
+
+    ``normal``, ``view`` (3,) unit vectors in view space (view towards the eye),
+    ``phi`` the slice's screen-space angle(s). Averaged over φ ∈ [0, π) it is 1:
+    gtao.glsl divides the occluded average by it (a ratio estimator, exact on an
+    open plane for any slice count).
+    """
+    n = np.asarray(normal, dtype=np.float64)
+    v = np.asarray(view, dtype=np.float64)
+    phi = np.atleast_1d(np.asarray(phi, dtype=np.float64))
+    d = np.stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)], axis=1)
+    ortho = d - (d @ v)[:, None] * v
+    axis = np.cross(ortho, v)
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    np_ = n - (axis @ n)[:, None] * axis
+    length = np.linalg.norm(np_, axis=1)
+    cos_g = np.clip((np_ @ v) / np.maximum(length, 1e-12), 0.0, 1.0)
+    g = np.sign(np.einsum("ij,ij->i", ortho, np_)) * np.arccos(cos_g)
+    return length * (gtao_arc(g + math.pi / 2, g) + gtao_arc(g - math.pi / 2, g))
+
+
+def crease_ao(distance, radius):
+    """Reference AO on a half-plane at ``distance`` from a perpendicular infinite wall, rays of length ``radius``.
+
+    Cosine-weighted directions project to the unit disk uniformly; a ray hits
+    the wall within the radius when its component towards the wall exceeds
+    c = distance / radius, a disk segment of area acos c − c √(1 − c²):
+    AO = 1 − (acos c − c √(1 − c²)) / π (½ at the crease, 1 from c = 1 on).
+    """
+    c = np.clip(np.asarray(distance, dtype=np.float64) / radius, 0.0, 1.0)
+    out = 1.0 - (np.arccos(c) - c * np.sqrt(1.0 - c * c)) / math.pi
+    return float(out) if out.ndim == 0 else out
