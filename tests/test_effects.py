@@ -23,10 +23,10 @@ def test_table_matches_design():
 def test_techniques_per_effect():
     names = {e.name: e.technique_names for e in EFFECTS}
     assert names["shadows"] == ("none", "hard", "pcf", "pcss")
-    assert names["ao"] == ("none", "ssao", "ssao_blur")
-    assert names["direct"] == ("default", "none", "hard", "pcf", "pcss")
-    assert names["full"] == ("default", "none", "hard", "pcf", "pcss")
-    assert names["shading"] == ("default",)
+    assert names["ao"] == ("none", "ssao", "ssao_blur", "gtao")
+    assert names["direct"] == ("default", "none", "hard", "pcf", "pcss", "blinn_phong", "ggx")
+    assert names["full"] == ("default", "none", "hard", "pcf", "pcss", "blinn_phong", "ggx")
+    assert names["shading"] == ("default", "blinn_phong", "ggx")
 
 
 def test_technique_settings_change_only_their_key():
@@ -36,12 +36,17 @@ def test_technique_settings_change_only_their_key():
         assert s.shadows.technique == t
         assert s.ao.technique == "ssao"  # the profile's AO stays
         assert s.pcss.filter_taps == 8
-    for t in ("none", "ssao", "ssao_blur"):
+    for t in ("none", "ssao", "ssao_blur", "gtao"):
         s = get_effect("ao").settings_for(t, profile)
         assert s.ao.technique == t
         assert s.shadows.technique == "hard"  # shadows at the profile's setting
     assert get_effect("direct").settings_for("default", profile) is profile
     assert get_effect("full").settings_for("pcf", profile).shadows.technique == "pcf"
+    for effect in ("shading", "direct", "full"):
+        for model in ("blinn_phong", "ggx"):
+            s = get_effect(effect).settings_for(model, profile)
+            assert s.shading.model == model
+            assert s.shadows.technique == "hard" and s.ao.technique == "ssao"  # the profile's
 
 
 def test_unknown_names_list_the_valid_ones():
