@@ -109,12 +109,12 @@ void main() {
     float ang = u_light_radius * inversesqrt(d2);
 #endif
     if (u_widen != 0) alpha = min(alpha + 0.5 * ang, 1.0);
+#if SHADING_MODEL == SHADING_GGX
     float ndh = max(dot(n, h), 0.0);
     vec3 fres = f0;
 #if FRESNEL
     fres = f0 + (1.0 - f0) * pow(1.0 - max(dot(v, h), 0.0), 5.0);
 #endif
-#if SHADING_MODEL == SHADING_GGX
     // Cook-Torrance with GGX (Trowbridge-Reitz) D and separable Smith G1 (Walter
     // et al. 2007). The renderer never widens alpha for GGX (u_widen = 0).
     float ndl = max(dot(n, l), 1e-4);
@@ -133,6 +133,11 @@ void main() {
     vec3 brdf = kd_r.rgb / PI * burley + fres * (D * G / (4.0 * ndl * ndv));
 #else
     float expo = clamp(2.0 / (alpha * alpha) - 2.0, u_exponent_min, u_exponent_max);
+    float ndh = max(dot(n, h), 0.0);
+    vec3 fres = f0;
+#if FRESNEL
+    fres = f0 + (1.0 - f0) * pow(1.0 - max(dot(v, h), 0.0), 5.0);
+#endif
     vec3 brdf = kd_r.rgb / PI + fres * ((expo + 8.0) / (8.0 * PI) * pow(ndh, expo));
 #endif
     vec3 radiance = brdf * irr;

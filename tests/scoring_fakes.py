@@ -8,7 +8,7 @@ aov=)``. The pictures are analytic, so that the right ordering of techniques is
 known: the "truth" has a contact-hardening soft shadow (penumbra widening with
 distance from a contact line) and a smooth occlusion field; the fake GL
 techniques approximate them increasingly well (none < hard < pcf < pcss,
-none < ssao < ssao_blur).
+none < ssao < ssao_blur < gtao, blinn_phong < ggx).
 """
 
 from __future__ import annotations
@@ -81,10 +81,10 @@ def ambient_occlusion(h: int, w: int, technique: str = "truth", seed: int = 0) -
     noise = rng.standard_normal((h, w))
     if technique == "ssao":
         out = truth + 0.06 * noise
-    else:  # ssao_blur: the same noise, blurred
+    else:  # ssao_blur: the same noise, blurred; gtao: less of it
         from scipy.ndimage import uniform_filter
 
-        out = truth + 0.15 * uniform_filter(noise, 5)
+        out = truth + (0.08 if technique == "gtao" else 0.15) * uniform_filter(noise, 5)
     return np.clip(out, 0, 1).astype(np.float32)[:, :, None]
 
 
@@ -184,7 +184,7 @@ class FakeRenderer:
         h, w = height, width
         vis = visibility(h, w, settings.shadows.technique)
         ao = ambient_occlusion(h, w, settings.ao.technique, seed=1)
-        sh = shading(h, w, 0.95)
+        sh = shading(h, w, 0.98 if settings.shading.model == "ggx" else 0.95)  # ggx nearer the truth
         direct = sh * vis
         color = direct + 0.05 * ao
         from rtcompare.color import to_display

@@ -55,7 +55,7 @@ def test_one_renderer_per_scene_each_settings_rendered_once(report):
     _, data, renderers = report
     assert [r.scene.name for r in renderers] == ["alpha", "b&<c>"]  # not the skipped one
     for r in renderers:
-        assert len(r.renders) == 6 == len(set(r.renders))
+        assert len(r.renders) == 8 == len(set(r.renders))
         assert not r.open
 
 
@@ -80,7 +80,7 @@ def test_scene_page_images(report):
     html = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
     srcs = _img_srcs(html)
     # per scored technique: GL, reference, error map, SSIM map (+ 2 colour bars per effect)
-    assert len([s for s in srcs if "colorbar" not in s]) == 4 * 18
+    assert len([s for s in srcs if "colorbar" not in s]) == 4 * 25
     with Image.open((out / "scenes" / srcs[2]).resolve()) as im:
         assert im.size == (SIZE, SIZE)
     for kind in ("gl_visibility_", "ref_visibility", "err_shadows_pcss", "ssim_shadows_pcss"):
@@ -105,9 +105,9 @@ def test_best_technique_marked(report):
     shadows = next(s for s in sc.effects if s.effect.name == "shadows")
     assert [r.technique for r in shadows.rows if r.best] == ["pcss"]
     ao = next(s for s in sc.effects if s.effect.name == "ao")
-    assert [r.technique for r in ao.rows if r.best] == ["ssao_blur"]
+    assert [r.technique for r in ao.rows if r.best] == ["gtao"]
     shading = next(s for s in sc.effects if s.effect.name == "shading")
-    assert not any(r.best for r in shading.rows)  # nothing to compare with
+    assert [r.technique for r in shading.rows if r.best] == ["ggx"]
     page = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
     assert re.search(r'<tr class="best"><td><span class="star">★</span> pcss', page)
 
@@ -116,7 +116,7 @@ def test_report_json(report):
     out, data, _ = report
     d = json.loads((out / "report.json").read_text(encoding="utf-8"))
     assert d["format"] == "rtcompare-report/1"
-    assert len(d["scores"]) == 2 * 18
+    assert len(d["scores"]) == 2 * 25
     s = next(x for x in d["scores"] if x["scene"] == "alpha" and x["effect"] == "shadows" and x["technique"] == "pcss")
     assert set(s) >= {"ssim", "psnr", "floor_ssim", "floor_psnr", "settings_digest", "gl_timings_ms", "reference_cost"}
     assert s["floor_psnr"] == 48.0 and s["gl_timings_ms"]["total"] == pytest.approx(5.2)
@@ -124,7 +124,7 @@ def test_report_json(report):
     ghost = next(x for x in d["scenes"] if x["name"] == "ghost")
     assert "missing" in ghost["skipped"]
     alpha = next(x for x in d["scenes"] if x["name"] == "alpha")
-    assert len(alpha["renders"]) == 6 and alpha["references"][0]["cost"]["spp"] == 256
+    assert len(alpha["renders"]) == 8 and alpha["references"][0]["cost"]["spp"] == 256
     assert any(EVIL in w for w in alpha["warnings"])
 
 
@@ -143,14 +143,14 @@ def test_stale_reference_skips_its_pairs_and_renders_only_what_is_left(tmp_path)
     store = F.FakeStore((SIZE, SIZE), statuses={("beta", "ao"): "stale"})
     F.FakeRenderer.instances.clear()
     data = build_report(["alpha", "beta"], tmp_path / "r", store=store, load_scene=_loader(scenes), renderer_factory=F.FakeRenderer, progress=False)
-    assert [(sk.scene, sk.effect, sk.technique, sk.status) for sk in data.skipped] == [("beta", "ao", t, "stale") for t in ("none", "ssao", "ssao_blur")]
+    assert [(sk.scene, sk.effect, sk.technique, sk.status) for sk in data.skipped] == [("beta", "ao", t, "stale") for t in ("none", "ssao", "ssao_blur", "gtao")]
     assert {sk.command for sk in data.skipped} == {"rtcompare references build beta --aov ao"}
     assert all("references/beta/ao.exr: reference is stale" in sk.reason and "rebuild" not in sk.reason for sk in data.skipped)
-    assert len([s for s in data.scores if s.scene == "alpha"]) == 18
-    assert len([s for s in data.scores if s.scene == "beta"]) == 15
+    assert len([s for s in data.scores if s.scene == "alpha"]) == 25
+    assert len([s for s in data.scores if s.scene == "beta"]) == 21
     alpha, beta = F.FakeRenderer.instances
-    assert len(alpha.renders) == 6
-    assert len(beta.renders) == 4  # the ao/none and ao/ssao renders serve nothing else: not rendered
+    assert len(alpha.renders) == 8
+    assert len(beta.renders) == 5  # the ao/none, ao/ssao and ao/gtao renders serve nothing else: not rendered
     assert (tmp_path / "r" / "scenes" / "beta.html").is_file()
     assert not (tmp_path / "r" / "img" / "beta" / "ref_ao.png").exists()
     assert (tmp_path / "r" / "img" / "alpha" / "ref_ao.png").is_file()
@@ -215,10 +215,10 @@ def test_score_cli_stale_reference_is_skipped_not_fatal(fake_parts, capsys):
     assert cli.main(["score", "stale_one", "--json"]) == 1
     cap = capsys.readouterr()
     d = json.loads(cap.out)
-    assert len(d["scores"]) == 14 and {s["effect"] for s in d["scores"]} == {"shading", "direct", "ao", "full"}
+    assert len(d["scores"]) == 21 and {s["effect"] for s in d["scores"]} == {"shading", "direct", "ao", "full"}
     assert [(x["effect"], x["technique"], x["status"]) for x in d["skipped"]] == [("shadows", t, "stale") for t in ("none", "hard", "pcf", "pcss")]
     assert all(x["command"] == "rtcompare references build stale_one --aov visibility" for x in d["skipped"])
-    assert "rtcompare: 4 (scene, effect, technique) skipped, 14 scored" in cap.err
+    assert "rtcompare: 4 (scene, effect, technique) skipped, 21 scored" in cap.err
 
 
 def test_rerun_removes_pictures_of_the_previous_report(tmp_path):

@@ -136,7 +136,7 @@ def test_low_noise_floor_is_flagged(store):
 
 
 def test_select_pairs():
-    assert len(select()) == sum(len(e.techniques) for e in EFFECTS) == 18
+    assert len(select()) == sum(len(e.techniques) for e in EFFECTS) == 25
     assert [(e.name, t.name) for e, t in select(technique="pcf")] == [("shadows", "pcf"), ("direct", "pcf"), ("full", "pcf")]
     assert [(e.name, t.name) for e, t in select("ao", "ssao")] == [("ao", "ssao")]
     with pytest.raises(EffectError, match="no technique 'pcf'"):
@@ -147,12 +147,16 @@ def test_select_pairs():
 
 def test_plan_renders_each_distinct_settings_once():
     jobs = plan(select(), RenderSettings())
-    # shadows none/hard/pcf/pcss + ao none/ssao; ao ssao_blur and every "default" are the pcss render
-    assert len(jobs) == 6
-    assert len({j.digest for j in jobs}) == 6
+    # shadows none/hard/pcf/pcss + ao none/ssao/gtao + shading ggx; ao ssao_blur, every
+    # "default" and "blinn_phong" are the pcss render
+    assert len(jobs) == 8
+    assert len({j.digest for j in jobs}) == 8
     pcss = next(j for j in jobs if j.settings.shadows.technique == "pcss" and j.settings.ao.technique == "ssao_blur")
     served = {(e.name, t.name) for e, t in pcss.pairs}
-    assert {("shadows", "pcss"), ("direct", "pcss"), ("full", "pcss"), ("direct", "default"), ("full", "default"), ("shading", "default"), ("ao", "ssao_blur")} == served
+    assert {("shadows", "pcss"), ("direct", "pcss"), ("full", "pcss"), ("direct", "default"), ("full", "default"), ("shading", "default"), ("ao", "ssao_blur"),
+            ("shading", "blinn_phong"), ("direct", "blinn_phong"), ("full", "blinn_phong")} == served
+    ggx = next(j for j in jobs if j.settings.shading.model == "ggx")
+    assert {(e.name, t.name) for e, t in ggx.pairs} == {("shading", "ggx"), ("direct", "ggx"), ("full", "ggx")}
     # a profile with hard shadows: "default" is the hard render now
     hard = RenderSettings().replace(**{"shadows.technique": "hard"})
     jobs = plan(select(), hard)
@@ -164,7 +168,7 @@ def test_scene_scorer_renders_once_per_settings_and_orders_techniques(store, sce
     renderer = F.FakeRenderer(scene)
     with renderer:
         scores = SceneScorer(scene, renderer, store).score_pairs(select(), RenderSettings())
-    assert len(renderer.renders) == 6 == len(set(renderer.renders))
+    assert len(renderer.renders) == 8 == len(set(renderer.renders))
     assert len(store.loads) == len(set(store.loads)) == 5  # each reference AOV loaded once
     by = {(s.effect, s.technique): s for s in scores}
     assert [(s.effect, s.technique) for s in scores] == [(e.name, t.name) for e, t in select()]
