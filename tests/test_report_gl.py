@@ -79,12 +79,12 @@ def test_report_with_the_real_renderer(scene, tmp_path):
     assert all(gl_info.values())
     data = build_report([SceneSpec("box_on_plane")], tmp_path / "r", profile, store=store, load_scene=lambda n: scene, renderer_factory=Renderer, progress=False)
     by = {(s.effect, s.technique): s for s in data.scores}
-    assert len(by) == 18
+    assert len(by) == 25
     assert by[("shadows", "pcss")].ssim == pytest.approx(1.0, abs=1e-9)
     # a different technique renders differently from the reference taken with pcss
     assert by[("shadows", "none")].ssim < by[("shadows", "pcss")].ssim
     sc = data.scenes[0]
-    assert len(sc.renders) == 6 and all("total" in r.timings for r in sc.renders)
+    assert len(sc.renders) == 8 and all("total" in r.timings for r in sc.renders)
     assert (tmp_path / "r" / "scenes" / "box_on_plane.html").is_file()
     # which GL ran: in report.json and in the index page's header
     d = json.loads((tmp_path / "r" / "report.json").read_text(encoding="utf-8"))
@@ -112,6 +112,6 @@ def test_score_a_stage_with_no_light_with_the_real_renderer(monkeypatch, capsys)
     cap = capsys.readouterr()
     d = json.loads(cap.out)
     assert [(x["effect"], x["status"], x["command"]) for x in d["skipped"]] == [("shadows", scoring.EMPTY_MASK, "")] * 4
-    assert len(d["scores"]) == 14
+    assert len(d["scores"]) == 21
     assert d["gl"] == gl_info
-    assert "no pixel to score" in cap.err and "4 (scene, effect, technique) skipped, 14 scored" in cap.err
+    assert "no pixel to score" in cap.err and "4 (scene, effect, technique) skipped, 21 scored" in cap.err

@@ -27,8 +27,9 @@ from rtcompare.scoring import EMPTY_MASK, EMPTY_MASK_REASON, Skipped, check_refe
 
 REPO = Path(__file__).resolve().parents[1]
 SCENES = ("box_on_plane", "crevices")
-AO_TECHS = ("none", "ssao", "ssao_blur")
+AO_TECHS = ("none", "ssao", "ssao_blur", "gtao")
 SHADOW_TECHS = ("default", "none", "hard", "pcf", "pcss")
+MODELS = ("blinn_phong", "ggx")
 
 
 def _sha(path: Path) -> str:
@@ -99,7 +100,7 @@ def test_clean_report_exits_0_with_gl_and_reference_backend(clean_store, fake_gl
     assert code == 0, cap.err
     d = json.loads((tmp_path / "r" / "report.json").read_text(encoding="utf-8"))
     assert d["skipped"] == [] and d["partial"] is False
-    assert len(d["scores"]) == 36
+    assert len(d["scores"]) == 50
     assert d["gl"] == F.FakeRenderer.gl_info
     manifests = [json.loads((clean_store / n / "manifest.json").read_text(encoding="utf-8")) for n in SCENES]
     want = {(m["variant"], m["mitsuba_version"]) for m in manifests}
@@ -120,9 +121,9 @@ def test_partial_report(broken_store, fake_gl, tmp_path, capsys):
     assert d["partial"] is True
     got = [(x["scene"], x["effect"], x["technique"], x["status"]) for x in d["skipped"]]
     assert got == (
-        [("box_on_plane", "shading", "default", "stale")]
-        + [("crevices", "direct", t, "corrupt") for t in SHADOW_TECHS]
-        + [("crevices", "ao", t, got[6 + i][3]) for i, t in enumerate(AO_TECHS)]
+        [("box_on_plane", "shading", t, "stale") for t in ("default",) + MODELS]
+        + [("crevices", "direct", t, "corrupt") for t in SHADOW_TECHS + MODELS]
+        + [("crevices", "ao", t, got[10 + i][3]) for i, t in enumerate(AO_TECHS)]
     )
     root = str(broken_store)
     quoted = "'" + root.replace("'", "'\"'\"'") + "'"  # shlex.quote of a path with a quote in it
@@ -142,8 +143,8 @@ def test_partial_report(broken_store, fake_gl, tmp_path, capsys):
 
     # everything else was scored, and only the renders something still needed were made
     scored = {(s["scene"], s["effect"], s["technique"]) for s in d["scores"]}
-    assert len(scored) == 36 - 9 and not scored & set(by)
-    assert [len(r.renders) for r in F.FakeRenderer.instances] == [6, 4]
+    assert len(scored) == 50 - 14 and not scored & set(by)
+    assert [len(r.renders) for r in F.FakeRenderer.instances] == [8, 5]
     for name in SCENES:
         assert (out / "scenes" / f"{name}.html").is_file()
     assert not (out / "img" / "crevices" / "ref_direct.png").exists()
@@ -181,9 +182,9 @@ def test_scene_file_that_does_not_load_is_skipped_others_kept(clean_store, fake_
     d = json.loads((out / "report.json").read_text(encoding="utf-8"))
     assert [(x["scene"], x["effect"], x["technique"], x["status"], x["command"]) for x in d["skipped"]] == [("broken", None, None, "scene_error", "")]
     assert str(broken) in d["skipped"][0]["reason"]
-    assert len(d["scores"]) == 18 and {s["scene"] for s in d["scores"]} == {"box_on_plane"}
+    assert len(d["scores"]) == 25 and {s["scene"] for s in d["scores"]} == {"box_on_plane"}
     assert "rtcompare: skipped broken all effects: " in cap.err
-    assert "0 (scene, effect, technique) skipped, 1 whole scene(s) skipped, 18 scored" in cap.err
+    assert "0 (scene, effect, technique) skipped, 1 whole scene(s) skipped, 25 scored" in cap.err
     # a name that is neither a built-in scene nor a file is bad input: exit 2, nothing written
     code = cli.main(["report", "box_on_plane", "no_such_scene", "--references", str(clean_store), "--out", str(tmp_path / "r2"), "--no-progress"])
     err = capsys.readouterr().err.strip()
@@ -219,7 +220,7 @@ def test_score_on_a_stage_with_no_light_skips_the_empty_effects(monkeypatch, cap
     assert [(x["effect"], x["technique"], x["status"], x["reason"], x["command"]) for x in d["skipped"]] == [
         ("shadows", t, EMPTY_MASK, EMPTY_MASK_REASON, "") for t in ("none", "hard", "pcf", "pcss")
     ]
-    assert len(d["scores"]) == 14 and "shadows" not in {s["effect"] for s in d["scores"]}
+    assert len(d["scores"]) == 21 and "shadows" not in {s["effect"] for s in d["scores"]}
     assert d["gl"] == F.FakeRenderer.gl_info
     assert f"rtcompare: skipped dark shadows/none, shadows/hard, shadows/pcf, shadows/pcss: {EMPTY_MASK_REASON}\n" in cap.err
     assert "rebuild" not in cap.err  # no reference to rebuild for an empty mask
@@ -232,7 +233,7 @@ def test_score_on_a_stage_with_no_light_skips_the_empty_effects(monkeypatch, cap
 def test_report_on_a_stage_with_no_light(tmp_path):
     data = build_report(["dark"], tmp_path / "r", store=DarkStore((40, 40)), load_scene=_dark_scene, renderer_factory=F.FakeRenderer, progress=False)
     assert [(sk.effect, sk.technique, sk.status) for sk in data.skipped] == [("shadows", t, EMPTY_MASK) for t in ("none", "hard", "pcf", "pcss")]
-    assert len(data.scores) == 14
+    assert len(data.scores) == 21
     page = (tmp_path / "r" / "scenes" / "dark.html").read_text(encoding="utf-8")
     assert page.count(f"skipped: {EMPTY_MASK_REASON}") == 4
 
@@ -269,7 +270,7 @@ def test_a_file_that_fails_to_load_is_corrupt_and_needs_force():
     scene = F.make_scene("alpha")
     with F.FakeRenderer(scene) as r:
         scores, skipped = scoring.SceneScorer(scene, r, Store((40, 40))).score_available(scoring.select(), scoring.RenderSettings())
-    assert [(sk.effect, sk.status) for sk in skipped] == [("full", "corrupt")] * 5
+    assert [(sk.effect, sk.status) for sk in skipped] == [("full", "corrupt")] * 7
     assert skipped[0].command == "rtcompare references build alpha --aov color --force"
     assert skipped[0].reason == "references/alpha/color.exr: truncated EXR"
-    assert len(scores) == 13
+    assert len(scores) == 18
