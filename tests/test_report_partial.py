@@ -154,22 +154,22 @@ def test_partial_report(broken_store, fake_gl, tmp_path, capsys):
     index = (out / "index.html").read_text(encoding="utf-8")
     esc = root.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace("'", "&#39;")
     assert "<&'>" not in index and f"{esc}/box_on_plane/shading.exr" in index
-    assert "Skipped (9)" in index
-    assert index.count('<td class="skip"') == 9  # the summary cells say skipped
+    assert "Skipped (14)" in index
+    assert index.count('<td class="skip"') == 14  # the summary cells say skipped
     # Commands are split into <span> words (so a line breaks between words only).
     text = re.sub(r"</?span>", "", index)
     assert "rtcompare references build crevices --aov direct --force" in text
     page = (out / "scenes" / "crevices.html").read_text(encoding="utf-8")
-    assert page.count('<tr class="skip">') == 8 and "<&'>" not in page
+    assert page.count('<tr class="skip">') == 11 and "<&'>" not in page
 
     # stderr: one line per (scene, reason), then the count
     err = [ln for ln in cap.err.splitlines() if ln.startswith("rtcompare: ")]
     assert len(err) == 4, cap.err
-    assert err[0].startswith("rtcompare: skipped box_on_plane shading/default: ") and err[0].endswith(sh["command"])
-    assert err[1].startswith("rtcompare: skipped crevices direct/default, direct/none, direct/hard, direct/pcf, direct/pcss: ")
-    assert err[3] == "rtcompare: 9 (scene, effect, technique) skipped, 27 scored: the report is partial (exit status 1)"
+    assert err[0].startswith("rtcompare: skipped box_on_plane shading/default, shading/blinn_phong, shading/ggx: ") and err[0].endswith(sh["command"])
+    assert err[1].startswith("rtcompare: skipped crevices direct/default, direct/none, direct/hard, direct/pcf, direct/pcss, direct/blinn_phong, direct/ggx: ")
+    assert err[3] == "rtcompare: 14 (scene, effect, technique) skipped, 36 scored: the report is partial (exit status 1)"
     md = (out / "summary.md").read_text(encoding="utf-8")
-    assert "## Skipped (9): this report is partial" in md
+    assert "## Skipped (14): this report is partial" in md
 
 
 def test_scene_file_that_does_not_load_is_skipped_others_kept(clean_store, fake_gl, tmp_path, capsys):

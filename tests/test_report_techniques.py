@@ -49,3 +49,13 @@ def test_shadow_techniques_ordered(scene):
 def test_ao_techniques_ordered(scene):
     s = _scores(scene, "ao")
     assert s["ssao_blur"].ssim >= s["ssao"].ssim > s["none"].ssim, f"{scene} ao: expected ssao_blur >= ssao > none: {_table(s)}"
+    # GTAO's horizon integral estimates the reference's quantity itself
+    assert s["gtao"].ssim >= s["ssao_blur"].ssim and s["gtao"].psnr >= s["ssao_blur"].psnr, f"{scene} ao: expected gtao >= ssao_blur: {_table(s)}"
+
+
+@pytest.mark.parametrize("scene", ["material_grid", "box_on_plane"])
+def test_ggx_shades_closer_to_principled_than_blinn_phong(scene):
+    """The references' principled BSDF is GGX-based: the GGX model must beat Blinn-Phong on shading."""
+    s = _scores(scene, "shading")
+    assert s["ggx"].ssim > s["blinn_phong"].ssim and s["ggx"].psnr > s["blinn_phong"].psnr, f"{scene} shading: expected ggx > blinn_phong: {_table(s)}"
+    assert s["default"].ssim == s["blinn_phong"].ssim  # the default profile shades with Blinn-Phong
