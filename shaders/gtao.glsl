@@ -87,7 +87,7 @@ uint side_mask(vec3 p, vec3 n, vec3 v, vec2 dir, float sgn, vec2 cs, float edge_
         vec3 db = q * ((zq + thick) / zq) - p;
         // Angles beyond the hemisphere's edge (cosine below edge_c) clamp to it.
         float cf = max(clamp(dot(d, v) * inversesqrt(d2), -1.0, 1.0), edge_c);
-        float cb = max(clamp(dot(normalize(db), v), -1.0, 1.0), edge_c);
+        float cb = max(clamp(dot(db, v) * inversesqrt(dot(db, db)), -1.0, 1.0), edge_c);
         float uf = clamp(arc_c(cf, sgn, cs) * inv_edge, 0.0, 1.0);
         float ub = clamp(arc_c(cb, sgn, cs) * inv_edge, 0.0, 1.0);
         float lo = min(uf, ub), hi = max(uf, ub);

@@ -634,7 +634,12 @@ class Renderer:
                     fbo.use()
                     fbo.viewport = (0, 0, w, h)
                     fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-                    ctx.enable(moderngl.DEPTH_TEST)
+                    ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+                    # Meshes wind CCW around their geometric normal (the Scene
+                    # contract): culling front faces leaves the back faces to
+                    # the shader, which still tests the smooth normal.
+                    ctx.front_face = "ccw"
+                    ctx.cull_face = "front"
                     prog = self.programs.get("back_depth.glsl")
                     prog.set("u_view_proj", view_proj)
                     prog.set("u_view", view)
@@ -642,7 +647,8 @@ class Renderer:
                     prog.bind_sampler("g_depth", f["g_depth"], 0)
                     for g in self._groups:
                         self._draw(self._vao(g, prog, False), g, view_proj)
-                    ctx.disable(moderngl.DEPTH_TEST)
+                    ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+                    ctx.cull_face = "back"
                     fbo = f["fbo_ao_depth"]
                     fbo.use()
                     fbo.viewport = (0, 0, w, h)
