@@ -61,7 +61,8 @@ float arc_c(float c, float sgn, vec2 cs) {
 // thin occluders are not taken as infinitely deep height fields).
 // `edge_c` is the cosine of the hemisphere's edge on this side, `inv_edge`
 // 1 / arc(edge).
-uint side_mask(vec3 p, vec3 n, vec3 v, vec2 dir, float sgn, vec2 cs, float edge_c, float inv_edge, float r_px, float jitter) {
+// `ks`, `ko`: a pixel centre's view ray (x, y per unit depth) = frag * ks + ko.
+uint side_mask(vec3 p, vec3 n, vec3 v, vec2 dir, float sgn, vec2 cs, float edge_c, float inv_edge, float r_px, float jitter, vec2 ks, vec2 ko) {
     uint bits = 0u;
     float r2 = u_radius * u_radius;
     float u_prev = -1.0;  // front of the previous sample, when it was an occluder
@@ -70,21 +71,22 @@ uint side_mask(vec3 p, vec3 n, vec3 v, vec2 dir, float sgn, vec2 cs, float edge_
     for (int j = 0; j < GTAO_STEPS; ++j) {
         // Offsets from 1 pixel to r_px, squared spacing: occluders near the
         // receiver (creases) matter most for the cosine-weighted integral.
-        float t = (float(j) + jitter) / float(GTAO_STEPS);
+        float t = (float(j) + jitter) * (1.0 / float(GTAO_STEPS));
         vec2 frag = gl_FragCoord.xy + dir * mix(1.0, r_px, t * t);
         if (any(lessThan(frag, vec2(0.0))) || any(greaterThanEqual(frag, u_frame_size))) break;
         ivec2 tp = ivec2(frag);
         vec2 zt = texelFetch(u_depth_thickness, tp, 0).rg;
         float zq = zt.r;
         if (zq <= 0.0) { u_prev = -1.0; continue; }  // background: nothing there
-        vec3 q = view_position(vec2(tp) + 0.5, zq);
+        vec3 ray = vec3((vec2(tp) + 0.5) * ks + ko, -1.0);  // view_position() per unit depth
+        vec3 q = ray * zq;
         vec3 d = q - p;
         float d2 = dot(d, d);
         if (d2 >= r2 || dot(d, n) <= u_bias) { u_prev = -1.0; continue; }
         // The occluder spans the pixel's ray from its front to the nearest
         // back surface behind it (ao_depth.glsl).
         float thick = zt.g;
-        vec3 db = q * ((zq + thick) / zq) - p;
+        vec3 db = ray * (zq + thick) - p;
         // Angles beyond the hemisphere's edge (cosine below edge_c) clamp to it.
         float cf = max(clamp(dot(d, v) * inversesqrt(d2), -1.0, 1.0), edge_c);
         float cb = max(clamp(dot(db, v) * inversesqrt(dot(db, db)), -1.0, 1.0), edge_c);
@@ -119,6 +121,8 @@ void main() {
     vec2 noise = texelFetch(u_noise, px % textureSize(u_noise, 0), 0).rg;
     // R in pixels at the receiver's depth (square pixels: either axis).
     float r_px = u_radius * u_proj_scale.y * 0.5 * u_frame_size.y / depth;
+    vec2 ks = 2.0 / (u_frame_size * u_proj_scale);
+    vec2 ko = -1.0 / u_proj_scale;
     float vis = 0.0;
     float open = 0.0;
     for (int s = 0; s < GTAO_SLICES; ++s) {
@@ -138,8 +142,8 @@ void main() {
         vec2 cs = vec2(cos_g, sin(g));
         float w1 = 0.25 * (cos_g + 2.0 * (g + 0.5 * PI) * cs.y + cos_g);
         float w0 = 0.25 * (cos_g + 2.0 * (g - 0.5 * PI) * cs.y + cos_g);
-        uint m1 = side_mask(p, n, v, dir, 1.0, cs, -cs.y, 1.0 / max(w1, 1e-9), r_px, noise.g);
-        uint m0 = side_mask(p, n, v, -dir, -1.0, cs, cs.y, 1.0 / max(w0, 1e-9), r_px, noise.g);
+        uint m1 = side_mask(p, n, v, dir, 1.0, cs, -cs.y, 1.0 / max(w1, 1e-9), r_px, noise.g, ks, ko);
+        uint m0 = side_mask(p, n, v, -dir, -1.0, cs, cs.y, 1.0 / max(w0, 1e-9), r_px, noise.g, ks, ko);
         vis += np_len * (w1 * (1.0 - float(bitCount(m1)) / 32.0) + w0 * (1.0 - float(bitCount(m0)) / 32.0));
         open += np_len * (w1 + w0);
     }
