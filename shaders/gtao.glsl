@@ -5,20 +5,22 @@
 //
 // For each pixel, GTAO_SLICES planes through the view vector v (screen-space
 // directions rotated per pixel by a tiled noise). In each slice the normal is
-// projected (length |n_p|, angle g from v) and two horizons are searched in
-// the depth buffer, GTAO_STEPS samples each way out to the world radius R:
-// a sample counts when it is within R of the receiver (the reference's rays
-// are R long) and above its tangent plane by more than the bias. With the
-// horizon angles h0 <= g <= h1 clamped to the normal's hemisphere, the slice's
-// cosine-weighted visible arc is, in closed form (the paper's eq. 10),
-//     a(h) = (cos g + 2 h sin g - cos(2 h - g)) / 4,  vis = |n_p| (a(h0) + a(h1)).
-// Averaged over slice directions this is exactly the reference's quantity,
-// cosine-weighted hemisphere visibility within R, where the occluders form a
-// height field in the depth buffer (rays under a horizon point closer than R
-// hit the surface through it closer than R). The slice average is divided by
-// the same average for an open hemisphere (|n_p| (cos g + g sin g) per slice):
-// a ratio estimator, 1 exactly on an open plane whatever the slice count, and
-// with the quadrature error of the few slices cancelled to first order.
+// projected (length |n_p|, angle g from v) and the depth buffer is searched
+// GTAO_STEPS samples each way out to the world radius R; a sample counts when
+// it is within R of the receiver (the reference's rays are R long) and above
+// its tangent plane by more than the bias. The cosine-weighted measure of the
+// slice's arc from v to angle h is, in closed form (the paper's eq. 10),
+//     a(h) = (cos g + 2 h sin g - cos(2 h - g)) / 4,
+// and with two horizons h0 <= g <= h1 GTAO's slice visibility is
+// |n_p| (a(h0) + a(h1)): exactly the reference's quantity, cosine-weighted
+// visibility within R, where occluders form a height field. Here each side
+// of the slice is instead a 32-sector bitmask in equal a-measure (Therrien et
+// al. 2023, visibility bitmasks): a sample hides the sectors between its
+// front surface and its back (the nearest back surface behind that pixel,
+// ao_depth.glsl), so thin occluders are thin; for a height field it is GTAO.
+// The slice average is divided by the same average with nothing occluded
+// (|n_p| (a(g - pi/2) + a(g + pi/2)) per slice): a ratio estimator, 1
+// exactly on an open plane whatever the slice count.
 // Output: (AO, view depth) for the depth-aware blur (ao_blur.glsl).
 #include "common.glsl"
 #include "fullscreen.glsl"

@@ -21,9 +21,13 @@ Passes (timed with GPU timer queries, ms):
 ``lighting``
     one full-screen pass per emitter, blended: normalised Blinn-Phong in the
     units of DESIGN.md × the shadow technique (hard, PCF, PCSS).
+``back_depth`` (GTAO only)
+    the nearest back-facing surface behind each pixel, packed with the depth
+    into (depth, occluder thickness) for GTAO's samples.
 ``ssao``, ``ao_blur``
-    cosine-weighted, range-checked hemisphere visibility within ``ao.radius``;
-    separable depth/normal-aware blur for ``ssao_blur``.
+    cosine-weighted hemisphere visibility within ``ao.radius``: range-checked
+    SSAO rays, or GTAO's horizon slices (``gtao.glsl``); separable
+    depth-aware blur for ``ssao_blur`` and ``gtao``.
 ``composite``
     direct + emission + ambient × (kd + F0) × AO; the dome behind the geometry.
 ``readback``
@@ -653,8 +657,8 @@ class Renderer:
                     fbo.use()
                     fbo.viewport = (0, 0, w, h)
                     prog = self.programs.get("ao_depth.glsl")
-                    for unit, name in enumerate(("g_depth", "g_vnormal", "g_back_depth")):
-                        prog.bind_sampler(name, f[name[2:] if name == "g_back_depth" else name], unit)
+                    for unit, (name, tex) in enumerate((("g_depth", f["g_depth"]), ("g_vnormal", f["g_vnormal"]), ("g_back_depth", f["back_depth"]))):
+                        prog.bind_sampler(name, tex, unit)
                     prog["u_thickness"] = ao.effective_thickness
                     prog["u_bias"] = ao.bias
                     self._fullscreen(prog)
