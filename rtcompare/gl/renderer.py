@@ -21,9 +21,13 @@ Passes (timed with GPU timer queries, ms):
 ``lighting``
     one full-screen pass per emitter, blended: normalised Blinn-Phong in the
     units of DESIGN.md × the shadow technique (hard, PCF, PCSS).
+``back_depth`` (GTAO only)
+    the nearest back-facing surface behind each pixel, packed with the depth
+    into (depth, occluder thickness) for GTAO's samples.
 ``ssao``, ``ao_blur``
-    cosine-weighted, range-checked hemisphere visibility within ``ao.radius``;
-    separable depth/normal-aware blur for ``ssao_blur``.
+    cosine-weighted hemisphere visibility within ``ao.radius``: range-checked
+    SSAO rays, or GTAO's horizon slices (``gtao.glsl``); separable
+    depth-aware blur for ``ssao_blur`` and ``gtao``.
 ``composite``
     direct + emission + ambient × (kd + F0) × AO; the dome behind the geometry.
 ``readback``
@@ -50,13 +54,13 @@ from .. import color as _color
 from ..errors import SettingsError
 from ..scene.model import DiskLight, DistantLight, Material, RectLight, Scene, SphereLight, Texture
 from ..scene.textures import black_border, black_border_mapping
-from ..settings import SHADOW_TECHNIQUES, RenderSettings
+from ..settings import SHADING_MODELS, SHADOW_TECHNIQUES, RenderSettings
 from . import maths
 from .context import create_context, describe
 from .shaders import ProgramCache
 
 AOV_NAMES = ("shading", "visibility", "direct", "ao", "color", "display", "depth", "normal", "albedo", "mask")
-PASS_NAMES = ("gbuffer", "shadow_maps", "lighting", "shadow_denoise", "ssao", "ao_blur", "composite", "readback")
+PASS_NAMES = ("gbuffer", "shadow_maps", "lighting", "shadow_denoise", "back_depth", "ssao", "ao_blur", "composite", "readback")
 
 # Material input slots, in the order of the bits of u_tex_flags.
 SLOTS = ("diffuse", "metallic", "roughness", "normal", "opacity", "emissive", "specular")
@@ -77,6 +81,7 @@ SHARED_CONSTANTS = {
     **{f"SLOT_{s.upper()}": i for i, s in enumerate(SLOTS)},
     **{f"WRAP_{w.upper()}": i for i, w in enumerate(WRAPS)},
     **{f"SHADOW_{t.upper()}": i for i, t in enumerate(SHADOW_TECHNIQUES)},
+    **{f"SHADING_{m.upper()}": i for i, m in enumerate(SHADING_MODELS)},
     **{f"MAP_{k.upper()}": i for i, k in enumerate(MAP_KINDS)},
     **{f"LIGHT_{k.upper()}": i for i, k in enumerate(LIGHT_KINDS)},
 }
@@ -392,6 +397,11 @@ class Renderer:
         for n in ("ao_raw", "ao_tmp", "ao_blur"):
             f[n] = ctx.texture((w, h), 2, dtype="f4")  # (AO, view depth)
             f["fbo_" + n] = ctx.framebuffer([f[n]])
+        f["back_depth"] = ctx.texture((w, h), 1, dtype="f4")
+        f["back_zbuffer"] = ctx.depth_renderbuffer((w, h))
+        f["fbo_back"] = ctx.framebuffer([f["back_depth"]], f["back_zbuffer"])
+        f["ao_depth"] = ctx.texture((w, h), 2, dtype="f4")  # (view depth, thickness) for GTAO
+        f["fbo_ao_depth"] = ctx.framebuffer([f["ao_depth"]])
         f["color"] = ctx.texture((w, h), 4, dtype="f4")
         f["fbo_color"] = ctx.framebuffer([f["color"]])
         import moderngl
@@ -660,30 +670,66 @@ class Renderer:
                     self._fullscreen(prog)
                     ctx.disable(moderngl.BLEND)
 
-        # 4. SSAO
+        # 4. SSAO / GTAO
         ao_tex = self._white
         ao = settings.ao
         if ao.technique != "none":
+            if ao.technique == "gtao":
+                with timed("back_depth"):
+                    fbo = f["fbo_back"]
+                    fbo.use()
+                    fbo.viewport = (0, 0, w, h)
+                    fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+                    ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+                    # Meshes wind CCW around their geometric normal (the Scene
+                    # contract): culling front faces leaves the back faces to
+                    # the shader, which still tests the smooth normal.
+                    ctx.front_face = "ccw"
+                    ctx.cull_face = "front"
+                    prog = self.programs.get("back_depth.glsl")
+                    prog.set("u_view_proj", view_proj)
+                    prog.set("u_view", view)
+                    prog["u_eye"] = eye
+                    prog.bind_sampler("g_depth", f["g_depth"], 0)
+                    for g in self._groups:
+                        self._draw(self._vao(g, prog, False), g, view_proj)
+                    ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+                    ctx.cull_face = "back"
+                    fbo = f["fbo_ao_depth"]
+                    fbo.use()
+                    fbo.viewport = (0, 0, w, h)
+                    prog = self.programs.get("ao_depth.glsl")
+                    for unit, (name, tex) in enumerate((("g_depth", f["g_depth"]), ("g_vnormal", f["g_vnormal"]), ("g_back_depth", f["back_depth"]))):
+                        prog.bind_sampler(name, tex, unit)
+                    prog["u_thickness"] = ao.effective_thickness
+                    prog["u_bias"] = ao.bias
+                    self._fullscreen(prog)
             with timed("ssao"):
-                prog = self.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps)
+                if ao.technique == "gtao":
+                    prog = self.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps)
+                    prog.bind_sampler("u_depth_thickness", f["ao_depth"], 3)
+                else:
+                    prog = self.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps)
+                    prog.set_array("u_kernel", self._kernel("hemisphere", ao.samples))
                 fbo = f["fbo_ao_raw"]
                 fbo.use()
                 fbo.viewport = (0, 0, w, h)
                 prog.bind_sampler("g_depth", f["g_depth"], 0)
                 prog.bind_sampler("g_vnormal", f["g_vnormal"], 1)
-                # Raw SSAO uses one kernel for every pixel: without the blur,
-                # per-pixel rotation only turns banding into noise, which costs
-                # more SSIM against the reference than the banding does.
-                prog.bind_sampler("u_noise", self._noise(ao.noise_size if ao.technique == "ssao_blur" else 1), 2)
-                prog.set_array("u_kernel", self._kernel("hemisphere", ao.samples))
+                # Raw SSAO uses one kernel for every pixel: per-pixel rotation
+                # without a blur scored under no AO in SSIM on every built-in
+                # scene (crevices 0.807 vs 0.815, relief 0.803 vs 0.875 at 32
+                # samples; still under at 128), the banding of one kernel less so.
+                prog.bind_sampler("u_noise", self._noise(1 if ao.technique == "ssao" else ao.noise_size), 2)
                 prog.set("u_view_rotation", view[:3, :3])
                 self._set_camera(prog, cam_uniforms)
                 prog["u_radius"] = ao.radius
                 prog["u_bias"] = ao.bias
-                prog["u_thickness"] = ao.effective_thickness
+                if ao.technique != "gtao":
+                    prog["u_thickness"] = ao.effective_thickness
                 self._fullscreen(prog)
             ao_tex = f["ao_raw"]
-            if ao.technique == "ssao_blur" and ao.blur_radius > 0:
+            if ao.technique in ("ssao_blur", "gtao") and ao.blur_radius > 0:
                 with timed("ao_blur"):
                     self._separable_blur(ao.blur_radius, ao.blur_depth_sigma, "ao_raw", "ao_tmp", "ao_blur", w, h)
                 ao_tex = f["ao_blur"]
@@ -871,6 +917,7 @@ class Renderer:
             BLOCKER_TAPS=blocker_taps,
             FILTER_TAPS=filter_taps,
             FRESNEL=int(settings.shading.fresnel),
+            SHADING_MODEL=SHARED_CONSTANTS[f"SHADING_{settings.shading.model.upper()}"],
             SPLIT=int(split),
         )
         self._set_camera(prog, self._cam_uniforms)
@@ -878,10 +925,13 @@ class Renderer:
             prog.bind_sampler("g_" + name, f["g_" + name], unit)
         prog["u_eye"] = eye
         sd = settings.shading
-        prog["u_exponent_min"] = sd.exponent_min
-        prog["u_exponent_max"] = sd.exponent_max
+        if sd.model == "blinn_phong":
+            prog["u_exponent_min"] = sd.exponent_min
+            prog["u_exponent_max"] = sd.exponent_max
         prog["u_roughness_floor"] = sd.roughness_floor
-        prog["u_widen"] = int(sd.light_size_widening)
+        # Widening is Blinn-Phong's: GGX's long-tailed lobe matches the
+        # principled references better without it (settings.ShadingSettings).
+        prog["u_widen"] = int(sd.light_size_widening and sd.model == "blinn_phong")
         prog["u_light_radius"] = float(self._light_radius(light))
         prog["u_light_tan_half"] = math.tan(light.half_angle) if isinstance(light, DistantLight) else 0.0
         if isinstance(light, DistantLight):
