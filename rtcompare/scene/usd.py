@@ -165,6 +165,7 @@ class _Context:
     material_prims: list = field(default_factory=list)  # (key, prim or display colour)
     double_sided: set[str] = field(default_factory=set)
     assets: set[str] = field(default_factory=set)  # resolved texture files (for the key)
+    mtlx_documents: dict = field(default_factory=dict)  # stage prim path -> (.mtlx file, document prim)
     missing_assets: set[str] = field(default_factory=set)  # authored ones that did not resolve
     subdiv_level: int = DEFAULT_SUBDIV_LEVEL
     subdiv_normals_ignored: list[str] = field(default_factory=list)  # prims whose authored normals were dropped
@@ -285,6 +286,9 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate, rig_layer: Path |
         textures=texture_cache if texture_cache is not None else TextureCache(),
         subdiv_level=subdiv_level,
     )
+    from . import materialx
+
+    ctx.mtlx_documents = materialx.find_documents(stage, pxr)
     meshes: list[Mesh] = []
     lights: list = []
     cameras: list = []
@@ -343,7 +347,11 @@ def _load(pxr, path: Path, name: str, texture_cache, delegate, rig_layer: Path |
     if not lights:
         ctx.warn("no lights in the stage")
     materials = _build_materials(ctx, pxr)
+    mtlx_read = any(isinstance(src, _MtlxSource) for _, src in ctx.material_prims)
     for w in _usd_diagnostics(delegate):
+        # usd-core cannot compose .mtlx; when the materialx package read them, that is no news.
+        if mtlx_read and "Cannot determine file format for @" in w and ".mtlx" in w:
+            continue
         ctx.warn(w)
     bounds = np.stack([np.min([m.bounds[0] for m in meshes], axis=0), np.max([m.bounds[1] for m in meshes], axis=0)])
     # The rig's own camera wins over the asset's.
@@ -423,9 +431,12 @@ def _material_key(ctx: _Context, pxr, prim, material_prim=None) -> int:
     if material_prim is None:
         mat, _rel = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial(UsdShade.Tokens.full)
         material_prim = mat.GetPrim() if mat else None
+    mtlx = None if (material_prim is not None and material_prim.IsValid()) else _mtlx_binding(ctx, pxr, prim)
     if material_prim is not None and material_prim.IsValid():
         key = str(material_prim.GetPath())
         src = material_prim
+    elif mtlx is not None:
+        key, src = mtlx
     else:
         pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor")
         color = None
@@ -866,17 +877,61 @@ def _connected_output(pxr, inp):
     return None
 
 
+@dataclass(frozen=True)
+class _MtlxSource:
+    """A material that lives in a referenced MaterialX document (see rtcompare.scene.materialx)."""
+
+    documents: tuple[str, ...]
+    name: str
+
+
+def _mtlx_binding(ctx: _Context, pxr, prim):
+    """(key, _MtlxSource) when ``prim`` (or an ancestor) is bound to a material of a .mtlx document."""
+    if not ctx.mtlx_documents:
+        return None
+    from . import materialx
+
+    p = prim
+    while p and p.IsValid() and not p.IsPseudoRoot():
+        rel = pxr.UsdShade.MaterialBindingAPI(p).GetDirectBindingRel()
+        targets = rel.GetTargets() if rel else []
+        if targets:
+            found = materialx.locate(str(targets[0]), ctx.mtlx_documents)
+            return (str(targets[0]), _MtlxSource(*found)) if found else None
+        p = p.GetParent()
+    return None
+
+
 def _build_materials(ctx: _Context, pxr) -> list[Material]:
     out = []
     for key, src in ctx.material_prims:
         ds = key in ctx.double_sided
         if src is None:
             out.append(Material(key, double_sided=ds))
+        elif isinstance(src, _MtlxSource):
+            out.append(_mtlx_material(ctx, key, src, ds))
         elif isinstance(src, tuple):
             out.append(Material(key, diffuse_color=src, double_sided=ds))
         else:
             out.append(_material(ctx, pxr, key, src, ds))
     return out
+
+
+def _mtlx_material(ctx: _Context, key: str, src: "_MtlxSource", double_sided: bool) -> Material:
+    from . import materialx
+
+    def texture(path, **kw):
+        ctx.assets.add(path)
+        return ctx.textures.texture(path, **kw)
+
+    ctx.assets.update(src.documents)  # the documents' bytes are part of the key
+    kw = materialx.material_inputs(src.documents, src.name, key, ctx.warn, texture)
+    if kw is None:
+        return Material(key, double_sided=double_sided)
+    for name, value in kw.items():
+        if not isinstance(value, Texture) and not np.isfinite(np.asarray(value, dtype=np.float64)).all():
+            raise SceneError(f"{ctx.path}: material {key}: MaterialX input for {name} is not finite")
+    return Material(key, double_sided=double_sided, **kw)
 
 
 def _material(ctx: _Context, pxr, key: str, prim, double_sided: bool) -> Material:
