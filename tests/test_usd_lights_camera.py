@@ -321,3 +321,21 @@ def Camera "Photo"
     scene = _load(tmp_path, body, camera=False)
     assert scene.camera.exposure == 0.0
     assert any("exposure:iso" in w for w in scene.warnings)
+
+
+@pytest.mark.parametrize("up, kind, pole, world_pole", [
+    ("Y", "DomeLight", None, (0, 1, 0)),
+    ("Z", "DomeLight", None, (0, 0, -1)),  # legacy dome on a Z-up stage: the pole is the stage +Y, world -Z
+    ("Z", "DomeLight_1", None, (0, 1, 0)),  # poleAxis "scene" follows the stage's up axis
+    ("Z", "DomeLight_1", "Z", (0, 1, 0)),
+    ("Z", "DomeLight_1", "Y", (0, 0, -1)),
+    ("Y", "DomeLight_1", "scene", (0, 1, 0)),
+])
+def test_dome_light_pole_axis(tmp_path, up, kind, pole, world_pole):
+    """DomeLight_1.poleAxis: which light-space axis the latlong map's pole is."""
+    attr = f'\n    uniform token poleAxis = "{pole}"' if pole else ""
+    body = f'def {kind} "Sky"\n{{\n    float inputs:intensity = 1{attr}\n}}\n'
+    scene = _load(tmp_path, body, up=up)
+    [dome] = [l for l in scene.lights if type(l).__name__ == "DomeLight"]
+    got = np.asarray(dome.world_from_light)[:3, :3] @ np.array([0.0, 1.0, 0.0])
+    assert np.allclose(got, world_pole, atol=1e-9), got

@@ -1245,8 +1245,18 @@ def _light(ctx: _Context, pxr, prim):
         if normalize and area > 0:
             radiance = radiance / area
         return RectLight(path, position, u, v, radiance)
-    # DomeLight (and DomeLight_1, whose poleAxis is not interpreted)
+    # DomeLight: the latlong map's pole is light-space +Y. DomeLight_1's poleAxis says which
+    # light-space axis the pole is ("scene": the stage's up axis), so for "Z" the map is
+    # turned +90° about X first (light +Y -> light +Z).
     rot = world[:3, :3] / np.where(scales > 0, scales, 1.0)
+    if prim.GetTypeName() == "DomeLight_1":
+        pole = str(ctx.get(prim.GetAttribute("poleAxis"), "scene"))
+        if pole == "scene":
+            pole = pxr.UsdGeom.GetStageUpAxis(ctx.stage)
+        if pole not in ("Y", "Z"):
+            ctx.warn(f"light {path}: unknown poleAxis {pole!r}; using Y")
+        elif pole == "Z":
+            rot = rot @ np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
     texture = None
     file_attr = prim.GetAttribute("inputs:texture:file")
     asset = ctx.get(file_attr) if file_attr else None
