@@ -107,7 +107,11 @@ def test_best_technique_marked(report):
     ao = next(s for s in sc.effects if s.effect.name == "ao")
     assert [r.technique for r in ao.rows if r.best] == ["gtao"]
     shading = next(s for s in sc.effects if s.effect.name == "shading")
-    assert [r.technique for r in shading.rows if r.best] == ["ggx"]
+    # ggx leads; within the reference's noise of blinn_phong it is a tie (≈), not a win.
+    ggx = next(r for r in shading.rows if r.technique == "ggx")
+    assert ggx.score.ssim == max(r.score.ssim for r in shading.rows if r.score is not None)
+    assert [r.technique for r in shading.rows if r.best or r.tie] in (["ggx"], ["blinn_phong", "ggx"], ["default", "blinn_phong", "ggx"])
+    assert (ggx.best or ggx.tie) and not (ggx.best and ggx.tie)
     page = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
     assert re.search(r'<tr class="best"><td><span class="star">★</span> pcss', page)
 

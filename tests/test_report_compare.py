@@ -19,9 +19,10 @@ def test_compare_section_rescores_only_what_the_profile_changes(tmp_path):
     data = build_report([SceneSpec("alpha"), SceneSpec("beta")], out, store=store, load_scene=scenes.__getitem__,
                         renderer_factory=F.FakeRenderer, progress=False, compare_profile=other, compare_source="hard.toml")
     # one extra renderer per scene, rendering only the settings that differ: the "default" rows (and
-    # ssao_blur, the same settings) and ao none / ssao (now with hard shadows); no shadow technique
+    # ssao_blur / blinn_phong, the same settings), ao none / ssao / gtao and shading ggx (now with
+    # hard shadows); no shadow technique
     extra = F.FakeRenderer.instances[2:]
-    assert [r.scene.name for r in extra] == ["alpha", "beta"] and all(len(r.renders) == 3 for r in extra)
+    assert [r.scene.name for r in extra] == ["alpha", "beta"] and all(len(r.renders) == 5 for r in extra)
     doc = json.loads((out / "report.json").read_text())["compare_profile"]
     assert doc["source"] == "hard.toml" and doc["digest"] == other.digest()
     rows = {(r["scene"], r["effect"], r["technique"]): r for r in doc["rows"]}
@@ -34,7 +35,10 @@ def test_compare_section_rescores_only_what_the_profile_changes(tmp_path):
             assert r["compare_ssim"] == hard["ssim"]  # the default rows now render hard shadows
         assert not rows[(scene, "shadows", "pcss")]["rendered"] and rows[(scene, "shadows", "pcss")]["d_ssim"] == 0
         assert rows[(scene, "ao", "ssao")]["rendered"] and rows[(scene, "ao", "ssao")]["verdict"] == "same"
-    assert doc["worse"] == 4 and doc["better"] == 0 and doc["same"] == len(rows) - 4
+    # direct and full of default, blinn_phong (the default render) and ggx: 2 scenes x 2 x 3
+    worse = [k for k, r in rows.items() if r["verdict"] == "worse"]
+    assert sorted({(e, t) for _, e, t in worse}) == [(e, t) for e in ("direct", "full") for t in ("blinn_phong", "default", "ggx")]
+    assert doc["worse"] == 12 and doc["better"] == 0 and doc["same"] == len(rows) - 12
     html = (out / "index.html").read_text()
     assert 'id="compare"' in html and "Tuned vs defaults" in html and "hard.toml" in html and 'class="worse"' in html
     assert "## Tuned vs defaults: hard.toml against defaults" in (out / "summary.md").read_text()
