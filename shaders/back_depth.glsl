@@ -8,6 +8,9 @@
 // back surface of its own. 0 = none found (the clear value).
 #include "common.glsl"
 
+// 1: a PointInstancer prototype drawn instanced (as in gbuffer.glsl).
+#default INSTANCED 0
+
 uniform mat4 u_view_proj;
 uniform mat4 u_view;
 uniform vec3 u_eye;
@@ -17,10 +20,19 @@ in vec3 in_position;
 in vec3 in_normal;
 out vec3 v_pos;
 out vec3 v_nrm;
+#if INSTANCED
+in mat4 in_model;
+in mat3 in_normal_matrix;
+#endif
 void main() {
+#if INSTANCED
+    v_pos = (in_model * vec4(in_position, 1.0)).xyz;
+    v_nrm = normalize(in_normal_matrix * in_normal);
+#else
     v_pos = in_position;
     v_nrm = in_normal;
-    gl_Position = u_view_proj * vec4(in_position, 1.0);
+#endif
+    gl_Position = u_view_proj * vec4(v_pos, 1.0);
 }
 #endif
 

@@ -103,6 +103,12 @@ def test_instanced_gl_matches_the_baked_scene(tmp_path):
     for name in ("depth", "normal", "visibility", "shading"):
         # same triangles, transformed in the vertex shader instead of on the CPU: float32 rounding only
         assert np.abs(a[name] - b[name]).max() < 2e-3, name
+    # GTAO: instanced and baked copies give the same AO (a consistency check; on this stage the
+    # back-depth pass matters little, so it does not by itself catch a copy drawn in the wrong place).
+    gtao = settings.replace(**{"ao.technique": "gtao"})
+    ga = render_gl(scene, gtao, SIZE, SIZE).aovs["ao"]
+    gb = render_gl(baked(scene), gtao, SIZE, SIZE).aovs["ao"]
+    assert np.abs(ga - gb).max() < 2e-2 and np.abs(ga - gb).mean() < 1e-3
 
 
 def test_bake_instances_matches_per_copy_transforms(tmp_path):

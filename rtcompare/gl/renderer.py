@@ -686,12 +686,13 @@ class Renderer:
                     # the shader, which still tests the smooth normal.
                     ctx.front_face = "ccw"
                     ctx.cull_face = "front"
-                    prog = self.programs.get("back_depth.glsl")
-                    prog.set("u_view_proj", view_proj)
-                    prog.set("u_view", view)
-                    prog["u_eye"] = eye
-                    prog.bind_sampler("g_depth", f["g_depth"], 0)
                     for g in self._groups:
+                        # Instanced groups need the per-copy transforms in the vertex stage.
+                        prog = self.programs.get("back_depth.glsl", INSTANCED=int(g.inst is not None))
+                        prog.set("u_view_proj", view_proj)
+                        prog.set("u_view", view)
+                        prog["u_eye"] = eye
+                        prog.bind_sampler("g_depth", f["g_depth"], 0)
                         self._draw(self._vao(g, prog, False), g, view_proj)
                     ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
                     ctx.cull_face = "back"
