@@ -23,6 +23,13 @@ averages channels), and the score is the mean of that map over the mask
 pixels. Windows near the mask's edge still see the pixels just outside it:
 callers that want those pixels not to count fill them with equal values in
 both images first (:mod:`rtcompare.scoring` does).
+
+ꟻLIP is LDR-ꟻLIP of Andersson, Nilsson, Akenine-Möller, Oskarsson, Åström and
+Fairchild, "FLIP: A Difference Evaluator for Alternating Images", Proc. ACM
+Comput. Graph. Interact. Tech. 3(2), 2020 (HPG 2020), computed by NVIDIA's
+``flip-evaluator`` package (:func:`flip_evaluator.evaluate` with ``"LDR"``, sRGB
+inputs in [0, 1], its default 67 pixels per degree). 0 for identical images, at
+most 1; lower is better (unlike SSIM and PSNR).
 """
 
 from __future__ import annotations
@@ -246,6 +253,100 @@ def abs_error_map(image: np.ndarray, reference: np.ndarray, *, channel_axis: int
     """
     a, b = _check_pair(image, reference, channel_axis)
     return np.abs(a - b).mean(axis=2)
+
+
+def flip_map(image: np.ndarray, reference: np.ndarray, *, data_range: float, channel_axis: int | None) -> np.ndarray:
+    """Per-pixel LDR-ꟻLIP error map (Andersson et al. 2020).
+
+    Parameters
+    ----------
+    image, reference : (H, W, 3) float
+        sRGB-encoded display values in [0, 1] (values outside are clipped, as a
+        display would).
+    data_range : float
+        Must be 1: LDR-ꟻLIP is defined on display values in [0, 1].
+    channel_axis : {-1, 2}
+        Colour images only.
+
+    Returns
+    -------
+    (H, W) float32
+        ꟻLIP error in [0, 1]; 0 where the images agree.
+
+    Raises
+    ------
+    MetricError
+        Not a 3-channel image, shapes disagree, or ``data_range`` is not 1.
+
+    Notes
+    -----
+    ``flip_evaluator.evaluate(reference, test, "LDR", inputsRGB=True,
+    applyMagma=False)`` (flip-evaluator 1.7) returns ``(error_map (H, W, 1)
+    float32, mean, parameters)``; the parameters are the package defaults
+    (67 PPD: a 0.7 m viewing distance from a 0.7 m wide 3840-pixel monitor).
+    The reference is the first argument (the metric is not symmetric in
+    general: its feature term looks at the reference's edges and points).
+    """
+    if channel_axis not in (-1, 2):
+        raise MetricError(f"ꟻLIP needs a colour image (channel_axis=-1), got channel_axis={channel_axis!r}")
+    if float(data_range) != 1.0:
+        raise MetricError(f"ꟻLIP (LDR) is defined on display values in [0, 1]: data_range must be 1, got {data_range!r}")
+    a, b = _check_pair(image, reference, channel_axis)
+    if a.shape[2] != 3:
+        raise MetricError(f"ꟻLIP needs a 3-channel image, got {a.shape[2]} channels")
+    import flip_evaluator
+
+    a = np.ascontiguousarray(np.clip(a, 0.0, 1.0), dtype=np.float32)
+    b = np.ascontiguousarray(np.clip(b, 0.0, 1.0), dtype=np.float32)
+    err, _mean, _params = flip_evaluator.evaluate(b, a, "LDR", inputsRGB=True, applyMagma=False, computeMeanError=False)
+    return np.asarray(err, dtype=np.float32).reshape(a.shape[:2])
+
+
+def masked_flip(
+    image: np.ndarray,
+    reference: np.ndarray,
+    mask: np.ndarray | None = None,
+    *,
+    data_range: float,
+    channel_axis: int | None,
+    full: bool = False,
+) -> float | tuple[float, np.ndarray]:
+    """LDR-ꟻLIP averaged over the pixels of a mask.
+
+    Parameters
+    ----------
+    image, reference : (H, W, 3) float
+        sRGB display values in [0, 1].
+    mask : (H, W) or (H, W, 1) bool, optional
+        Pixels that count; all pixels when omitted.
+    data_range : float
+        Must be 1.
+    channel_axis : {-1}
+    full : bool
+        Also return the ꟻLIP map.
+
+    Returns
+    -------
+    flip : float
+        Mean of the ꟻLIP map over the mask; 0.0 for identical images.
+    map : (H, W) float32
+        Only when ``full`` is true.
+
+    Raises
+    ------
+    MetricError
+        As :func:`flip_map`, or the mask selects no pixel.
+
+    Notes
+    -----
+    LDR-ꟻLIP (Andersson et al. 2020) as in the module docstring. Its filters
+    see the pixels just outside the mask, as SSIM's window does: callers fill
+    them with equal values in both images first.
+    """
+    fmap = flip_map(image, reference, data_range=data_range, channel_axis=channel_axis)
+    m = _as_mask(mask, fmap.shape)
+    value = float(fmap[m].astype(np.float64).mean())
+    return (value, fmap) if full else value
 
 
 def _gaussian_window() -> np.ndarray:
