@@ -75,6 +75,8 @@ class ScoreMaps:
         Local SSIM (after the outside-mask fill).
     abs_error : (H, W) float32
         ``mean_c |image − reference|``.
+    flip : (H, W) float32 or None
+        LDR-ꟻLIP error map (after the same fill), for display-space effects; None otherwise.
     """
 
     image: np.ndarray
@@ -82,6 +84,7 @@ class ScoreMaps:
     mask: np.ndarray
     ssim: np.ndarray
     abs_error: np.ndarray
+    flip: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,6 +105,10 @@ class Score:
         The best SSIM an image can be expected to reach against this reference over
         this effect's mask, from the reference's per-pixel variance
         (:func:`rtcompare.metrics.ssim_ceiling`); None when the reference has no variance.
+    flip : float or None
+        Mean LDR-ꟻLIP over the mask (:func:`rtcompare.metrics.masked_flip`), 0 for
+        identical images, lower is better; None for effects scored in linear space
+        (shadows, ao) and for scores read from JSON written before ꟻLIP.
     settings_digest : str
         :meth:`RenderSettings.digest` of the settings the GL image was rendered with.
     mask_fraction : float
@@ -125,6 +132,7 @@ class Score:
     floor_ssim: float | None = None
     floor_psnr: float | None = None
     ceiling_ssim: float | None = None
+    flip: float | None = None
     settings_digest: str = ""
     mask_fraction: float = 1.0
     gl_timings: Mapping[str, float] = field(default_factory=dict)
@@ -156,6 +164,7 @@ class Score:
             "floor_ssim": _json_float(self.floor_ssim),
             "floor_psnr": _json_float(self.floor_psnr),
             "ceiling_ssim": _json_float(self.ceiling_ssim),
+            "flip": _json_float(self.flip),
             "settings_digest": self.settings_digest,
             "mask_fraction": self.mask_fraction,
             "gl_timings_ms": dict(self.gl_timings),
@@ -176,6 +185,7 @@ class Score:
             floor_ssim=_from_json_float(d.get("floor_ssim")),
             floor_psnr=_from_json_float(d.get("floor_psnr")),
             ceiling_ssim=_from_json_float(d.get("ceiling_ssim")),
+            flip=_from_json_float(d.get("flip")),
             settings_digest=d.get("settings_digest", ""),
             mask_fraction=float(d.get("mask_fraction", 1.0)),
             gl_timings=dict(d.get("gl_timings_ms", {})),
@@ -317,6 +327,9 @@ def score_images(
     filled = a if eff.mask == MASK_ALL else np.where(mask[:, :, None], a, b)
     ssim, smap = metrics.masked_ssim(filled, b, mask, data_range=eff.data_range, channel_axis=eff.channel_axis, full=True)
     psnr = metrics.masked_psnr(a, b, mask, data_range=eff.data_range, channel_axis=eff.channel_axis)
+    flip = fmap = None
+    if eff.space == SPACE_DISPLAY:
+        flip, fmap = metrics.masked_flip(filled, b, mask, data_range=eff.data_range, channel_axis=eff.channel_axis, full=True)
     maps = None
     if keep_maps:
         maps = ScoreMaps(
@@ -325,6 +338,7 @@ def score_images(
             mask=mask,
             ssim=smap.astype(np.float32),
             abs_error=metrics.abs_error_map(a, b, channel_axis=eff.channel_axis).astype(np.float32),
+            flip=fmap,
         )
     floor_psnr = _opt_float(getattr(reference, "floor_psnr", None))
     floor_ssim = _opt_float(getattr(reference, "floor_ssim", None))
@@ -342,6 +356,7 @@ def score_images(
         floor_ssim=floor_ssim,
         floor_psnr=floor_psnr,
         ceiling_ssim=ceiling,
+        flip=flip,
         settings_digest=settings_digest,
         mask_fraction=float(mask.mean()),
         gl_timings=dict(gl_timings or {}),

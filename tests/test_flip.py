@@ -113,3 +113,51 @@ def test_flip_rejects_linear_scalar_images_and_other_ranges():
         metrics.masked_flip(c, c, None, 1.0, -1)
     with pytest.raises(metrics.EmptyMaskError):
         metrics.masked_flip(c, c, np.zeros((16, 16), bool), data_range=1.0, channel_axis=-1)
+
+
+# --- scoring: display-space effects carry ꟻLIP, linear ones do not -----------------
+
+def _fake_gl_and_refs():
+    import scoring_fakes as F
+    from rtcompare.color import to_display
+
+    store = F.FakeStore((48, 48))
+    refs = {a: store.load("synthetic", a) for a in F.AOVS}
+    aovs = {a: r.image.copy() for a, r in refs.items()}
+    aovs["display"] = to_display(refs["color"].image)
+    aovs["mask"] = refs["shading"].mask.copy()
+    return aovs, refs
+
+
+def test_scores_carry_flip_for_display_effects_only():
+    import json
+
+    from rtcompare.effects import EFFECTS
+    from rtcompare.scoring import DisplayParams, Score, score_images
+
+    aovs, refs = _fake_gl_and_refs()
+    for eff in EFFECTS:
+        s = score_images(aovs, refs[eff.ref_aov], eff, DisplayParams(), keep_maps=True)
+        if eff.name in ("shading", "direct", "full"):
+            assert s.flip == 0.0 and s.maps.flip.shape == (48, 48), eff.name
+        else:
+            assert s.flip is None and s.maps.flip is None, eff.name
+    aovs["shading"] = aovs["shading"] * 0.7
+    s = score_images(aovs, refs["shading"], "shading", DisplayParams(), keep_maps=True)
+    assert 0.0 < s.flip < 1.0
+    assert s.flip == pytest.approx(float(s.maps.flip[s.maps.mask].mean()), rel=1e-6)
+    d = json.loads(json.dumps(s.to_dict(), allow_nan=False))
+    assert d["flip"] == pytest.approx(s.flip)
+    assert Score.from_dict(d).flip == pytest.approx(s.flip)
+    # a score written before ꟻLIP existed reads back as None
+    del d["flip"]
+    assert Score.from_dict(d).flip is None
+
+
+def test_flip_ignores_differences_outside_the_geometry_mask():
+    from rtcompare.scoring import DisplayParams, score_images
+
+    aovs, refs = _fake_gl_and_refs()
+    outside = refs["shading"].mask[:, :, 0] < 0.5
+    aovs["shading"] = np.where(outside[:, :, None], 1.0 - aovs["shading"], aovs["shading"]).astype(np.float32)
+    assert score_images(aovs, refs["shading"], "shading", DisplayParams()).flip == 0.0
