@@ -16,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="score a scene's effects against its references",
         description=(
             "Render SCENE with the GL renderer for every technique of every effect (or the ones chosen), "
-            "score each against the committed reference (masked SSIM / PSNR) and print the scores with "
+            "score each against the committed reference (masked SSIM / PSNR, and LDR-FLIP for the display-space effects shading, direct and full; lower FLIP is better) and print the scores with "
             "the reference's noise floor beside them. What cannot be scored (a missing, stale or corrupt "
             "reference; an effect with no pixel to score, e.g. shadows on a stage with no light) is skipped: "
             "its row says so and stderr gives the reason and the command that rebuilds the reference. "
@@ -83,15 +83,15 @@ def run(args: argparse.Namespace) -> int:
 
 def format_table(title: str, scores, *, skipped=(), order=None) -> str:
     """The score table; a skipped (effect, technique) is a row saying ``skipped`` (its reason goes to stderr)."""
-    from .report.html import fmt_ms, fmt_psnr, fmt_ssim
+    from .report.html import fmt_flip, fmt_ms, fmt_psnr, fmt_ssim
 
-    head = ("effect", "technique", "SSIM", "PSNR dB", "floor SSIM", "floor PSNR", "settings", "GL ms")
+    head = ("effect", "technique", "SSIM", "PSNR dB", "FLIP", "floor SSIM", "floor PSNR", "settings", "GL ms")
     rows = {
-        (s.effect, s.technique): (s.effect, s.technique, fmt_ssim(s.ssim), fmt_psnr(s.psnr), fmt_ssim(s.floor_ssim), fmt_psnr(s.floor_psnr), s.settings_digest, fmt_ms(s.gl_timings.get("total")))
+        (s.effect, s.technique): (s.effect, s.technique, fmt_ssim(s.ssim), fmt_psnr(s.psnr), fmt_flip(s.flip), fmt_ssim(s.floor_ssim), fmt_psnr(s.floor_psnr), s.settings_digest, fmt_ms(s.gl_timings.get("total")))
         for s in scores
     }
     for sk in skipped:
-        rows[(sk.effect, sk.technique)] = (sk.effect, sk.technique, "skipped", "–", "–", "–", sk.status, "–")
+        rows[(sk.effect, sk.technique)] = (sk.effect, sk.technique, "skipped", "–", "–", "–", "–", sk.status, "–")
     keys = [k for k in order if k in rows] if order is not None else list(rows)
     body = [rows[k] for k in keys]
     widths = [max(len(str(r[i])) for r in [head, *body]) for i in range(len(head))]

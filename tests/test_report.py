@@ -79,11 +79,14 @@ def test_scene_page_images(report):
     out, _, _ = report
     html = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
     srcs = _img_srcs(html)
-    # per scored technique: GL, reference, error map, SSIM map (+ 2 colour bars per effect)
-    assert len([s for s in srcs if "colorbar" not in s]) == 4 * 25
-    with Image.open((out / "scenes" / srcs[2]).resolve()) as im:
+    # per scored technique: GL, reference, error map, SSIM map (+ 2 colour bars per effect),
+    # and a ꟻLIP map for each technique of the display-space effects (3 + 7 + 7)
+    assert len([s for s in srcs if "colorbar" not in s]) == 4 * 25 + 17
+    assert len([s for s in srcs if "/flip_" in s]) == 17
+    assert not any("/flip_shadows" in s or "/flip_ao" in s for s in srcs)
+    with Image.open((out / "scenes" / next(s for s in srcs if "colorbar" not in s)).resolve()) as im:
         assert im.size == (SIZE, SIZE)
-    for kind in ("gl_visibility_", "ref_visibility", "err_shadows_pcss", "ssim_shadows_pcss"):
+    for kind in ("gl_visibility_", "ref_visibility", "err_shadows_pcss", "ssim_shadows_pcss", "flip_direct_hard", "flip_full_default", "colorbar_magma"):
         assert any(kind in s for s in srcs), kind
 
 
@@ -114,6 +117,27 @@ def test_best_technique_marked(report):
     assert (ggx.best or ggx.tie) and not (ggx.best and ggx.tie)
     page = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
     assert re.search(r'<tr class="best"><td><span class="star">★</span> pcss', page)
+
+
+def test_flip_in_json_tables_and_pages(report):
+    out, data, _ = report
+    d = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    for sc in d["scores"]:
+        if sc["effect"] in ("shading", "direct", "full"):
+            assert isinstance(sc["flip"], float) and 0.0 <= sc["flip"] <= 1.0, sc
+        else:
+            assert sc["flip"] is None, sc
+    # the fakes' techniques get better in a known order; ꟻLIP agrees for direct (hard > pcss)
+    flip = {(s["scene"], s["effect"], s["technique"]): s["flip"] for s in d["scores"]}
+    assert flip[("alpha", "direct", "hard")] > flip[("alpha", "direct", "pcss")]
+    index = (out / "index.html").read_text(encoding="utf-8")
+    assert f'ꟻLIP {flip[("alpha", "direct", "hard")]:.4f}' in index
+    page = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
+    assert f'<td class="flip">{flip[("alpha", "full", "hard")]:.4f}</td>' in page
+    assert '<td class="flip">–</td>' in page  # shadows / ao rows
+    assert "ꟻLIP map" in page
+    md = (out / "summary.md").read_text(encoding="utf-8")
+    assert f'ꟻLIP {flip[("alpha", "shading", "ggx")]:.4f}' in md
 
 
 def test_report_json(report):

@@ -27,6 +27,11 @@ def fmt_ssim(x: float | None) -> str:
     return "–" if x is None else f"{x:.4f}"
 
 
+def fmt_flip(x: float | None) -> str:
+    """Mean LDR-ꟻLIP to 4 places; "–" for effects scored in linear space (no ꟻLIP)."""
+    return "–" if x is None else f"{x:.4f}"
+
+
 def fmt_psnr(x: float | None) -> str:
     if x is None:
         return "–"
@@ -63,7 +68,7 @@ def _env():
     from jinja2 import Environment, PackageLoader, StrictUndefined
 
     env = Environment(loader=PackageLoader("rtcompare.report", "templates"), autoescape=True, undefined=StrictUndefined, trim_blocks=True, lstrip_blocks=True)
-    env.filters.update(ssim=fmt_ssim, psnr=fmt_psnr, ms=fmt_ms, gl=fmt_gl, backends=fmt_backends)
+    env.filters.update(ssim=fmt_ssim, psnr=fmt_psnr, flip=fmt_flip, ms=fmt_ms, gl=fmt_gl, backends=fmt_backends)
     return env
 
 
@@ -83,11 +88,11 @@ def write_report(data: ReportData, out: Path, compare: Any = None) -> dict[str, 
         if plots.ssim_bar_chart(eff, scene_names, scores, out / rel):
             charts.append({"effect": eff, "png": rel})
 
-    for cmap in (images.ERROR_CMAP, images.SSIM_CMAP):
+    for cmap in (images.ERROR_CMAP, images.SSIM_CMAP, images.FLIP_CMAP):
         images.write_png_fast(out / IMG_DIR / f"colorbar_{cmap}.png", images.colorbar_strip(cmap))
 
     summary = summary_tables(data)
-    common = dict(data=data, version=__version__, error_cmap=images.ERROR_CMAP, ssim_cmap=images.SSIM_CMAP, ssim_min=images.SSIM_MIN)
+    common = dict(data=data, version=__version__, error_cmap=images.ERROR_CMAP, ssim_cmap=images.SSIM_CMAP, ssim_min=images.SSIM_MIN, flip_cmap=images.FLIP_CMAP)
     index = env.get_template("index.html.j2").render(charts=charts, summary=summary, root="", compare=compare, **common)
     write_text(out / "index.html", index)
     for sc in data.scenes:
@@ -114,7 +119,7 @@ def prune(out: Path, data: ReportData, charts: list[dict[str, Any]]) -> list[Pat
     Only files the report itself writes are candidates: ``*.png`` under ``img/``
     and ``charts/``, ``*.html`` under ``scenes/``. Returns what was removed.
     """
-    keep = {out / IMG_DIR / f"colorbar_{c}.png" for c in (images.ERROR_CMAP, images.SSIM_CMAP)}
+    keep = {out / IMG_DIR / f"colorbar_{c}.png" for c in (images.ERROR_CMAP, images.SSIM_CMAP, images.FLIP_CMAP)}
     keep |= {out / ch["png"] for ch in charts}
     for sc in data.scenes:
         if sc.skipped:
@@ -122,7 +127,7 @@ def prune(out: Path, data: ReportData, charts: list[dict[str, Any]]) -> list[Pat
         keep.add(out / "scenes" / f"{sc.slug}.html")
         for sec in sc.effects:
             for r in sec.rows:
-                keep |= {out / p for p in (r.gl_png, r.ref_png, r.err_png, r.ssim_png) if p}
+                keep |= {out / p for p in (r.gl_png, r.ref_png, r.err_png, r.ssim_png, r.flip_png) if p}
     removed = []
     for sub, pattern in ((IMG_DIR, "*.png"), (CHART_DIR, "*.png"), ("scenes", "*.html")):
         for f in sorted((out / sub).rglob(pattern)):
@@ -165,6 +170,9 @@ def summary_tables(data: ReportData) -> list[dict[str, Any]]:
 
 def report_json(data: ReportData) -> dict[str, Any]:
     """Every score with scene, effect, technique, settings hash, reference floor and GL timings.
+
+    Each score has ``flip`` (mean LDR-ꟻLIP over the mask) for shading, direct and
+    full, null for the linear-space effects.
 
     Beside them: ``gl`` (the GL vendor, renderer and version that rendered, or
     null when nothing was rendered), ``reference_backend`` (the Mitsuba variants
@@ -228,12 +236,14 @@ def summary_markdown(data: ReportData) -> str:
                     cells.append("skipped" if r is not None and r.skip is not None else "–")
                     continue
                 txt = f"{fmt_ssim(r.score.ssim)} / {fmt_psnr(r.score.psnr)} dB"
+                if r.score.flip is not None:
+                    txt += f" / ꟻLIP {fmt_flip(r.score.flip)}"
                 cells.append(f"**{txt}**" if r.best else (f"≈ {txt}" if r.tie else txt))
             floor = f"{fmt_ssim(row['floor_ssim'])} / {fmt_psnr(row['floor_psnr'])} dB"
             lines.append(f"| {_md(row['scene'].name)} | " + " | ".join(cells) + f" | {floor} | {fmt_ssim(row['ceiling_ssim'])} |")
         lines.append("")
     lines += [
-        "SSIM / PSNR over each effect's mask; **bold**: best SSIM of the row; ≈: tied for best, "
+        "SSIM / PSNR over each effect's mask (and mean LDR-ꟻLIP for the display-space effects, lower is better); **bold**: best SSIM of the row; ≈: tied for best, "
         "within the reference's noise (1 − SSIM ceiling) of each other. SSIM ceiling: the SSIM the "
         "converged image is expected to score against this reference (rtcompare.metrics.ssim_ceiling).",
         "",

@@ -18,6 +18,8 @@ from ..fsutil import atomic_path
 
 ERROR_CMAP = "inferno"
 SSIM_CMAP = "viridis"
+#: ꟻLIP maps over [0, 1] in magma, the colour map NVIDIA's ꟻLIP tool writes its error maps in.
+FLIP_CMAP = "magma"
 #: SSIM maps are drawn over [SSIM_MIN, 1]: negative local SSIM is rare and as bad as 0 for the eye.
 SSIM_MIN = 0.0
 PNG_COMPRESS_LEVEL = 1

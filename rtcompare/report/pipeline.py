@@ -54,6 +54,7 @@ class Row:
     ref_png: str = ""
     err_png: str = ""
     ssim_png: str = ""
+    flip_png: str = ""  # display-space effects only (ꟻLIP map)
     best: bool = False
     # Within the reference's noise (1 − ceiling) of the row's best SSIM, with another
     # score: the reference cannot rank them, so nobody wins (``best`` stays False).
@@ -422,8 +423,9 @@ def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, n_ready: int
                     map_images[key] = (
                         submit(f"{img_rel}/err_{eff.name}_{t.name}.png", images.apply_colormap(m.abs_error, 0.0, sec.err_vmax, images.ERROR_CMAP, m.mask)),
                         submit(f"{img_rel}/ssim_{eff.name}_{t.name}.png", images.apply_colormap(m.ssim, images.SSIM_MIN, 1.0, images.SSIM_CMAP, m.mask)),
+                        submit(f"{img_rel}/flip_{eff.name}_{t.name}.png", images.apply_colormap(m.flip, 0.0, 1.0, images.FLIP_CMAP, m.mask)) if m.flip is not None else "",
                     )
-                row.err_png, row.ssim_png = map_images[key]
+                row.err_png, row.ssim_png, row.flip_png = map_images[key]
                 row.tie = s.ssim in tied_ssims
                 row.best = best is not None and len(scored) > 1 and s.ssim == best and not row.tie
             sec.rows.append(row)
