@@ -213,6 +213,19 @@ def test_score_cli_table_and_json(fake_parts, capsys):
     assert cli.main(["score", "alpha", "--technique", "ssao", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert [(s["effect"], s["technique"]) for s in d["scores"]] == [("ao", "ssao")]
+    assert d["scores"][0]["flip"] is None  # linear-space effect
+
+
+def test_score_cli_shows_flip_for_display_effects(fake_parts, capsys):
+    assert cli.main(["score", "alpha", "--effect", "direct", "--technique", "hard", "--json"]) == 0
+    flip = json.loads(capsys.readouterr().out)["scores"][0]["flip"]
+    assert 0.0 < flip < 1.0
+    assert cli.main(["score", "alpha", "--effect", "direct", "--technique", "hard"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split()[:6] == ["effect", "technique", "SSIM", "PSNR", "dB", "FLIP"]
+    assert lines[2].split()[4] == f"{flip:.4f}"
+    assert cli.main(["score", "alpha", "--effect", "shadows", "--technique", "hard"]) == 0
+    assert capsys.readouterr().out.splitlines()[2].split()[4] == "–"
 
 
 def test_score_cli_errors_are_one_line(fake_parts, capsys):
