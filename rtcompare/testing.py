@@ -8,7 +8,7 @@ the image, the reference and an error heatmap to a folder the message names
 
 - :func:`assert_image_matches` compares any image or AOV you produce with a
   reference image (yours, or a committed rtcompare reference) at a minimum
-  SSIM/PSNR;
+  SSIM/PSNR and, for display-value colour images, a maximum mean LDR-ꟻLIP;
 - :func:`assert_effect` renders a scene with rtcompare's GL renderer, scores
   one (effect, technique) against its committed reference and checks it
   against ``references/thresholds.toml``.
@@ -54,7 +54,8 @@ def _slug(name: str) -> str:
 
 
 def write_failure_images(name: str, image: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None,
-                         *, ssim_map: np.ndarray | None = None, folder: Path | None = None) -> Path:
+                         *, ssim_map: np.ndarray | None = None, flip_map: np.ndarray | None = None,
+                         folder: Path | None = None) -> Path:
     """Write ``image``, ``reference`` and the error heatmap for inspection; return the folder.
 
     Parameters
@@ -66,6 +67,8 @@ def write_failure_images(name: str, image: np.ndarray, reference: np.ndarray, ma
     mask : (H, W) bool, optional
         Scored pixels; the others are hatched in the heatmaps.
     ssim_map : (H, W) float, optional
+    flip_map : (H, W) float, optional
+        LDR-ꟻLIP error map, written as ``flip.png`` (magma over [0, 1]).
 
     Notes
     -----
@@ -76,7 +79,7 @@ def write_failure_images(name: str, image: np.ndarray, reference: np.ndarray, ma
     """
     from . import metrics
     from .imageio import write_exr
-    from .report.images import ERROR_CMAP, SSIM_CMAP, apply_colormap, error_scale, write_png_fast
+    from .report.images import ERROR_CMAP, FLIP_CMAP, SSIM_CMAP, apply_colormap, error_scale, write_png_fast
 
     out = (folder or failures_dir()) / _slug(name)
     out.mkdir(parents=True, exist_ok=True)
@@ -92,6 +95,8 @@ def write_failure_images(name: str, image: np.ndarray, reference: np.ndarray, ma
     write_png_fast(out / "error.png", apply_colormap(err, 0.0, top, ERROR_CMAP, mask=m))
     if ssim_map is not None:
         write_png_fast(out / "ssim.png", apply_colormap(ssim_map, 0.0, 1.0, SSIM_CMAP, mask=m))
+    if flip_map is not None:
+        write_png_fast(out / "flip.png", apply_colormap(flip_map, 0.0, 1.0, FLIP_CMAP, mask=m))
     write_exr(out / "image.exr", img3)
     write_exr(out / "reference.exr", ref3)
     (out / "error_scale.txt").write_text(f"abs error colour scale: 0 .. {top:g} (inferno)\n")
@@ -116,6 +121,13 @@ def _floor_text(floor_psnr: float | None, floor_ssim: float | None) -> str:
     return "reference noise floor " + " / ".join(parts)
 
 
+def _flip_shortfall(flip: float | None, max_flip: float | None, threshold: Any = None) -> list[str]:
+    if max_flip is None or (flip is not None and flip <= max_flip):
+        return []
+    how = f" (max_flip from references/thresholds.toml, {threshold.date} {threshold.commit})" if threshold is not None else ""
+    return [f"FLIP {flip:.4f} > threshold {max_flip:.4f}: over by {flip - max_flip:.4f}{how}"]
+
+
 def _shortfalls(ssim: float, psnr: float, min_ssim: float | None, min_psnr: float | None,
                 threshold: Any = None) -> list[str]:
     lines = []
@@ -135,8 +147,8 @@ def _shortfalls(ssim: float, psnr: float, min_ssim: float | None, min_psnr: floa
 def assert_image_matches(image: np.ndarray, reference: np.ndarray, *, min_ssim: float, min_psnr: float | None = None,
                          mask: np.ndarray | None = None, data_range: float = 1.0, channel_axis: int = -1,
                          name: str = "image", floor_psnr: float | None = None, floor_ssim: float | None = None,
-                         folder: Path | None = None) -> tuple[float, float]:
-    """Assert that ``image`` matches ``reference`` to at least ``min_ssim`` (and ``min_psnr``).
+                         max_flip: float | None = None, folder: Path | None = None) -> tuple[float, float]:
+    """Assert that ``image`` matches ``reference`` to at least ``min_ssim`` (and ``min_psnr``, and at most ``max_flip``).
 
     Parameters
     ----------
@@ -155,10 +167,15 @@ def assert_image_matches(image: np.ndarray, reference: np.ndarray, *, min_ssim: 
         Names the failure folder.
     floor_psnr, floor_ssim : float, optional
         The reference's noise floor, quoted in the message.
+    max_flip : float, optional
+        Largest mean LDR-ꟻLIP over the mask (lower is better), for colour
+        images of display values in [0, 1] (``data_range=1``, 3 channels;
+        anything else raises :class:`rtcompare.metrics.MetricError`).
 
     Returns
     -------
     (ssim, psnr) : tuple of float
+        (The ꟻLIP value, when checked, is in the failure message.)
 
     Raises
     ------
@@ -179,9 +196,12 @@ def assert_image_matches(image: np.ndarray, reference: np.ndarray, *, min_ssim: 
     filled = np.where(m[:, :, None], a, b)  # outside the mask SSIM sees the reference itself
     ssim, smap = metrics.masked_ssim(filled, b, m, data_range=data_range, channel_axis=channel_axis, full=True)
     psnr = metrics.masked_psnr(a, b, m, data_range=data_range, channel_axis=channel_axis)
-    short = _shortfalls(ssim, psnr, min_ssim, min_psnr)
+    flip = fmap = None
+    if max_flip is not None:
+        flip, fmap = metrics.masked_flip(filled, b, m, data_range=data_range, channel_axis=channel_axis, full=True)
+    short = _shortfalls(ssim, psnr, min_ssim, min_psnr) + _flip_shortfall(flip, max_flip)
     if short:
-        where = write_failure_images(name, a, b, m, ssim_map=smap, folder=folder)
+        where = write_failure_images(name, a, b, m, ssim_map=smap, flip_map=fmap, folder=folder)
         raise RegressionFailure(
             f"{name}: " + "; ".join(short) + f"; {_floor_text(floor_psnr, floor_ssim)}; images in {where}")
     return ssim, psnr
@@ -189,7 +209,7 @@ def assert_image_matches(image: np.ndarray, reference: np.ndarray, *, min_ssim: 
 
 def assert_effect(scene: Any, effect: str, technique: str, *, settings: Any = None,
                   thresholds: Mapping | None = None, store: Any = None, renderer: Any = None,
-                  folder: Path | None = None):
+                  max_flip: float | None = None, folder: Path | None = None):
     """Render ``scene``, score (effect, technique) and assert its committed thresholds.
 
     Parameters
@@ -204,6 +224,10 @@ def assert_effect(scene: Any, effect: str, technique: str, *, settings: Any = No
     store, renderer : optional
         A :class:`~rtcompare.reference.store.ReferenceStore` and an open
         :class:`~rtcompare.gl.Renderer` for this scene, to share between calls.
+    max_flip : float, optional
+        Largest mean LDR-ꟻLIP the score may have (display-space effects only:
+        shading, direct, full); overrides the entry's ``max_flip`` when both are
+        given. An entry without ``max_flip`` and no ``max_flip`` here: not checked.
 
     Returns
     -------
@@ -219,6 +243,10 @@ def assert_effect(scene: Any, effect: str, technique: str, *, settings: Any = No
     from . import scoring
     from . import thresholds as th
 
+    from .effects import SPACE_DISPLAY, get_effect
+
+    if max_flip is not None and get_effect(effect).space != SPACE_DISPLAY:
+        raise ValueError(f"max_flip: effect {effect!r} is scored in linear space, which has no FLIP (display-space effects: shading, direct, full)")
     sc = scoring.score_scene(scene, effect, technique, settings, store=store, renderer=renderer, keep_maps=True)
     table = th.load() if thresholds is None else thresholds
     key = (sc.scene, sc.effect, sc.technique)
@@ -227,10 +255,12 @@ def assert_effect(scene: Any, effect: str, technique: str, *, settings: Any = No
         raise RegressionFailure(
             f"{sc.key}: no threshold in references/thresholds.toml (SSIM {sc.ssim:.4f}, PSNR {sc.psnr:.2f} dB); "
             f"add it with: rtcompare thresholds update --only {sc.key}")
+    limit = max_flip if max_flip is not None else t.max_flip
     short = _shortfalls(sc.ssim, sc.psnr, t.min_ssim, t.min_psnr, threshold=t)
+    short += _flip_shortfall(sc.flip, limit, threshold=t if max_flip is None else None)
     if short:
         mp = sc.maps
-        where = write_failure_images(sc.key, mp.image, mp.reference, mp.mask, ssim_map=mp.ssim, folder=folder)
+        where = write_failure_images(sc.key, mp.image, mp.reference, mp.mask, ssim_map=mp.ssim, flip_map=mp.flip, folder=folder)
         raise RegressionFailure(
             f"{sc.key}: " + "; ".join(short) + f"; {_floor_text(sc.floor_psnr, sc.floor_ssim)}; images in {where}")
     return sc

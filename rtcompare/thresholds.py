@@ -4,6 +4,10 @@ One entry per (scene, effect, technique) that the report scores: the minimum
 SSIM and the minimum PSNR a render must reach, and where those numbers came
 from (the score they were derived from, the margin subtracted, the date and the
 commit), so that a reader of the file can tell why every number is what it is.
+An entry of a display-space effect (shading, direct, full) may also carry
+``max_flip``, the largest mean LDR-ꟻLIP a render may have (lower is better);
+entries without it are not held to ꟻLIP. ``thresholds update`` does not derive
+``max_flip``: it keeps an entry's ``max_flip`` as it was.
 
 The file is written by ``rtcompare thresholds update`` only. Raising a
 threshold is routine; lowering one is a deliberate act (``--allow-lower``) and
@@ -17,6 +21,7 @@ rendering anything.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import math
 import os
@@ -66,6 +71,9 @@ class Threshold:
     commit : str
         Short git commit the scores were measured on (``+dirty`` when the tree
         had uncommitted changes), or ``unknown``.
+    max_flip : float or None
+        Largest mean LDR-ꟻLIP (in [0, 1], lower is better) a render may have;
+        None (absent from the file): not checked. Only for display-space effects.
     """
 
     min_ssim: float
@@ -76,17 +84,22 @@ class Threshold:
     margin_psnr: float = MARGIN_PSNR
     date: str = ""
     commit: str = ""
+    max_flip: float | None = None
 
 
 @dataclass(frozen=True)
 class Measured:
-    """One measured score, the input of :func:`check` and :func:`plan_update`."""
+    """One measured score, the input of :func:`check` and :func:`plan_update`.
+
+    ``flip`` is the mean LDR-ꟻLIP (None for linear-space effects).
+    """
 
     scene: str
     effect: str
     technique: str
     ssim: float
     psnr: float
+    flip: float | None = None
 
     @property
     def key(self) -> Key:
@@ -95,15 +108,21 @@ class Measured:
 
 @dataclass(frozen=True)
 class Shortfall:
-    """A score under its threshold; ``by`` is threshold − score (> 0)."""
+    """A score on the wrong side of its threshold; ``by`` (> 0) is how far.
+
+    For ``ssim`` and ``psnr`` (minimums) ``by`` is threshold − score; for
+    ``flip`` (a maximum) it is score − threshold. A missing ꟻLIP is NaN.
+    """
 
     key: Key
-    metric: str  # "ssim" | "psnr"
+    metric: str  # "ssim" | "psnr" | "flip"
     score: float
     threshold: float
 
     @property
     def by(self) -> float:
+        if self.metric == "flip":
+            return self.score - self.threshold
         return self.threshold - self.score
 
 
@@ -168,18 +187,27 @@ def check(thresholds: Mapping[Key, Threshold], scores: Iterable[Measured]) -> li
             out.append(Shortfall(m.key, "ssim", m.ssim, t.min_ssim))
         if not m.psnr >= t.min_psnr:
             out.append(Shortfall(m.key, "psnr", m.psnr, t.min_psnr))
+        if t.max_flip is not None:
+            flip = math.nan if m.flip is None else m.flip
+            if not flip <= t.max_flip:
+                out.append(Shortfall(m.key, "flip", flip, t.max_flip))
     return out
 
 
 def plan_update(current: Mapping[Key, Threshold], scores: Iterable[Measured], *,
                 margin_ssim: float = MARGIN_SSIM, margin_psnr: float = MARGIN_PSNR,
                 date: str = "", commit: str = "") -> UpdatePlan:
-    """The thresholds after re-deriving the given scores; entries not scored are kept."""
+    """The thresholds after re-deriving the given scores; entries not scored are kept.
+
+    An entry's ``max_flip`` is carried over unchanged (it is not derived).
+    """
     table = dict(current)
     moves: list[Move] = []
     for m in scores:
         new = derive(m, margin_ssim=margin_ssim, margin_psnr=margin_psnr, date=date, commit=commit)
         old = current.get(m.key)
+        if old is not None and old.max_flip is not None:
+            new = dataclasses.replace(new, max_flip=old.max_flip)
         for metric in ("ssim", "psnr"):
             o = None if old is None else getattr(old, f"min_{metric}")
             n = getattr(new, f"min_{metric}")
@@ -259,11 +287,24 @@ def load(path: str | os.PathLike = DEFAULT_PATH) -> dict[Key, Threshold]:
                 if missing:
                     raise ThresholdsError(f"{path}: [{name}] lacks {', '.join(sorted(missing))}")
                 try:
-                    table[(scene, effect, technique)] = Threshold(**{
-                        k: (str(v) if k in ("date", "commit") else float(v)) for k, v in entry.items()})
+                    t = Threshold(**{k: (str(v) if k in ("date", "commit") else float(v)) for k, v in entry.items()})
                 except (TypeError, ValueError):
                     raise ThresholdsError(f"{path}: [{name}] has a non-numeric value") from None
+                if t.max_flip is not None and not 0.0 <= t.max_flip <= 1.0:  # NaN fails too
+                    raise ThresholdsError(f"{path}: [{name}] max_flip must be in [0, 1] (mean LDR-FLIP), got {t.max_flip!r}")
+                if t.max_flip is not None and effect in _LINEAR_EFFECTS:
+                    raise ThresholdsError(f"{path}: [{name}] has max_flip, but effect {effect!r} is scored in linear space (no FLIP)")
+                table[(scene, effect, technique)] = t
     return table
+
+
+def _linear_effects() -> frozenset[str]:
+    from .effects import EFFECTS, SPACE_DISPLAY
+
+    return frozenset(e.name for e in EFFECTS if e.space != SPACE_DISPLAY)
+
+
+_LINEAR_EFFECTS = _linear_effects()
 
 
 def _table(value, path: Path, name: str) -> dict:
@@ -297,6 +338,8 @@ def dumps(thresholds: Mapping[Key, Threshold]) -> str:
         lines.append(f"margin_psnr = {_num(t.margin_psnr)}")
         lines.append(f'date = "{t.date}"')
         lines.append(f'commit = "{t.commit}"')
+        if t.max_flip is not None:
+            lines.append(f"max_flip = {_num(t.max_flip)}")
         lines.append("")
     return "\n".join(lines)
 

@@ -90,7 +90,7 @@ def measure(scenes, *, progress: bool = True, only: list[str] | None = None, pro
             with Renderer(scene) as r:
                 scorer = SceneScorer(scene, r, store)
                 for s in scorer.score_pairs(want, profile, on_render=lambda job: bar.update(1)):
-                    out.append(Measured(s.scene, s.effect, s.technique, s.ssim, s.psnr))
+                    out.append(Measured(s.scene, s.effect, s.technique, s.ssim, s.psnr, s.flip))
             bar.update(len(jobs) - len(plan(want, profile)))
     finally:
         bar.close()
@@ -129,7 +129,7 @@ def run_check(args: argparse.Namespace) -> int:
     if short:
         print(f"{'scene/effect/technique':44s} {'metric':6s} {'score':>9s} {'threshold':>9s} {'short by':>9s}")
         for s in short:
-            nd = 4 if s.metric == "ssim" else 2
+            nd = 2 if s.metric == "psnr" else 4
             print(f"{'/'.join(s.key):44s} {s.metric:6s} {_fmt(s.score, nd):>9s} {_fmt(s.threshold, nd):>9s} {_fmt(s.by, nd):>9s}")
     for key in unthresholded:
         print(f"{'/'.join(key)}: scored but has no threshold (rtcompare thresholds update --only {'/'.join(key)})")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -87,3 +88,48 @@ def test_match_patterns():
     assert not th.match(key, "relief/shadows")
     with pytest.raises(th.ThresholdsError, match="--only"):
         th.match(key, "a//b")
+
+
+def test_max_flip_is_optional_checked_and_carried_over(tmp_path):
+    key = ("box_on_plane", "direct", "pcss")
+    plain = th.derive(m(0.95, 32.0, key))
+    assert plain.max_flip is None
+    # an entry without max_flip is not held to FLIP, whatever the FLIP
+    assert th.check({key: plain}, [th.Measured(*key, ssim=0.95, psnr=32.0, flip=0.9)]) == []
+    capped = dataclasses.replace(plain, max_flip=0.05)
+    assert th.check({key: capped}, [th.Measured(*key, ssim=0.95, psnr=32.0, flip=0.05)]) == []
+    short = th.check({key: capped}, [th.Measured(*key, ssim=0.95, psnr=32.0, flip=0.08)])
+    assert [(s.metric, round(s.by, 6)) for s in short] == [("flip", 0.03)]
+    # a score without FLIP against an entry with max_flip is never good enough
+    assert [s.metric for s in th.check({key: capped}, [m(0.95, 32.0, key)])] == ["flip"]
+    # update re-derives SSIM / PSNR and keeps max_flip as it was (it is not derived)
+    plan = th.plan_update({key: capped}, [th.Measured(*key, ssim=0.97, psnr=33.0, flip=0.01)])
+    assert plan.thresholds[key].max_flip == 0.05 and plan.thresholds[key].min_ssim == pytest.approx(0.965)
+    assert th.plan_update({key: plain}, [th.Measured(*key, ssim=0.97, psnr=33.0, flip=0.01)]).thresholds[key].max_flip is None
+    # file round trip: written only where set
+    path = tmp_path / "t.toml"
+    other = ("relief", "ao", "ssao")
+    th.save({key: capped, other: th.derive(m(0.8, 20.0, other))}, path)
+    text = path.read_text()
+    assert text.count("max_flip") == 1 and "max_flip = 0.05" in text
+    assert th.load(path) == {key: capped, other: th.derive(m(0.8, 20.0, other))}
+
+
+def test_max_flip_parsing_is_strict(tmp_path):
+    head = "min_ssim = 0.9\nmin_psnr = 30\nderived_ssim = 0.91\nderived_psnr = 31\n"
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[a.ao.c]\n" + head + "max_flip = 0.1\n")
+    with pytest.raises(th.ThresholdsError, match=r"\[a.ao.c\] has max_flip, but effect 'ao' is scored in linear space"):
+        th.load(bad)
+    bad.write_text("[a.full.c]\n" + head + "max_flip = 1.5\n")
+    with pytest.raises(th.ThresholdsError, match=r"max_flip must be in \[0, 1\]"):
+        th.load(bad)
+    bad.write_text("[a.full.c]\n" + head + "max_flip = 0.2\n")
+    assert th.load(bad)[("a", "full", "c")].max_flip == 0.2
+
+
+def test_committed_thresholds_have_no_max_flip_and_round_trip():
+    text = th.DEFAULT_PATH.read_text(encoding="utf-8")
+    table = th.load()
+    assert table and all(t.max_flip is None for t in table.values())
+    assert th.dumps(table) == text
