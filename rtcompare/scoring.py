@@ -859,7 +859,13 @@ class SceneScorer:
             result = self.render(job, int(first.image.shape[1]), int(first.image.shape[0]))
         display = DisplayParams.for_scene(self.scene, job.settings)
         scores = []
+        # One render often serves an effect twice ("default" and the named technique it
+        # equals): same images, same reference, so the same score (ꟻLIP costs ~0.35 s a 512² image).
+        by_effect: dict[str, Score] = {}
         for eff, tech in job.pairs:
+            if eff.name in by_effect:
+                scores.append(dataclasses.replace(by_effect[eff.name], technique=tech.name))
+                continue
             try:
                 scores.append(
                     score_images(
@@ -874,6 +880,7 @@ class SceneScorer:
                         keep_maps=keep_maps,
                     )
                 )
+                by_effect[eff.name] = scores[-1]
             except (ScoringError, metrics.MetricError) as exc:
                 if skipped is None:
                     raise

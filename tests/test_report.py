@@ -130,6 +130,8 @@ def test_flip_in_json_tables_and_pages(report):
     # the fakes' techniques get better in a known order; ꟻLIP agrees for direct (hard > pcss)
     flip = {(s["scene"], s["effect"], s["technique"]): s["flip"] for s in d["scores"]}
     assert flip[("alpha", "direct", "hard")] > flip[("alpha", "direct", "pcss")]
+    # "default" is the pcss render: scored once, the same numbers under both names
+    assert flip[("alpha", "direct", "default")] == flip[("alpha", "direct", "pcss")]
     index = (out / "index.html").read_text(encoding="utf-8")
     assert f'ꟻLIP {flip[("alpha", "direct", "hard")]:.4f}' in index
     page = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
