@@ -586,11 +586,9 @@ def rebuild_command(scene: Any, aov: str | None = None, *, force: bool = False, 
     root : path, optional
         A store other than the repository's ``references/``: add ``--root ROOT``.
     """
-    cmd = f"rtcompare references build {_scene_arg(scene)}"
-    if aov:
-        cmd += f" --aov {aov}"
-    if force:
-        cmd += " --force"
+    from .reference.store import rebuild_command as store_command
+
+    cmd = store_command(_scene_arg(scene), aov, force=force)
     if root is not None and not _is_default_root(root):
         cmd += f" --root {shlex.quote(str(root))}"
     return cmd

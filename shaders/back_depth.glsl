@@ -20,18 +20,10 @@ in vec3 in_position;
 in vec3 in_normal;
 out vec3 v_pos;
 out vec3 v_nrm;
-#if INSTANCED
-in mat4 in_model;
-in mat3 in_normal_matrix;
-#endif
+#include "instancing.glsl"
 void main() {
-#if INSTANCED
-    v_pos = (in_model * vec4(in_position, 1.0)).xyz;
-    v_nrm = normalize(in_normal_matrix * in_normal);
-#else
-    v_pos = in_position;
-    v_nrm = in_normal;
-#endif
+    v_pos = instance_position(in_position);
+    v_nrm = instance_normal(in_normal);
     gl_Position = u_view_proj * vec4(v_pos, 1.0);
 }
 #endif

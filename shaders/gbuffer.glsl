@@ -21,21 +21,15 @@ out vec3 v_pos;
 out vec3 v_nrm;
 out vec2 v_uv;
 out vec4 v_tan;
-#if INSTANCED
-in mat4 in_model;
-in mat3 in_normal_matrix;
-#endif
+#include "instancing.glsl"
 void main() {
+    v_pos = instance_position(in_position);
+    v_nrm = instance_normal(in_normal);
 #if INSTANCED
     // A mirroring instance flips the tangent frame's handedness.
     float mirror = determinant(mat3(in_model)) < 0.0 ? -1.0 : 1.0;
-    v_pos = (in_model * vec4(in_position, 1.0)).xyz;
-    // normalised per vertex, as the loader stores world normals: the same interpolation as a baked copy
-    v_nrm = normalize(in_normal_matrix * in_normal);
     v_tan = vec4(mat3(in_model) * in_tangent.xyz, in_tangent.w * mirror);
 #else
-    v_pos = in_position;
-    v_nrm = in_normal;
     v_tan = in_tangent;
 #endif
     v_uv = in_uv;

@@ -17,15 +17,9 @@ in vec3 in_position;
 in vec2 in_uv;
 out vec3 v_pos;
 out vec2 v_uv;
-#if INSTANCED
-in mat4 in_model;
-#endif
+#include "instancing.glsl"
 void main() {
-#if INSTANCED
-    v_pos = (in_model * vec4(in_position, 1.0)).xyz;
-#else
-    v_pos = in_position;
-#endif
+    v_pos = instance_position(in_position);
     v_uv = in_uv;
     gl_Position = u_view_proj * vec4(v_pos, 1.0);
 }

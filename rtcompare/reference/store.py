@@ -41,7 +41,6 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import fcntl
-import hashlib
 import json
 import math
 import os
@@ -51,7 +50,7 @@ import sys
 import weakref
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -60,7 +59,7 @@ from ..fsutil import write_text
 from ..imageio import read_exr, write_exr
 from ..scene.fingerprint import diff_fingerprints, fingerprint
 from ..scene.model import Scene
-from ..scene.provenance import diff_provenance
+from ..scene.provenance import diff_provenance, file_sha256
 from ..settings import RenderSettings
 from .render import AOVS, ESTIMATOR_VERSIONS, PATH_MAX_DEPTH, ReferenceResult
 
@@ -173,14 +172,6 @@ def round_mantissa(x: np.ndarray, bits: int = VARIANCE_MANTISSA_BITS) -> np.ndar
     drop = 23 - bits
     r = (u + np.uint32(1 << (drop - 1))) & np.uint32((0xFFFFFFFF << drop) & 0xFFFFFFFF)
     return r.view(np.float32)
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _float(x) -> float:
@@ -377,7 +368,7 @@ class ReferenceStore:
             p = self.scene_dir(name) / fname
             if not p.is_file():
                 return "missing", f"{p} is gone"
-            if _sha256(p) != digest:
+            if file_sha256(p) != digest:
                 return "corrupt", f"{p} does not match its manifest checksum (truncated, edited or half-written)"
         if int(man.get("format", 1)) < 2:
             return "stale", (
@@ -473,7 +464,7 @@ class ReferenceStore:
         # (and prints a screen of chunk errors).
         for fname, digest in entry.get("files", {}).items():
             p = d / fname
-            if p.is_file() and _sha256(p) != digest:
+            if p.is_file() and file_sha256(p) != digest:
                 cmd = rebuild_command(scene_name, aov, force=True)
                 raise ReferenceStoreError(f"{p}: does not match its manifest checksum (reference corrupt); rebuild with '{cmd}'", status="corrupt", path=str(p), command=cmd)
         try:
@@ -540,32 +531,42 @@ class ReferenceStore:
             self._write(scene, result, settings, man)
             return what
 
-    def _write(self, scene: Scene, result: ReferenceResult, settings: RenderSettings, man: dict) -> None:
-        name, aov = scene.name, result.aov
+    def _transaction(self, name: str, stage: Callable[[Path], tuple[list[str], dict]]) -> None:
+        """One update of the scene's folder: ``stage(pending)`` writes the data files into the
+        pending folder and returns (their names, the manifest); the manifest and ``COMMIT`` are
+        written after them, then everything is moved into place (:meth:`_apply`)."""
         d = self.scene_dir(name)
         pending = self._pending(name)
         try:
             if pending.exists():
                 shutil.rmtree(pending)
             pending.mkdir(parents=True)
-            files = {
-                f"{aov}.exr": (result.image, True),
-                f"{aov}.var.exr": (round_mantissa(result.variance), False),
-                "mask.exr": (result.mask, True),
-            }
-            if result.lit is not None:
-                files["lit.exr"] = (result.lit, True)
-            for fname, (img, half) in files.items():
-                write_exr(pending / fname, img, half=half)
-            digests = {fname: _sha256(pending / fname) for fname in files}
-            manifest = self._manifest_with(scene, result, settings, man, digests)
+            names, manifest = stage(pending)
             write_text(pending / MANIFEST, json.dumps(manifest, indent=1, sort_keys=False) + "\n")
-            write_text(pending / COMMIT, json.dumps({"files": list(files) + [MANIFEST]}) + "\n")
+            write_text(pending / COMMIT, json.dumps({"files": list(names) + [MANIFEST]}) + "\n")
         except OSError as exc:
             with contextlib.suppress(OSError):
                 shutil.rmtree(pending)
             raise ReferenceStoreError(f"{d}: cannot write the reference ({exc.strerror or exc}); the previous one is kept", path=str(d)) from None
         self._apply(name)
+
+    def _write(self, scene: Scene, result: ReferenceResult, settings: RenderSettings, man: dict) -> None:
+        aov = result.aov
+        files = {
+            f"{aov}.exr": (result.image, True),
+            f"{aov}.var.exr": (round_mantissa(result.variance), False),
+            "mask.exr": (result.mask, True),
+        }
+        if result.lit is not None:
+            files["lit.exr"] = (result.lit, True)
+
+        def stage(pending: Path) -> tuple[list[str], dict]:
+            for fname, (img, half) in files.items():
+                write_exr(pending / fname, img, half=half)
+            digests = {fname: file_sha256(pending / fname) for fname in files}
+            return list(files), self._manifest_with(scene, result, settings, man, digests)
+
+        self._transaction(scene.name, stage)
 
     def _manifest_with(self, scene: Scene, result: ReferenceResult, settings: RenderSettings, man: dict, digests: dict) -> dict:
         name, aov = scene.name, result.aov
@@ -676,7 +677,7 @@ class ReferenceStore:
             for aov, entry in man["aovs"].items():
                 entry = dict(entry)
                 aovs[aov] = entry
-                bad = [f for f, dg in entry.get("files", {}).items() if not (self.scene_dir(name) / f).is_file() or _sha256(self.scene_dir(name) / f) != dg]
+                bad = [f for f, dg in entry.get("files", {}).items() if not (self.scene_dir(name) / f).is_file() or file_sha256(self.scene_dir(name) / f) != dg]
                 if bad:
                     out.append((aov, f"not re-keyed: {', '.join(bad)} do(es) not match the manifest checksum; rebuild with '{rebuild_command(name, aov, force=True)}'", False))
                     continue
@@ -716,11 +717,5 @@ class ReferenceStore:
             # AOVs not re-keyed keep their old key; their provenance is unknown for format 1.
             doc = self._manifest_doc(scene, settings, man if fmt >= 2 else {}, aovs, resolution=tuple(man.get("resolution", [512, 512])),
                                      mitsuba_version=man.get("mitsuba_version", ""), variant=man.get("variant", ""), warnings=man.get("warnings", []))
-            pending = self._pending(name)
-            if pending.exists():
-                shutil.rmtree(pending)
-            pending.mkdir(parents=True)
-            write_text(pending / MANIFEST, json.dumps(doc, indent=1, sort_keys=False) + "\n")
-            write_text(pending / COMMIT, json.dumps({"files": [MANIFEST]}) + "\n")
-            self._apply(name)
+            self._transaction(name, lambda pending: ([], doc))
         return out

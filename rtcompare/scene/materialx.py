@@ -185,7 +185,7 @@ def _as(v, kind: str):
     return tuple(vals[:3])
 
 
-def _scaled(value, factor: float, texture_scale: Callable[[Any, float], Any]):
+def _scaled(value, factor: float):
     """``value`` × ``factor`` for a constant colour/float or a Texture."""
     if factor == 1.0:
         return value
@@ -193,11 +193,7 @@ def _scaled(value, factor: float, texture_scale: Callable[[Any, float], Any]):
         return tuple(x * factor for x in value)
     if isinstance(value, float):
         return value * factor
-    return texture_scale(value, factor)
-
-
-def _texture_scale(tex, factor: float):
-    return dataclasses.replace(tex, data=tex.data * np.float32(factor))
+    return dataclasses.replace(value, data=value.data * np.float32(factor))
 
 
 def material_inputs(documents, name: str, key: str, warn: Callable[[str], None], texture: Callable[..., Any]) -> dict | None:
@@ -261,7 +257,7 @@ def material_inputs(documents, name: str, key: str, warn: Callable[[str], None],
                 color = coat_color  # a white base under a textured coat: the coat gives the colour
             else:
                 warn(f"material {key}: a textured coat_color over a coloured base is not supported; the coat tint is ignored")
-        kw["diffuse_color"] = _scaled(color, base, _texture_scale)
+        kw["diffuse_color"] = _scaled(color, base)
         kw["metallic"] = r.value(shader, "metalness", d["metalness"], "float")
         kw["roughness"] = r.value(shader, "specular_roughness", d["specular_roughness"], "float")
         ior = r.value(shader, "specular_IOR", d["specular_IOR"], "float")
@@ -271,13 +267,13 @@ def material_inputs(documents, name: str, key: str, warn: Callable[[str], None],
         emission = r.value(shader, "emission", d["emission"], "float")
         ecol = r.value(shader, "emission_color", d["emission_color"], "color")
         if isinstance(emission, float) and emission > 0:
-            kw["emissive_color"] = _scaled(ecol, emission, _texture_scale)
+            kw["emissive_color"] = _scaled(ecol, emission)
         normal = r.value(shader, "normal", None, "normal")
     elif cat == "open_pbr_surface":
         d = _OPEN_PBR
         weight = r.value(shader, "base_weight", d["base_weight"], "float")
         color = r.value(shader, "base_color", d["base_color"], "color")
-        kw["diffuse_color"] = _scaled(color, weight if isinstance(weight, float) else 1.0, _texture_scale)
+        kw["diffuse_color"] = _scaled(color, weight if isinstance(weight, float) else 1.0)
         kw["metallic"] = r.value(shader, "base_metalness", d["base_metalness"], "float")
         kw["roughness"] = r.value(shader, "specular_roughness", d["specular_roughness"], "float")
         ior = r.value(shader, "specular_ior", d["specular_ior"], "float")
@@ -286,7 +282,7 @@ def material_inputs(documents, name: str, key: str, warn: Callable[[str], None],
         lum = r.value(shader, "emission_luminance", d["emission_luminance"], "float")
         ecol = r.value(shader, "emission_color", d["emission_color"], "color")
         if isinstance(lum, float) and lum > 0:
-            kw["emissive_color"] = _scaled(ecol, lum, _texture_scale)
+            kw["emissive_color"] = _scaled(ecol, lum)
         normal = r.value(shader, "geometry_normal", None, "normal")
     else:
         d = _PREVIEW
