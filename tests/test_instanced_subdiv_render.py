@@ -103,12 +103,23 @@ def test_instanced_gl_matches_the_baked_scene(tmp_path):
     for name in ("depth", "normal", "visibility", "shading"):
         # same triangles, transformed in the vertex shader instead of on the CPU: float32 rounding only
         assert np.abs(a[name] - b[name]).max() < 2e-3, name
-    # GTAO: instanced and baked copies give the same AO (a consistency check; on this stage the
-    # back-depth pass matters little, so it does not by itself catch a copy drawn in the wrong place).
+    # GTAO: instanced and baked copies give the same AO, and its back-depth pass (thickness of
+    # each occluder) sees the copies: it once drew every copy at the prototype's place, leaving
+    # no back surface at all here (0 pixels against 72).
+    from rtcompare.gl import Renderer
+
     gtao = settings.replace(**{"ao.technique": "gtao"})
     ga = render_gl(scene, gtao, SIZE, SIZE).aovs["ao"]
     gb = render_gl(baked(scene), gtao, SIZE, SIZE).aovs["ao"]
     assert np.abs(ga - gb).max() < 2e-2 and np.abs(ga - gb).mean() < 1e-3
+
+    def back_depth(s):
+        with Renderer(s) as r:
+            r.render(gtao, SIZE, SIZE)
+            return np.frombuffer(r._frame["back_depth"].read(), np.float32).copy()
+
+    ba, bb = back_depth(scene), back_depth(baked(scene))
+    assert (bb > 0).sum() > 0 and (ba > 0).sum() == (bb > 0).sum() and np.abs(ba - bb).max() < 1e-4
 
 
 def test_bake_instances_matches_per_copy_transforms(tmp_path):
