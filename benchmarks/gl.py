@@ -1,0 +1,141 @@
+"""GL frame cost per pass and whole, and each AO / shading technique's own passes.
+
+Frames of every (scene, size) are interleaved round by round through one
+:class:`rtcompare.gl.Renderer` per scene (shadow maps re-rendered every frame:
+``cache_shadow_maps=False``, a real-time frame), after one warm-up frame each
+(shader JIT, allocations). Whole frame = ``GLResult.timings["total"]``, the wall
+time of the render call; passes = the GPU milliseconds of ``GLResult.timings``
+(timer queries; ``readback`` is CPU time).
+
+Only the renderer's public API is used (``Renderer``, ``GLResult.timings``,
+``PASS_NAMES``), so the figure survives a reorganisation of its passes: a pass
+that is not in ``PASS_NAMES`` but appears in the timings is reported too.
+"""
+
+from __future__ import annotations
+
+import statistics
+
+from .common import Recorder, Row, median
+
+#: The scene built in memory when ``bench`` is asked for (see :func:`bench_scene`).
+BENCH_SCENE = "bench"
+#: Passes each effect's techniques change, and the technique the others are compared with.
+TECHNIQUE_PASSES = {"ao": ("back_depth", "ssao", "ao_blur"), "shading": ("lighting",)}
+TECHNIQUE_BASELINE = {"ao": "ssao_blur", "shading": "blinn_phong"}
+BUDGET_FOR_SIZE = {512: "gl_frame_512", 256: "gl_frame_256"}
+
+
+def bench_scene(target_triangles: int = 50_000):
+    """The ~54k-triangle GL bench scene (53,772 triangles at the default target).
+
+    The built-in ``box_on_plane`` look (a ground, a cube, one sphere light, a dome) with
+    enough 64×32 tessellated spheres, rough and metal, to pass ``target_triangles``.
+    """
+    from rtcompare.scene import Camera, DomeLight, Material, Scene, SphereLight
+    from rtcompare.scene import shapes
+
+    mats = (
+        Material("/ground", (0.7, 0.7, 0.7), roughness=0.8),
+        Material("/rough", (0.7, 0.3, 0.2), roughness=0.9),
+        Material("/metal", (0.9, 0.9, 0.9), metallic=1.0, roughness=0.25),
+    )
+    meshes = [
+        shapes.make_mesh("/ground", shapes.tessellate_plane(10.0, 10.0, "Y", segments=16), material=0),
+        shapes.make_mesh("/cube", shapes.tessellate_cube(1.0), shapes.translate(-1.2, 0.5, 0.0), material=1),
+    ]
+    tris = sum(m.triangle_count for m in meshes)
+    i = 0
+    while tris < target_triangles:
+        x, z = (i % 5 - 2) * 0.9, (i // 5 - 2) * 0.9 + 0.4
+        m = shapes.make_mesh(f"/sphere{i}", shapes.tessellate_sphere(0.3, slices=64, stacks=32), shapes.translate(x + 0.6, 0.3, z), material=2 if i % 2 else 1)
+        meshes.append(m)
+        tris += m.triangle_count
+        i += 1
+    cam = Camera("/cam", shapes.look_at((0.0, 3.0, 5.0), (0.0, 0.3, 0.0)), 45.0, 45.0)
+    lights = (SphereLight("/light", (1.5, 4.0, 1.5), 0.4, (40.0, 40.0, 40.0)), DomeLight("/dome", (0.2, 0.25, 0.3)))
+    return Scene(BENCH_SCENE, tuple(meshes), mats, lights, cam)
+
+
+def load_scene(name: str):
+    """``bench`` (:func:`bench_scene`), a built-in, a ../shared scene (``McUsd``) or a USD path."""
+    if name == BENCH_SCENE:
+        return bench_scene()
+    from rtcompare.tune import load_scenes
+
+    return load_scenes([name], option="--scenes")[0]
+
+
+def pass_medians(timings: list[dict]) -> dict[str, float]:
+    """Median ms of every pass in ``timings`` (a list of ``GLResult.timings``), ``PASS_NAMES`` first."""
+    from rtcompare.gl import PASS_NAMES
+
+    names = [p for p in PASS_NAMES if p in timings[0]] + [p for p in timings[0] if p not in PASS_NAMES and p != "total"]
+    return {p: median([t.get(p, 0.0) for t in timings]) for p in names}
+
+
+def run(opts, rec: Recorder) -> None:
+    """Frame figure for ``opts.scenes`` × ``opts.sizes`` (``opts.frames`` frames each)."""
+    from rtcompare.gl import Renderer
+    from rtcompare.settings import RenderSettings
+
+    settings = RenderSettings()
+    renderers = {}
+    try:
+        for name in opts.scenes:
+            try:
+                scene = load_scene(name)
+            except Exception as exc:  # noqa: BLE001 - a missing ../shared scene skips that scene only
+                rec.error(f"gl {name}", exc)
+                continue
+            r = Renderer(scene, cache_shadow_maps=False)
+            renderers[name] = r
+            for size in opts.sizes:
+                r.render(settings, size, size)  # warm-up
+        if not renderers:
+            return
+        first = next(iter(renderers.values()))
+        rec.say(f"  ({first.renderer_name}; {opts.frames} frames each, interleaved over scenes and sizes)")
+        samples = {(n, s): [] for n in renderers for s in opts.sizes}
+        for _ in range(opts.frames):
+            for (n, s), acc in samples.items():
+                acc.append(dict(renderers[n].render(settings, s, s).timings))
+        whole = {k: median([t["total"] for t in v]) for k, v in samples.items()}
+        for (n, s), ts in samples.items():
+            ratios = {}
+            big = max(opts.sizes)
+            if s != big:
+                ratios[f"{n} {big}²"] = whole[(n, s)] / whole[(n, big)]
+            if n != BENCH_SCENE and (BENCH_SCENE, s) in whole:
+                ratios[f"{BENCH_SCENE} {s}²"] = whole[(n, s)] / whole[(BENCH_SCENE, s)]
+            passes = pass_medians(ts)
+            rec.add(Row("gl", f"{n} {s}² frame ({renderers[n].scene.triangle_count:,} tris)", whole[(n, s)], "ms", BUDGET_FOR_SIZE.get(s), len(ts), ratios,
+                        {"scene": n, "size": s, "triangles": renderers[n].scene.triangle_count, "passes_ms": passes, "renderer": renderers[n].renderer_name, "settings_digest": settings.digest()}))
+            rec.say("      " + "  ".join(f"{p} {v:.1f}" for p, v in passes.items()) + "  (GPU ms per pass)")
+    finally:
+        for r in renderers.values():
+            r.release()
+
+
+def technique_costs(renderer, settings, size: int, frames: int, rec: Recorder) -> None:
+    """Median GPU ms of the passes each ``ao`` / ``shading`` technique changes, frames interleaved.
+
+    One row per technique, with its ratio to :data:`TECHNIQUE_BASELINE`.
+    """
+    from rtcompare.effects import get_effect
+
+    for effect, passes in TECHNIQUE_PASSES.items():
+        techs = [t for t in get_effect(effect).techniques if t.name not in ("default", "none")]
+        variants = {t.name: t.apply(settings) for t in techs}
+        for v in variants.values():
+            renderer.render(v, size, size)  # compile
+        samples = {name: [] for name in variants}
+        for _ in range(frames):
+            for name, v in variants.items():
+                samples[name].append(renderer.render(v, size, size).timings)
+        ms = {name: statistics.median(sum(t.get(p, 0.0) for p in passes) for t in ts) for name, ts in samples.items()}
+        base = ms[TECHNIQUE_BASELINE[effect]]
+        for name, ts in samples.items():
+            per = {p: median([t.get(p, 0.0) for t in ts]) for p in passes}
+            ratios = {} if name == TECHNIQUE_BASELINE[effect] else {TECHNIQUE_BASELINE[effect]: ms[name] / base if base > 0 else float("nan")}
+            rec.add(Row("gl_techniques", f"{effect}/{name} {size}² ({'+'.join(passes)})", ms[name], "ms", None, len(ts), ratios, {"effect": effect, "technique": name, "passes_ms": per}))
