@@ -88,6 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--floor-size", type=int, default=512, help="resolution of the floor figure (visibility, ao, shading, direct)")
     r.add_argument("--color-floor-size", type=int, default=128, help="resolution of the color floor")
     r.add_argument("--floor-aovs", default=",".join(FLOOR_AOVS))
+    r.add_argument("--floor-samplers", default="multijitter,independent", help="samplers of the ao / visibility floors (the first is the one judged; others: stratified, ldsampler)")
     r.add_argument("--rebuild-args", default="", help="extra 'references build' arguments (e.g. 'box_on_plane --width 64 --height 64'); the budget applies only without")
     p.add_argument("--report-args", default="", help="extra 'rtcompare report' arguments (e.g. scene names); default: the default report")
     return p
@@ -116,6 +117,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     opts.tune_scenes = _split(opts.tune_scenes)
     opts.studies = _split(opts.studies)
     opts.floor_aovs = _split(opts.floor_aovs)
+    opts.floor_samplers = _split(opts.floor_samplers)
     opts.report_args = opts.report_args.split()
     opts.rebuild_args = opts.rebuild_args.split()
     try:
@@ -129,6 +131,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error(f"--sizes: expected positive sizes, got {opts.sizes}")
     if opts.metric_size is not None and opts.metric_size < 8:
         p.error(f"--metric-size {opts.metric_size}: must be >= 8 (SSIM's window)")
+    from rtcompare.reference.render import SAMPLERS
+
+    for s in opts.floor_samplers:
+        if s not in SAMPLERS:
+            p.error(f"--floor-samplers: unknown sampler {s!r} (expected some of {', '.join(SAMPLERS)})")
+    if not opts.floor_samplers:
+        p.error("--floor-samplers: name at least one sampler")
     for s in opts.studies:
         if s.count("/") != 1:
             p.error(f"--studies: {s!r} is not effect/technique")

@@ -19,8 +19,9 @@ pixels × spp / seconds. Two baselines from the same run:
 **Seconds to the floor** (full mode). :func:`rtcompare.reference.render.render_reference`
 adaptive, to the floor of the budget table (``reference_ao_visibility_floor.floor_db``,
 45 dB) for visibility, ao, shading and direct, and to the project's own ``color`` target
-(``TARGETS_DB["color"]``, 42 dB) for color, with the default sampler; ao and visibility
-also with the independent sampler, for the stratification speed-up. ``color`` runs at a
+(``TARGETS_DB["color"]``, 42 dB) for color, with the first of ``--floor-samplers``
+(multijitter, the default sampler); ao and visibility also with the others (independent
+by default, for the stratification speed-up; stratified and ldsampler on request). ``color`` runs at a
 smaller resolution by default (``--color-floor-size``, 128²): at 512² it is the
 15-minute part of a reference rebuild (the floor PSNR is a mean over pixels, so the spp
 it needs barely depends on the resolution; the seconds scale with the pixel count).
@@ -173,18 +174,19 @@ def run_floors(opts, rec: Recorder) -> None:
         target = TARGETS_DB["color"] if aov == "color" else floor_db
         ms = ms_at(size)
         render_reference(scene, aov, size, size, settings, spp=8, mitsuba_scenes=ms)  # warm-up: kernel compilation
-        samplers = ("multijitter", "independent") if aov in ("ao", "visibility") else ("multijitter",)
+        samplers = opts.floor_samplers if aov in ("ao", "visibility") else opts.floor_samplers[:1]
+        first = samplers[0]
         secs = {}
         for sampler in samplers:
             res = render_reference(scene, aov, size, size, settings, sampler=sampler, target_db=target, mitsuba_scenes=ms)
             secs[sampler] = res.seconds
             reached = res.floor_psnr >= target
-            budget = "reference_ao_visibility_floor" if aov in ("ao", "visibility") and size == 512 and sampler == "multijitter" else None
-            note = "" if reached else f", stopped at {res.floor_psnr:.1f} dB (max spp)"
+            budget = "reference_ao_visibility_floor" if aov in ("ao", "visibility") and size == 512 and sampler == first else None
+            note = "" if reached else f", stopped at {res.floor_psnr:.2f} dB after {res.seconds:.1f} s: max spp"
             rec.add(Row("reference_floor", f"{aov} {size}² to {target:g} dB, {sampler} ({res.spp} spp{note})", res.seconds if reached else float("nan"), "s", budget, 1, {},
                         {"scene": scene.name, "aov": aov, "size": size, "target_db": target, "sampler": sampler, "spp": res.spp, "floor_psnr": res.floor_psnr, "seconds": res.seconds, "history": res.history, "reached": reached}))
-        if "independent" in secs and secs["multijitter"] > 0:
-            rec.add(Row("reference_floor", f"{aov} {size}² independent / multijitter time", secs["independent"] / secs["multijitter"], "x", "reference_sampler_speedup", 1, {},
+        if "independent" in secs and first != "independent" and secs[first] > 0:
+            rec.add(Row("reference_floor", f"{aov} {size}² independent / {first} time", secs["independent"] / secs[first], "x", "reference_sampler_speedup" if size == 512 else None, 1, {},
                         {"aov": aov, "size": size, "seconds": secs}))
 
 

@@ -1,0 +1,117 @@
+"""``python -m benchmarks``: its options, its budget table, and two tiny figures end to end.
+
+Timings are never asserted (they belong to the benchmark's PASS/MISS lines, not to
+tests); what is checked is that the entry point parses, judges a row against its
+budget the right way round, measures a figure and writes strict JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from benchmarks import __main__ as bench
+from benchmarks.common import Budget, Recorder, Row, load_budgets
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _strict_json(path):
+    def no_constant(name):
+        raise ValueError(f"{path}: non-standard JSON constant {name}")
+
+    return json.loads(path.read_text(), parse_constant=no_constant)
+
+
+def test_quick_and_full_defaults():
+    quick = bench.parse_args(["--quick"])
+    full = bench.parse_args([])
+    assert quick.mode == "quick" and full.mode == "full"
+    assert quick.figures == list(bench.QUICK_FIGURES)
+    assert "report" not in quick.figures and "report" in full.figures and "reference_floor" in full.figures
+    assert quick.sizes == [512, 256] and quick.scenes == ["box_on_plane", "McUsd", "bench"]
+    assert quick.frames < full.frames and quick.trials < full.trials
+    only = bench.parse_args(["--quick", "--only", "gl,metrics", "--sizes", "64", "--frames", "2"])
+    assert only.figures == ["gl", "metrics"] and only.sizes == [64] and only.frames == 2
+    assert "reference_rebuild" in bench.parse_args(["--rebuild"]).figures
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["--only", "gl,nonsense"], "--only"),
+    (["--sizes", "512,abc"], "--sizes"),
+    (["--frames", "0"], "--frames"),
+    (["--scenes", "no_such_scene"], "--scenes"),
+    (["--floor-aovs", "depth"], "--floor-aovs"),
+])
+def test_bad_options_exit_2_with_one_line(argv, names, capsys):
+    with pytest.raises(SystemExit) as exc:
+        bench.parse_args(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and names in err and err.startswith("benchmarks: error:")
+
+
+def test_budget_table_has_every_budget_the_figures_use():
+    from benchmarks import gl
+
+    budgets = load_budgets()
+    used = set(gl.BUDGET_FOR_SIZE.values()) | {"tune_trial_256", "report_wall", "reference_ao_visibility_floor", "reference_sampler_speedup", "reference_rebuild"}
+    assert used <= set(budgets)
+    for b in budgets.values():
+        assert b.value > 0 and b.source and b.unit
+    assert budgets["gl_frame_512"].unit == "ms" and budgets["tune_trial_256"].unit == "s"
+    assert budgets["reference_ao_visibility_floor"].extra["floor_db"] > 0
+
+
+def test_rows_are_judged_the_right_way_round():
+    most = Budget("t", "x", 10.0, "ms", "at_most", "here")
+    least = Budget("s", "y", 10.0, "x", "at_least", "here")
+    assert most.met(10.0) and not most.met(10.5) and not most.met(math.nan)
+    assert least.met(12.0) and not least.met(9.0)
+    lines = []
+    rec = Recorder({"t": most, "s": least}, stream=type("S", (), {"write": lambda self, s: lines.append(s), "flush": lambda self: None})())
+    assert rec.add(Row("f", "fast", 4.0, "ms", "t")).status == "PASS"
+    assert rec.add(Row("f", "slow", 40.0, "ms", "t")).status == "MISS"
+    assert rec.add(Row("f", "speed-up", 12.0, "x", "s")).status == "PASS"
+    assert rec.add(Row("f", "free", 1.0, "ms")).status is None
+    assert rec.rows[1].ratios["budget"] == pytest.approx(4.0)
+    text = "".join(lines)
+    assert "PASS" in text and "MISS" in text and "no budget" in text
+    assert [ln.split()[0] for ln in rec.summary()] == ["PASS", "MISS", "PASS"]
+    with pytest.raises(ValueError, match="budget t in ms"):
+        rec.add(Row("f", "wrong unit", 1.0, "s", "t"))
+
+
+def test_tiny_metrics_figure_writes_strict_json(tmp_path, capsys):
+    out = tmp_path / "m.json"
+    rc = bench.main(["--only", "metrics", "--metric-size", "32", "--metric-repeats", "2", "--no-flip", "--out", str(out)])
+    assert rc == 0
+    doc = _strict_json(out)
+    assert doc["format"] == "rtcompare-bench/1" and doc["errors"] == []
+    rows = {r["info"]["metric"]: r for r in doc["rows"]}
+    assert set(rows) == {"ssim", "psnr"}
+    assert rows["ssim"]["samples"] == 2 and rows["ssim"]["value"] > 0 and rows["ssim"]["info"]["size"] == [32, 32]
+    assert rows["psnr"]["ratios"]["ssim"] == pytest.approx(rows["psnr"]["value"] / rows["ssim"]["value"])
+    assert "ssim per 32x32 image" in capsys.readouterr().out
+
+
+def test_tiny_gl_figure_through_the_command_line(tmp_path, gl_renderer):
+    from rtcompare.gl import PASS_NAMES
+
+    out = tmp_path / "gl.json"
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--only", "gl", "--scenes", "box_on_plane", "--sizes", "32,16", "--frames", "2", "--out", str(out)],
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    doc = _strict_json(out)
+    rows = [r for r in doc["rows"] if r["figure"] == "gl"]
+    assert [r["info"]["size"] for r in rows] == [32, 16]
+    for r in rows:
+        assert r["samples"] == 2 and r["value"] > 0 and r["status"] is None  # no budget at these sizes
+        assert set(PASS_NAMES) <= set(r["info"]["passes_ms"])
+    assert rows[1]["ratios"]["box_on_plane 32²"] == pytest.approx(rows[1]["value"] / rows[0]["value"])
+    assert "box_on_plane 32² frame" in proc.stdout and "no budget" in proc.stdout
