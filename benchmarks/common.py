@@ -147,6 +147,7 @@ class Recorder:
         self.budgets = budgets
         self.rows: list[Row] = []
         self.errors: list[dict] = []
+        self.skipped: list[dict] = []
         self.stream = stream or sys.stdout
 
     def say(self, text: str) -> None:
@@ -181,6 +182,11 @@ class Recorder:
         self.errors.append({"figure": figure, "error": f"{type(exc).__name__}: {msg}"})
         self.say(f"  {figure}: not measured: {type(exc).__name__}: {msg}")
 
+    def skip(self, figure: str, what: str, reason: str) -> None:
+        """Something a figure leaves out on purpose (e.g. McUsd without ../shared): said, not an error."""
+        self.skipped.append({"figure": figure, "what": what, "reason": reason})
+        self.say(f"  {figure}: skipped {what}: {reason}")
+
     def summary(self) -> list[str]:
         """One line per budgeted row: status, name, value against budget."""
         out = []
@@ -196,8 +202,21 @@ class Recorder:
         return {
             "rows": [asdict(r) for r in self.rows],
             "errors": self.errors,
+            "skipped": self.skipped,
             "budgets": {k: asdict(b) for k, b in self.budgets.items()},
         }
+
+
+def missing_shared_scene(name: str) -> str | None:
+    """Why ``name`` cannot be measured here when it is McUsd and ../shared/scenes lacks it, else None.
+
+    McUsd is in the default scene lists; a checkout without ../shared measures the rest.
+    """
+    if name != "McUsd":
+        return None
+    from rtcompare.scene.builtin import shared_scene_paths
+
+    return None if name in shared_scene_paths() else "not in ../shared/scenes (RTCOMPARE_SHARED_SCENES)"
 
 
 def machine_info() -> dict[str, Any]:

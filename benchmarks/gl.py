@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import statistics
 
-from .common import Recorder, Row, median
+from .common import Recorder, Row, median, missing_shared_scene
 
 #: The scene built in memory when ``bench`` is asked for (see :func:`bench_scene`).
 BENCH_SCENE = "bench"
@@ -83,6 +83,10 @@ def run(opts, rec: Recorder) -> None:
     renderers = {}
     try:
         for name in opts.scenes:
+            why = missing_shared_scene(name)
+            if why:
+                rec.skip("gl", name, why)
+                continue
             try:
                 scene = load_scene(name)
             except Exception as exc:  # noqa: BLE001 - a missing ../shared scene skips that scene only

@@ -18,7 +18,7 @@ from __future__ import annotations
 import sys
 import time
 
-from .common import Recorder, Row, median
+from .common import Recorder, Row, median, missing_shared_scene
 
 
 def run(opts, rec: Recorder) -> None:
@@ -33,6 +33,10 @@ def run(opts, rec: Recorder) -> None:
     res = opts.tune_resolution
     scenes = []
     for name in opts.tune_scenes:
+        why = missing_shared_scene(name)
+        if why:
+            rec.skip("tune", name, why)
+            continue
         try:
             scenes += load_scenes([name])
         except Exception as exc:  # noqa: BLE001 - a missing ../shared scene skips that scene only

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -101,13 +102,17 @@ def test_tiny_metrics_figure_writes_strict_json(tmp_path, capsys):
 
 
 def test_tiny_gl_figure_through_the_command_line(tmp_path, gl_renderer):
+    """Also: McUsd without ../shared/scenes is skipped and said so, not an error (exit 0)."""
     from rtcompare.gl import PASS_NAMES
 
     out = tmp_path / "gl.json"
-    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--only", "gl", "--scenes", "box_on_plane", "--sizes", "32,16", "--frames", "2", "--out", str(out)],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    env = dict(os.environ, RTCOMPARE_SHARED_SCENES=str(tmp_path / "no-shared-scenes"))
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--only", "gl", "--scenes", "box_on_plane,McUsd", "--sizes", "32,16", "--frames", "2", "--out", str(out)],
+                          cwd=REPO, capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 0, proc.stderr
     doc = _strict_json(out)
+    assert doc["errors"] == [] and [(s["figure"], s["what"]) for s in doc["skipped"]] == [("gl", "McUsd")]
+    assert "skipped McUsd" in proc.stdout
     rows = [r for r in doc["rows"] if r["figure"] == "gl"]
     assert [r["info"]["size"] for r in rows] == [32, 16]
     for r in rows:
