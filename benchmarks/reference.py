@@ -32,7 +32,6 @@ of every scene into a temporary store, timed as a child process.
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import tempfile
@@ -199,10 +198,10 @@ def run_rebuild(opts, rec: Recorder) -> None:
     with tempfile.TemporaryDirectory(prefix="rtcompare-bench-rebuild-") as tmp:
         root = Path(tmp) / "references"
         argv = [sys.executable, "-m", "rtcompare", "references", "build", "--root", str(root), "--aov", "color", *opts.rebuild_args]
-        rc, wall, rss = run_child(argv, Path(tmp) / "build.log", env)
+        rc, wall, rss, cpu = run_child(argv, Path(tmp) / "build.log", env)
         if rc != 0:
             tail = (Path(tmp) / "build.log").read_text(errors="replace").strip().splitlines()[-5:]
             raise RuntimeError(f"references build exited {rc}: " + " | ".join(tail))
         full = not opts.rebuild_args
         rec.add(Row("reference_rebuild", "color references rebuild" + ("" if full else f" ({' '.join(opts.rebuild_args)})"), wall, "s", "reference_rebuild" if full else None, 1, {},
-                    {"argv": argv[1:], "peak_rss_mib": rss}))
+                    {"argv": argv[1:], "peak_rss_mib": rss, "cpu_s": cpu}))

@@ -21,8 +21,8 @@ from pathlib import Path
 from .common import REPO, Recorder, Row
 
 
-def run_child(argv: list[str], log: Path, env: dict | None = None) -> tuple[int, float, float]:
-    """Run ``argv`` to the end; returns (exit status, wall seconds, peak RSS in MiB of that child).
+def run_child(argv: list[str], log: Path, env: dict | None = None) -> tuple[int, float, float, float]:
+    """Run ``argv`` to the end; returns (exit status, wall s, peak RSS MiB, CPU s = user + system) of that child.
 
     The peak is the child's own ``ru_maxrss`` (``os.wait4``), not the largest of every
     child this process ever had (``RUSAGE_CHILDREN``).
@@ -33,7 +33,7 @@ def run_child(argv: list[str], log: Path, env: dict | None = None) -> tuple[int,
         _, status, usage = os.wait4(p.pid, 0)
         wall = time.perf_counter() - t0
     p.returncode = os.waitstatus_to_exitcode(status)  # reaped here: keep Popen from waiting again
-    return p.returncode, wall, usage.ru_maxrss / 1024.0
+    return p.returncode, wall, usage.ru_maxrss / 1024.0, usage.ru_utime + usage.ru_stime
 
 
 def run(opts, rec: Recorder) -> None:
@@ -43,7 +43,7 @@ def run(opts, rec: Recorder) -> None:
         out = Path(tmp) / "report"
         log = Path(tmp) / "report.log"
         argv = [sys.executable, "-m", "rtcompare", "report", "--out", str(out), *opts.report_args]
-        rc, wall, rss = run_child(argv, log, env)
+        rc, wall, rss, cpu = run_child(argv, log, env)
         info: dict = {"argv": argv[1:], "exit_status": rc}
         data = out / "report.json"
         if data.is_file():
@@ -55,5 +55,9 @@ def run(opts, rec: Recorder) -> None:
             tail = log.read_text(errors="replace").strip().splitlines()[-5:]
             raise RuntimeError(f"rtcompare report exited {rc}: " + " | ".join(tail))
         note = f", {info.get('scores', '?')} scores, {info.get('skipped', 0)} skipped" + (" (partial)" if rc == 1 else "")
-        rec.add(Row("report", f"default report wall time{note}", wall, "s", "report_wall", 1, {}, info))
-        rec.add(Row("report", "default report peak RSS (the child process)", rss, "MiB", None, 1, {}, {"source": "os.wait4 ru_maxrss"}))
+        # The budget is the default report's; with --report-args it is another report.
+        what = "default report" if not opts.report_args else f"report {' '.join(opts.report_args)}"
+        rec.add(Row("report", f"{what} wall time{note}", wall, "s", None if opts.report_args else "report_wall", 1, {}, info))
+        # CPU seconds move less than wall time when other work shares the cores.
+        rec.add(Row("report", f"{what} CPU time (user + system)", cpu, "s", None, 1, {"wall time": cpu / wall}, {"source": "os.wait4 ru_utime + ru_stime"}))
+        rec.add(Row("report", f"{what} peak RSS (the child process)", rss, "MiB", None, 1, {}, {"source": "os.wait4 ru_maxrss"}))
