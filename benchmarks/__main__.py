@@ -138,9 +138,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             p.error(f"--floor-samplers: unknown sampler {s!r} (expected some of {', '.join(SAMPLERS)})")
     if not opts.floor_samplers:
         p.error("--floor-samplers: name at least one sampler")
+    from rtcompare.effects import get_effect
+    from rtcompare.errors import RtcompareError
+    from rtcompare.search_space import space_for
+
     for s in opts.studies:
         if s.count("/") != 1:
             p.error(f"--studies: {s!r} is not effect/technique")
+        effect, technique = s.split("/")
+        try:
+            get_effect(effect).technique(technique)
+            space_for(effect, technique)
+        except RtcompareError as exc:
+            p.error(f"--studies {s}: {exc}")
     for a in opts.floor_aovs:
         if a not in FLOOR_AOVS:
             p.error(f"--floor-aovs: unknown AOV {a!r} (expected some of {', '.join(FLOOR_AOVS)})")

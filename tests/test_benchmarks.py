@@ -48,6 +48,7 @@ def test_quick_and_full_defaults():
     (["--frames", "0"], "--frames"),
     (["--scenes", "no_such_scene"], "--scenes"),
     (["--floor-aovs", "depth"], "--floor-aovs"),
+    (["--studies", "shadows/nope"], "--studies shadows/nope"),
 ])
 def test_bad_options_exit_2_with_one_line(argv, names, capsys):
     with pytest.raises(SystemExit) as exc:
