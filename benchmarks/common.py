@@ -175,7 +175,7 @@ class Recorder:
         else:
             judged = "no budget"
         ratios = "  ".join(f"{_fmt(v)}x {k}" for k, v in row.ratios.items())
-        return f"  {row.name:<44} {value:>14} {n:<15} {judged:<24} {ratios}".rstrip()
+        return f"  {row.name:<44} {value:>14} {n:<16} {judged:<24} {ratios}".rstrip()
 
     def error(self, figure: str, exc: BaseException) -> None:
         msg = " ".join(str(exc).split()) or type(exc).__name__
