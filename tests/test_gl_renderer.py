@@ -500,3 +500,41 @@ def test_shadow_denoiser_removes_rotation_noise_but_keeps_the_penumbra(ctx):
     assert out[2][0] < 0.5 * out[0][0]
     np.testing.assert_allclose(out[2][1], out[0][1], atol=0.05)  # same penumbra profile
     assert out[2][2].max() == 1.0 and out[2][2].min() == 0.0
+
+
+_ATTR_SHADER = """
+#if defined(VERTEX_SHADER)
+in vec3 {name};
+in vec2 in_uv;
+out vec2 v_uv;
+void main() {{
+    v_uv = in_uv;
+    gl_Position = vec4({name}, 1.0);
+}}
+#endif
+
+#if defined(FRAGMENT_SHADER)
+in vec2 v_uv;
+out vec4 o_color;
+void main() {{ o_color = vec4(v_uv, 0.0, 1.0); }}
+#endif
+"""
+
+
+def test_vertex_arrays_bind_the_declared_attributes_and_reject_unknown_ones(ctx, tmp_path):
+    from rtcompare.gl.renderer import SHARED_CONSTANTS
+    from rtcompare.gl.shaders import ProgramCache, ShaderError
+
+    (tmp_path / "good.glsl").write_text(_ATTR_SHADER.format(name="in_position"))
+    (tmp_path / "bad.glsl").write_text(_ATTR_SHADER.format(name="in_positon"))
+    programs = ProgramCache(ctx, SHARED_CONSTANTS, shader_dir=tmp_path)
+    try:
+        with Renderer(_plane_scene(), ctx=ctx) as r:
+            g = r._groups[0]
+            good = programs.get("good.glsl")
+            # only in_position and in_uv are bound; in_normal and in_tangent become padding
+            assert r._vao(g, good) is r._vao(g, good)
+            with pytest.raises(ShaderError, match="in_positon"):
+                r._vao(g, programs.get("bad.glsl"))
+    finally:
+        programs.release()

@@ -7,7 +7,8 @@ grouped by material, textures) and renders it with any
 changes, shadow maps only when their kind or resolution does. The tuner and the
 report render hundreds of variants through one Renderer.
 
-Passes (timed with GPU timer queries, ms):
+Passes (timed with GPU timer queries, ms), one module each in :mod:`rtcompare.gl.passes`
+(this module keeps the resources and calls them in order in ``Renderer._render``):
 
 ``gbuffer``
     position + view depth, normal-mapped shading normal, spec/gloss diffuse and
@@ -44,51 +45,32 @@ AOVs follow DEVELOPERS.md: float32 (H, W, C), row 0 at the top, see :data:`AOV_N
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import color as _color
 from ..errors import SettingsError
 from ..scene.model import DiskLight, DistantLight, Material, RectLight, Scene, SphereLight, Texture
 from ..scene.textures import black_border, black_border_mapping
-from ..settings import SHADING_MODELS, SHADOW_TECHNIQUES, RenderSettings
+from ..settings import RenderSettings
 from . import maths
+from .constants import AOV_NAMES, LIGHT_KINDS, MAP_KINDS, PASS_NAMES, SHARED_CONSTANTS, SLOT_FIELDS, SLOTS, WRAPS
 from .context import create_context, describe
-from .shaders import ProgramCache
+from .passes import ao as ao_passes
+from .passes import composite, gbuffer, lighting, readback, shadow_maps
+from .passes.shadow_maps import ShadowMap
+from .shaders import ProgramCache, ShaderError
 
-AOV_NAMES = ("shading", "visibility", "direct", "ao", "color", "display", "depth", "normal", "albedo", "mask")
-PASS_NAMES = ("gbuffer", "shadow_maps", "lighting", "shadow_denoise", "back_depth", "ssao", "ao_blur", "composite", "readback")
+__all__ = ["AOV_NAMES", "PASS_NAMES", "SHARED_CONSTANTS", "SLOTS", "WRAPS", "MAP_KINDS", "LIGHT_KINDS",
+           "GLResult", "Renderer", "render_gl", "instance_attributes", "VERTEX_LAYOUT", "INSTANCE_LAYOUT"]
 
-# Material input slots, in the order of the bits of u_tex_flags.
-SLOTS = ("diffuse", "metallic", "roughness", "normal", "opacity", "emissive", "specular")
-_SLOT_FIELDS = {"diffuse": "diffuse_color", "metallic": "metallic", "roughness": "roughness", "normal": "normal",
-                "opacity": "opacity", "emissive": "emissive_color", "specular": "specular_color"}
-WRAPS = ("repeat", "clamp", "mirror", "black")
-MAP_KINDS = ("cube", "perspective", "ortho")
-LIGHT_KINDS = ("sphere", "area", "distant")
-
-#: Constants shared by Python and every shader (emitted as #define, never written in GLSL).
-SHARED_CONSTANTS = {
-    "PI": math.pi,
-    "LUM_R": maths.LUMINANCE_WEIGHTS[0],
-    "LUM_G": maths.LUMINANCE_WEIGHTS[1],
-    "LUM_B": maths.LUMINANCE_WEIGHTS[2],
-    "SPEC_GLOSS_EPS": maths.SPEC_GLOSS_EPS,
-    "NUM_SLOTS": len(SLOTS),
-    **{f"SLOT_{s.upper()}": i for i, s in enumerate(SLOTS)},
-    **{f"WRAP_{w.upper()}": i for i, w in enumerate(WRAPS)},
-    **{f"SHADOW_{t.upper()}": i for i, t in enumerate(SHADOW_TECHNIQUES)},
-    **{f"SHADING_{m.upper()}": i for i, m in enumerate(SHADING_MODELS)},
-    **{f"MAP_{k.upper()}": i for i, k in enumerate(MAP_KINDS)},
-    **{f"LIGHT_{k.upper()}": i for i, k in enumerate(LIGHT_KINDS)},
-}
-
-# G-buffer targets: (name, components, dtype).
-_GBUFFER = (("depth", 1, "f4"), ("normal", 4, "f2"), ("kd", 4, "f2"), ("f0", 4, "f2"),
-            ("vnormal", 4, "f2"), ("fnormal", 4, "f2"), ("albedo", 4, "f2"), ("emission", 4, "f2"))
+#: Per-vertex buffer layout of a group: (attribute, float count, meaning).
+VERTEX_LAYOUT = (("in_position", 3, "world/mesh position, m"), ("in_normal", 3, "smooth normal"),
+                 ("in_uv", 2, "texture st"), ("in_tangent", 4, "tangent xyz, bitangent sign w"))
+#: Per-instance buffer layout of an instanced group (see :func:`instance_attributes`).
+INSTANCE_LAYOUT = (("in_model", 16, "world-from-mesh mat4, column-major"),
+                   ("in_normal_matrix", 9, "inverse-transpose mat3, column-major"))
 
 
 @dataclass(frozen=True)
@@ -142,15 +124,6 @@ def instance_attributes(instances: np.ndarray) -> np.ndarray:
     return np.concatenate([np.transpose(m, (0, 2, 1)).reshape(-1, 16), np.transpose(normal, (0, 2, 1)).reshape(-1, 9)], axis=1).astype(np.float32)
 
 
-@dataclass
-class _ShadowMap:
-    kind: str
-    resolution: int
-    texture: object
-    depth: object
-    fbo: object
-    key: tuple = ()        # what the contents depend on
-    info: dict | None = None  # lighting-pass uniforms of the rendered contents
 
 
 class Renderer:
@@ -228,19 +201,6 @@ class Renderer:
         self.programs.release()
         if self._own_ctx:
             self.ctx.release()
-
-    def _separable_blur(self, radius: int, depth_sigma: float, src: str, tmp: str, dst: str, w: int, h: int) -> None:
-        """Depth-aware (bilateral) blur of frame texture ``src`` into ``dst``: horizontal, then vertical."""
-        f = self._frame
-        prog = self.programs.get("ao_blur.glsl", BLUR_RADIUS=radius)
-        prog["u_depth_sigma"] = depth_sigma
-        for a, b, step in ((src, tmp, (1, 0)), (tmp, dst, (0, 1))):
-            fbo = f["fbo_" + b]
-            fbo.use()
-            fbo.viewport = (0, 0, w, h)
-            prog.bind_sampler("u_ao", f[a], 0)
-            prog["u_step"] = step
-            self._fullscreen(prog)
 
     def _make_current(self) -> None:
         """Make this renderer's context current (and leave it so).
@@ -335,7 +295,7 @@ class Renderer:
             dmin = float(maths.point_triangle_distance(pos, tris[:, 0], tris[:, 1], tris[:, 2]).min())
             dmax = float(np.linalg.norm(tris.reshape(-1, 3) - pos, axis=1).max())
             self._near_geometry[i] = (dmin, dmax)
-        self._shadow_maps: dict[int, _ShadowMap] = {}
+        self._shadow_maps: dict[int, ShadowMap] = {}
         self._frame_size = None
         self._frame: dict[str, object] = {}
         self._noise_key = None
@@ -380,10 +340,10 @@ class Renderer:
             o.release()
         ctx = self.ctx
         f: dict[str, object] = {}
-        for name, comps, dtype in _GBUFFER:
+        for name, comps, dtype in gbuffer.TARGETS:
             f["g_" + name] = ctx.texture((w, h), comps, dtype=dtype)
         f["g_zbuffer"] = ctx.depth_renderbuffer((w, h))
-        f["fbo_g"] = ctx.framebuffer([f["g_" + n] for n, _, _ in _GBUFFER], f["g_zbuffer"])
+        f["fbo_g"] = ctx.framebuffer([f["g_" + n] for n, _, _ in gbuffer.TARGETS], f["g_zbuffer"])
         f["l_shading"] = ctx.texture((w, h), 4, dtype="f4")
         f["l_direct"] = ctx.texture((w, h), 4, dtype="f4")
         f["fbo_l"] = ctx.framebuffer([f["l_shading"], f["l_direct"]])
@@ -413,44 +373,45 @@ class Renderer:
         self._frame = f
         self._frame_size = (w, h)
 
-    def _ensure_shadow_map(self, index: int, kind: str, res: int) -> _ShadowMap:
-        sm = self._shadow_maps.get(index)
-        if sm is not None and sm.kind == kind and sm.resolution == res:
-            return sm
-        if sm is not None:
-            for o in (sm.fbo, sm.texture, sm.depth):
-                o.release()
-        size = (3 * res, 2 * res) if kind == "cube" else (res, res)
-        import moderngl
-
-        tex = self.ctx.texture(size, 1, dtype="f4")
-        tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        tex.repeat_x = tex.repeat_y = False
-        depth = self.ctx.depth_renderbuffer(size)
-        sm = _ShadowMap(kind, res, tex, depth, self.ctx.framebuffer([tex], depth))
-        self._shadow_maps[index] = sm
-        return sm
-
     # ------------------------------------------------------------------ helpers
 
-    def _vao(self, group: _Group, prog, depth_only: bool):
-        key = (id(prog), depth_only)
-        vao = group.vaos.get(key)
+    def _vao(self, group: _Group, prog):
+        """The group's vertex array for ``prog``, binding exactly the attributes the program declares.
+
+        Raises
+        ------
+        ShaderError
+            The program declares (and uses) a vertex attribute that the group's
+            buffers do not hold (a misspelled name, or ``in_model`` without instancing).
+        """
+        vao = group.vaos.get(id(prog))
         if vao is None:
-            if depth_only:
-                content = [(group.vbo, "3f 12x 2f 16x", "in_position", "in_uv")]
-            else:
-                content = [(group.vbo, "3f 3f 2f 4f", "in_position", "in_normal", "in_uv", "in_tangent")]
+            import moderngl
+
+            declared = {n for n in prog.glprog if isinstance(prog.glprog[n], moderngl.Attribute)}
+            layouts = [(group.vbo, VERTEX_LAYOUT, "")]
             if group.inst is not None:
-                content.append((group.inst, "16f 36x/i" if depth_only else "16f 9f/i", *(("in_model",) if depth_only else ("in_model", "in_normal_matrix"))))
-            vao = self.ctx.vertex_array(prog.glprog, content, index_buffer=group.ibo, index_element_size=4, skip_errors=True)
-            group.vaos[key] = vao
+                layouts.append((group.inst, INSTANCE_LAYOUT, "/i"))
+            known = {name for _, layout, _ in layouts for name, _, _ in layout}
+            missing = sorted(declared - known)
+            if missing:
+                raise ShaderError(f"{prog.name}: vertex attribute(s) {', '.join(missing)} not in the vertex buffers "
+                                  f"(available: {', '.join(sorted(known))})")
+            content = []
+            for buffer, layout, divisor in layouts:
+                # An attribute the program does not use becomes padding, keeping the others' offsets.
+                fmt = " ".join(f"{count}f" if name in declared else f"{4 * count}x" for name, count, _ in layout)
+                names = [name for name, _, _ in layout if name in declared]
+                if names:
+                    content.append((buffer, fmt + divisor, *names))
+            vao = self.ctx.vertex_array(prog.glprog, content, index_buffer=group.ibo, index_element_size=4)
+            group.vaos[id(prog)] = vao
         return vao
 
     @staticmethod
     def _tex_flags(mat: Material) -> int:
         """Bit i set when material input SLOTS[i] is a texture (the TEX_FLAGS define)."""
-        return sum(1 << i for i, slot in enumerate(SLOTS) if isinstance(getattr(mat, _SLOT_FIELDS[slot]), Texture))
+        return sum(1 << i for i, slot in enumerate(SLOTS) if isinstance(getattr(mat, SLOT_FIELDS[slot]), Texture))
 
     @staticmethod
     def _draw(vao, group: _Group, view_proj: np.ndarray) -> None:
@@ -493,7 +454,7 @@ class Renderer:
         st_t = np.tile(np.array([0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
         border = np.tile(np.array([1.0, 0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
         for i, slot in enumerate(SLOTS):
-            value = getattr(mat, _SLOT_FIELDS[slot])
+            value = getattr(mat, SLOT_FIELDS[slot])
             tex = value if isinstance(value, Texture) else None
             if tex is not None:
                 flags |= 1 << i
@@ -573,15 +534,13 @@ class Renderer:
         t_start = time.perf_counter()
         ctx = self.ctx
         self._ensure_frame(w, h)
-        f = self._frame
         cam = self.scene.camera
         view = cam.view_matrix()
         proj = cam.projection_matrix(w, h)
         view_proj = proj @ view
         eye = tuple(float(x) for x in cam.position)
-        cam_uniforms = {"u_world_from_view": cam.world_from_camera, "u_proj_scale": (float(proj[0, 0]), float(proj[1, 1])),
-                        "u_frame_size": (float(w), float(h))}
-        self._cam_uniforms = cam_uniforms
+        self._cam_uniforms = {"u_world_from_view": cam.world_from_camera, "u_proj_scale": (float(proj[0, 0]), float(proj[1, 1])),
+                              "u_frame_size": (float(w), float(h))}
         timings = {p: 0.0 for p in PASS_NAMES}
         queries = []
 
@@ -602,73 +561,42 @@ class Renderer:
 
         # 1. G-buffer
         with timed("gbuffer"):
-            fbo = f["fbo_g"]
-            fbo.use()
-            fbo.viewport = (0, 0, w, h)
-            fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-            ctx.enable(moderngl.DEPTH_TEST)
-            for g in self._groups:
-                mat = self.scene.materials[g.material]
-                prog = self.programs.get("gbuffer.glsl", TEX_FLAGS=self._tex_flags(mat), CUTOUT=int(mat.has_cutout), INSTANCED=int(g.inst is not None))
-                prog.set("u_view_proj", view_proj)
-                prog.set("u_view", view)
-                prog["u_eye"] = eye
-                self._bind_material(prog, mat)
-                self._draw(self._vao(g, prog, False), g, view_proj)
+            gbuffer.render(self, w, h, view, view_proj, eye)
 
         # 2. shadow maps
         technique = settings.shadows.technique
         lights = [(i, l) for i, l in enumerate(self.scene.emitters) if isinstance(l, (SphereLight, DistantLight, DiskLight, RectLight))]
-        maps: dict[int, tuple] = {}
+        maps: dict[int, dict | None] = {}
         if technique != "none" and lights:
             for i, light in lights:
-                maps[i] = self._cached_shadow_map(i, light, settings)
+                maps[i] = shadow_maps.cached(self, i, light, settings)
             stale = [(i, l) for i, l in lights if maps[i] is None]
             if stale:
                 with timed("shadow_maps"):
                     for i, light in stale:
-                        maps[i] = self._shadow_map(i, light, settings)
+                        maps[i] = shadow_maps.render(self, i, light, settings)
 
-        # 3. lighting
+        # 3. lighting (shadowed lights through the denoiser, when on, one at a time)
+        denoise = lighting.denoised(settings)
         with timed("lighting"):
-            fbo = f["fbo_l"]
-            fbo.use()
-            fbo.viewport = (0, 0, w, h)
-            fbo.clear(0.0, 0.0, 0.0, 0.0)
-            ctx.disable(moderngl.DEPTH_TEST)
-            ctx.enable(moderngl.BLEND)
-            ctx.blend_func = moderngl.ONE, moderngl.ONE
-            ctx.blend_equation = moderngl.FUNC_ADD
-            denoise = settings.shadows.technique in ("pcf", "pcss") and settings.shadows.denoise_radius > 0
+            lighting.begin(self, w, h)
             for i, light in lights:
                 if denoise and maps.get(i) is not None:
                     continue
-                self._light_pass(i, light, settings, maps.get(i), eye)
-            ctx.disable(moderngl.BLEND)
+                lighting.light_pass(self, i, light, settings, maps.get(i), eye)
+            lighting.end(self)
         if denoise:
             for i, light in lights:
                 if maps.get(i) is None:
                     continue
                 with timed("lighting"):
-                    fbo = f["fbo_ls"]
-                    fbo.use()
-                    fbo.viewport = (0, 0, w, h)
-                    fbo.clear(0.0, 0.0, 0.0, 0.0)
-                    self._light_pass(i, light, settings, maps[i], eye, split=True)
+                    lighting.begin_split(self, w, h)
+                    lighting.light_pass(self, i, light, settings, maps[i], eye, split=True)
                 with timed("shadow_denoise"):
-                    self._separable_blur(settings.shadows.denoise_radius, settings.shadows.denoise_depth_sigma,
-                                         "ls_vis", "ls_vis_tmp", "ls_vis_blur", w, h)
+                    ao_passes.separable_blur(self, settings.shadows.denoise_radius, settings.shadows.denoise_depth_sigma,
+                                             "ls_vis", "ls_vis_tmp", "ls_vis_blur", w, h)
                 with timed("lighting"):
-                    fbo = f["fbo_l"]
-                    fbo.use()
-                    fbo.viewport = (0, 0, w, h)
-                    ctx.enable(moderngl.BLEND)
-                    ctx.blend_func = moderngl.ONE, moderngl.ONE
-                    prog = self.programs.get("light_accumulate.glsl")
-                    prog.bind_sampler("u_light", f["ls_light"], 0)
-                    prog.bind_sampler("u_visibility", f["ls_vis_blur"], 1)
-                    self._fullscreen(prog)
-                    ctx.disable(moderngl.BLEND)
+                    lighting.accumulate(self, w, h)
 
         # 4. SSAO / GTAO
         ao_tex = self._white
@@ -676,99 +604,26 @@ class Renderer:
         if ao.technique != "none":
             if ao.technique == "gtao":
                 with timed("back_depth"):
-                    fbo = f["fbo_back"]
-                    fbo.use()
-                    fbo.viewport = (0, 0, w, h)
-                    fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-                    ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-                    # Meshes wind CCW around their geometric normal (the Scene
-                    # contract): culling front faces leaves the back faces to
-                    # the shader, which still tests the smooth normal.
-                    ctx.front_face = "ccw"
-                    ctx.cull_face = "front"
-                    for g in self._groups:
-                        # Instanced groups need the per-copy transforms in the vertex stage.
-                        prog = self.programs.get("back_depth.glsl", INSTANCED=int(g.inst is not None))
-                        prog.set("u_view_proj", view_proj)
-                        prog.set("u_view", view)
-                        prog["u_eye"] = eye
-                        prog.bind_sampler("g_depth", f["g_depth"], 0)
-                        self._draw(self._vao(g, prog, False), g, view_proj)
-                    ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-                    ctx.cull_face = "back"
-                    fbo = f["fbo_ao_depth"]
-                    fbo.use()
-                    fbo.viewport = (0, 0, w, h)
-                    prog = self.programs.get("ao_depth.glsl")
-                    for unit, (name, tex) in enumerate((("g_depth", f["g_depth"]), ("g_vnormal", f["g_vnormal"]), ("g_back_depth", f["back_depth"]))):
-                        prog.bind_sampler(name, tex, unit)
-                    prog["u_thickness"] = ao.effective_thickness
-                    prog["u_bias"] = ao.bias
-                    self._fullscreen(prog)
+                    ao_passes.back_depth(self, ao, w, h, view, view_proj, eye)
             with timed("ssao"):
-                if ao.technique == "gtao":
-                    prog = self.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps)
-                    prog.bind_sampler("u_depth_thickness", f["ao_depth"], 3)
-                else:
-                    prog = self.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps)
-                    prog.set_array("u_kernel", self._kernel("hemisphere", ao.samples))
-                fbo = f["fbo_ao_raw"]
-                fbo.use()
-                fbo.viewport = (0, 0, w, h)
-                prog.bind_sampler("g_depth", f["g_depth"], 0)
-                prog.bind_sampler("g_vnormal", f["g_vnormal"], 1)
-                # Raw SSAO uses one kernel for every pixel: per-pixel rotation
-                # without a blur scored under no AO in SSIM on every built-in
-                # scene (crevices 0.807 vs 0.815, relief 0.803 vs 0.875 at 32
-                # samples; still under at 128), the banding of one kernel less so.
-                prog.bind_sampler("u_noise", self._noise(1 if ao.technique == "ssao" else ao.noise_size), 2)
-                prog.set("u_view_rotation", view[:3, :3])
-                self._set_camera(prog, cam_uniforms)
-                prog["u_radius"] = ao.radius
-                prog["u_bias"] = ao.bias
-                if ao.technique != "gtao":
-                    prog["u_thickness"] = ao.effective_thickness
-                self._fullscreen(prog)
-            ao_tex = f["ao_raw"]
-            if ao.technique in ("ssao_blur", "gtao") and ao.blur_radius > 0:
+                ao_passes.occlusion(self, ao, w, h, view)
+            ao_tex = self._frame["ao_raw"]
+            if ao_passes.blurred(ao):
                 with timed("ao_blur"):
-                    self._separable_blur(ao.blur_radius, ao.blur_depth_sigma, "ao_raw", "ao_tmp", "ao_blur", w, h)
-                ao_tex = f["ao_blur"]
+                    ao_passes.blur(self, ao, w, h)
+                ao_tex = self._frame["ao_blur"]
 
         # 5. composite
         with timed("composite"):
-            prog = self.programs.get("composite.glsl")
-            fbo = f["fbo_color"]
-            fbo.use()
-            fbo.viewport = (0, 0, w, h)
-            self._set_camera(prog, cam_uniforms)
-            for unit, (name, tex) in enumerate((("g_depth", f["g_depth"]), ("g_kd", f["g_kd"]), ("g_f0", f["g_f0"]),
-                                                ("g_emission", f["g_emission"]), ("u_direct", f["l_direct"]), ("u_ao", ao_tex))):
-                prog.bind_sampler(name, tex, unit)
-            dome = self.scene.dome
-            prog.bind_sampler("u_dome", self._dome_tex if self._dome_tex is not None else self._white, 6)
-            prog["u_has_dome_texture"] = int(self._dome_tex is not None)
-            prog["u_has_ao"] = int(ao_tex is not self._white)
-            prog["u_dome_radiance"] = tuple(float(x) for x in (dome.radiance if dome is not None else (0.0, 0.0, 0.0)))
-            prog.set("u_light_from_world", (dome.world_from_light.T if dome is not None else np.eye(3)).astype(np.float64))
-            prog["u_ambient"] = tuple(float(x) for x in self._ambient(settings))
-            prog.set("u_inv_view_proj", np.linalg.inv(view_proj))
-            prog["u_size"] = (float(w), float(h))
-            self._fullscreen(prog)
+            composite.render(self, settings, ao_tex, view_proj, w, h)
 
         for name, q in queries:
             timings[name] += q.elapsed / 1e6
         t0 = time.perf_counter()
-        aovs = self._read_aovs(settings, ao_tex, k)
+        aovs = readback.read_aovs(self, settings, ao_tex, k)
         timings["readback"] = (time.perf_counter() - t0) * 1e3
         timings["total"] = (time.perf_counter() - t_start) * 1e3
         return GLResult(aovs=aovs, timings=timings, warnings=tuple(self.scene.warnings) + tuple(self.warnings), renderer=self.renderer_name)
-
-    def _ambient(self, settings: RenderSettings) -> np.ndarray:
-        if settings.shading.ambient == "constant":
-            return np.asarray(settings.shading.ambient_color, dtype=np.float64)
-        dome = self.scene.dome
-        return dome.average_radiance if dome is not None else np.zeros(3)
 
     @staticmethod
     def _set_camera(prog, cam_uniforms: dict) -> None:
@@ -782,257 +637,6 @@ class Renderer:
         if vao is None:
             vao = self._empty_vaos[id(prog)] = self.ctx.vertex_array(prog.glprog, [])
         vao.render(moderngl.TRIANGLES, vertices=3)
-
-    # ------------------------------------------------------------------ shadows
-
-    def _map_kind(self, light, settings: RenderSettings) -> str:
-        if isinstance(light, DistantLight):
-            return "ortho"
-        return "perspective" if settings.shadows.sphere_map == "perspective" else "cube"
-
-    def _shadow_key(self, light, settings: RenderSettings) -> tuple:
-        kind = self._map_kind(light, settings)
-        return (kind, settings.shadows.resolution, settings.shadows.perspective_fov if kind == "perspective" else None)
-
-    def _cached_shadow_map(self, index: int, light, settings: RenderSettings) -> dict | None:
-        sm = self._shadow_maps.get(index)
-        if self.cache_shadow_maps and sm is not None and sm.info is not None and sm.key == self._shadow_key(light, settings):
-            return sm.info
-        return None
-
-    def _shadow_map(self, index: int, light, settings: RenderSettings) -> dict:
-        """Light ``index``'s map, re-rendered only when what it depends on changed.
-
-        The scene is static for a Renderer, so a map depends only on its kind,
-        resolution and (perspective maps) field of view; with
-        ``cache_shadow_maps=False`` every frame renders its maps, as a real-time
-        frame would (the benchmark times it that way).
-        """
-        key = self._shadow_key(light, settings)
-        info = self._render_shadow_map(index, light, settings)
-        sm = self._shadow_maps[index]
-        sm.key, sm.info = key, info
-        return info
-
-    def _render_shadow_map(self, index: int, light, settings: RenderSettings) -> dict:
-        """Render light ``index``'s map; returns the uniforms the lighting pass needs."""
-        import moderngl
-
-        ctx = self.ctx
-        kind = self._map_kind(light, settings)
-        res = settings.shadows.resolution
-        sm = self._ensure_shadow_map(index, kind, res)
-        fbo = sm.fbo
-        fbo.use()
-        fbo.viewport = (0, 0, *sm.texture.size)
-        fbo.clear(1e30, 1e30, 1e30, 1e30, depth=1.0)
-        ctx.enable(moderngl.DEPTH_TEST)
-        info: dict = {"kind": kind, "texture": sm.texture, "res": res}
-        passes = []  # (viewport, view_proj)
-        if kind == "ortho":
-            view, proj, extent, near, far = maths.ortho_light_frame(light.direction, self._bounds)
-            vp = proj @ view
-            wfv = np.linalg.inv(view)
-            origin = wfv[:3, 3]
-            # depth along the light direction from the view origin
-            info.update(origin=origin, direction=np.asarray(light.direction), right=wfv[:3, 0], up=wfv[:3, 1],
-                        extent=extent, texel=extent / res, view_proj=vp, search_near=near)
-            passes.append(((0, 0, res, res), vp))
-            depth_dir = np.asarray(light.direction)
-        else:
-            pos = np.asarray(light.position, dtype=np.float64)
-            dmin, dmax = self._near_geometry[index]
-            near = max(min(0.5 * dmin, 0.5 * self._diag), 1e-4 * self._diag, 1e-5)
-            far = max(dmax * 1.05, near * 10.0)
-            origin = pos
-            depth_dir = np.zeros(3)
-            radius = self._light_radius(light)
-            info.update(origin=pos, search_near=max(dmin, radius, near))
-            if kind == "cube":
-                proj = maths.perspective(90.0, 1.0, near, far)
-                for face in range(6):
-                    vp = proj @ maths.cube_face_view(pos, face)
-                    passes.append(((face % 3 * res, face // 3 * res, res, res), vp))
-                info.update(texel=2.0 / res, view_proj=np.eye(4))
-            else:
-                fov = settings.shadows.perspective_fov
-                centre = (self._bounds[0] + self._bounds[1]) / 2.0
-                fwd = centre - pos
-                if np.linalg.norm(fwd) < 1e-6:
-                    fwd = np.array([0.0, -1.0, 0.0])
-                up = np.array([0.0, 1.0, 0.0]) if abs(fwd[1]) < 0.99 * np.linalg.norm(fwd) else np.array([1.0, 0.0, 0.0])
-                vp = maths.perspective(fov, 1.0, near, far) @ maths.view_from_basis(pos, fwd, up)
-                passes.append(((0, 0, res, res), vp))
-                info.update(texel=2.0 * math.tan(math.radians(fov) / 2.0) / res, view_proj=vp)
-        for g in self._groups:
-            mat = self.scene.materials[g.material]
-            cut = mat.has_cutout
-            defines = {"MAP_KIND": SHARED_CONSTANTS[f"MAP_{kind.upper()}"], "CUTOUT": int(cut), "INSTANCED": int(g.inst is not None)}
-            if cut:
-                defines["TEX_FLAGS"] = self._tex_flags(mat)
-            prog = self.programs.get("shadow_depth.glsl", **defines)
-            prog.set("u_origin", np.asarray(origin, dtype=np.float64))
-            prog.set("u_direction", np.asarray(depth_dir, dtype=np.float64))
-            if cut:
-                self._bind_material(prog, mat)
-            vao = self._vao(g, prog, True)
-            for viewport, vp in passes:
-                fbo.viewport = viewport
-                prog.set("u_view_proj", vp)
-                self._draw(vao, g, vp)
-        ctx.disable(moderngl.DEPTH_TEST)
-        return info
-
-    @staticmethod
-    def _light_radius(light) -> float:
-        """Radius of the light's disk for PCSS, metres (0 for point lights)."""
-        if isinstance(light, SphereLight):
-            return 0.0 if light.treat_as_point else light.radius
-        if isinstance(light, DiskLight):
-            return light.radius
-        if isinstance(light, RectLight):
-            return math.sqrt(light.area / math.pi)  # disk of the same area
-        return 0.0
-
-    def _light_pass(self, index: int, light, settings: RenderSettings, smap: dict | None, eye, split: bool = False) -> None:
-        f = self._frame
-        sh = settings.shadows
-        technique = sh.technique if smap is not None else "none"
-        if isinstance(light, DistantLight):
-            lk = "distant"
-            kind = "ortho"
-        else:
-            lk = "sphere" if isinstance(light, SphereLight) else "area"
-            kind = self._map_kind(light, settings)
-        if technique == "pcf":
-            blocker_taps, filter_taps = 1, settings.pcf.taps
-        elif technique == "pcss":
-            blocker_taps, filter_taps = settings.pcss.blocker_taps, settings.pcss.filter_taps
-        else:
-            blocker_taps, filter_taps = 1, 1
-        prog = self.programs.get(
-            "lighting.glsl",
-            LIGHT_KIND=SHARED_CONSTANTS[f"LIGHT_{lk.upper()}"],
-            MAP_KIND=SHARED_CONSTANTS[f"MAP_{kind.upper()}"],
-            TECHNIQUE=SHARED_CONSTANTS[f"SHADOW_{technique.upper()}"],
-            BLOCKER_TAPS=blocker_taps,
-            FILTER_TAPS=filter_taps,
-            FRESNEL=int(settings.shading.fresnel),
-            SHADING_MODEL=SHARED_CONSTANTS[f"SHADING_{settings.shading.model.upper()}"],
-            SPLIT=int(split),
-        )
-        self._set_camera(prog, self._cam_uniforms)
-        for unit, name in enumerate(("depth", "normal", "kd", "f0", "fnormal", "vnormal")):
-            prog.bind_sampler("g_" + name, f["g_" + name], unit)
-        prog["u_eye"] = eye
-        sd = settings.shading
-        if sd.model == "blinn_phong":
-            prog["u_exponent_min"] = sd.exponent_min
-            prog["u_exponent_max"] = sd.exponent_max
-        prog["u_roughness_floor"] = sd.roughness_floor
-        # Widening is Blinn-Phong's: GGX's long-tailed lobe matches the
-        # principled references better without it (settings.ShadingSettings).
-        prog["u_widen"] = int(sd.light_size_widening and sd.model == "blinn_phong")
-        prog["u_light_radius"] = float(self._light_radius(light))
-        prog["u_light_tan_half"] = math.tan(light.half_angle) if isinstance(light, DistantLight) else 0.0
-        if isinstance(light, DistantLight):
-            prog["u_light_dir"] = light.direction
-            prog["u_light_power"] = light.irradiance
-            prog["u_light_pos"] = (0.0, 0.0, 0.0)
-        else:
-            prog["u_light_pos"] = light.position
-            if isinstance(light, SphereLight):
-                power = light.intensity
-                prog["u_light_dir"] = (0.0, 0.0, 1.0)
-            else:
-                power = np.asarray(light.radiance) * light.area
-                prog["u_light_dir"] = tuple(float(x) for x in light.normal)
-            prog["u_light_power"] = tuple(float(x) for x in power)
-        if technique != "none":
-            prog.bind_sampler("u_shadow_map", smap["texture"], 6)
-            prog["u_map_res"] = smap["res"]
-            _, right, up = maths.cube_face_bases()
-            prog.set_array("u_face_right", right)
-            prog.set_array("u_face_up", up)
-            prog.set("u_shadow_view_proj", smap["view_proj"])
-            prog.set("u_map_origin", np.asarray(smap["origin"], dtype=np.float64))
-            if kind == "ortho":
-                prog.set("u_map_dir", np.asarray(smap["direction"], dtype=np.float64))
-                prog.set("u_map_right", np.asarray(smap["right"], dtype=np.float64))
-                prog.set("u_map_up", np.asarray(smap["up"], dtype=np.float64))
-                prog["u_map_extent"] = float(smap["extent"])
-                light_size = math.tan(light.half_angle) * settings.pcss.light_size_scale
-            else:
-                light_size = self._light_radius(light) * settings.pcss.light_size_scale
-            prog["u_texel"] = float(smap["texel"])
-            prog["u_depth_bias"] = sh.depth_bias
-            prog["u_slope_bias"] = sh.slope_bias
-            prog["u_normal_offset"] = sh.normal_offset
-            prog["u_light_size"] = float(light_size)
-            prog["u_search_near"] = float(smap["search_near"])
-            prog["u_radius_min"] = settings.pcss.min_radius
-            prog["u_radius_max"] = settings.pcss.max_radius
-            prog["u_pcf_radius"] = settings.pcf.radius
-            if technique in ("pcf", "pcss"):
-                prog.set_array("u_filter_taps", self._kernel(sh.kernel, filter_taps))
-            if technique == "pcss":
-                prog.set_array("u_blocker_taps", self._kernel("blocker:" + sh.kernel, blocker_taps))
-        self._fullscreen(prog)
-
-    # ------------------------------------------------------------------ readback
-
-    def _read_aovs(self, settings: RenderSettings, ao_tex, k: int) -> dict:
-        f = self._frame
-        w, h = self._frame_size
-
-        def read(tex, comps, _unused=None):
-            a = np.frombuffer(tex.read(), dtype=tex.dtype).reshape(h, w, comps)
-            return a[::-1].astype(np.float32)
-
-        depth = read(f["g_depth"], 1)
-        nrm = read(f["g_normal"], 4, "f2")
-        alb = read(f["g_albedo"], 4, "f2")
-        sh = read(f["l_shading"], 4)
-        di = read(f["l_direct"], 4)
-        col = read(f["color"], 4)
-        mask = nrm[:, :, 3:4]
-        if ao_tex is self._white:
-            ao = np.ones((h, w, 1), np.float32)
-        else:
-            ao = read(ao_tex, 2)[:, :, :1]
-        weight = sh[:, :, 3:4]
-        # Geometry that no light reaches (facing away: an attached shadow) has
-        # visibility 0, as in the reference (shadowed / unshadowed := 0 there);
-        # pixels without geometry keep 1.
-        unreached = np.where(mask > 0.5, 0.0, 1.0)
-        vis = np.where(weight > 1e-12, di[:, :, 3:4] / np.maximum(weight, 1e-30), unreached).astype(np.float32)
-        aovs = {
-            "shading": sh[:, :, :3],
-            "visibility": np.clip(vis, 0.0, 1.0),
-            "direct": di[:, :, :3],
-            "ao": ao,
-            "color": col[:, :, :3],
-            "depth": depth,
-            "normal": nrm[:, :, :3],
-            "albedo": alb[:, :, :3],
-            "mask": mask,
-        }
-        if k > 1:
-            # Visibility is the ratio of the downsampled sums, as a light-weighted mean.
-            wsum = _box_down(weight, k)
-            vsum = _box_down(di[:, :, 3:4], k)
-            aovs = {n: _box_down(a, k) for n, a in aovs.items()}
-            unreached = np.where(aovs["mask"] > 0.5, 0.0, 1.0)
-            aovs["visibility"] = np.clip(np.where(wsum > 1e-12, vsum / np.maximum(wsum, 1e-30), unreached), 0.0, 1.0).astype(np.float32)
-        aovs["display"] = _color.DisplayParams.for_scene(self.scene, settings).apply(aovs["color"])
-        return {n: np.ascontiguousarray(aovs[n], dtype=np.float32) for n in AOV_NAMES}
-
-
-def _box_down(a: np.ndarray, k: int) -> np.ndarray:
-    h, w, c = a.shape
-    return a.reshape(h // k, k, w // k, k, c).mean(axis=(1, 3), dtype=np.float64).astype(np.float32)
-
-
 def render_gl(scene: Scene, settings: RenderSettings | None = None, width: int = 512, height: int = 512) -> GLResult:
     """Render ``scene`` once (creates and releases a context); see :class:`Renderer`."""
     with Renderer(scene) as r:

@@ -1,0 +1,110 @@
+"""The ambient-occlusion passes (``shaders/back_depth.glsl``, ``ao_depth.glsl``, ``ssao.glsl``, ``gtao.glsl``, ``ao_blur.glsl``).
+
+``back_depth`` (GTAO only) reads the uploaded vertex groups and ``g_depth``, writes
+``back_depth`` (the nearest back-facing surface behind each pixel), then packs it
+with ``g_depth`` / ``g_vnormal`` into ``ao_depth`` = (view depth, occluder thickness).
+``ssao`` reads ``g_depth``, ``g_vnormal``, the noise tile (and ``ao_depth`` for
+GTAO) and writes ``ao_raw`` = (AO, view depth): cosine-weighted hemisphere
+visibility within ``ao.radius``, as range-checked SSAO rays or GTAO's horizon
+slices. ``ao_blur`` (``ssao_blur`` and ``gtao``) blurs ``ao_raw`` through
+``ao_tmp`` into ``ao_blur`` with the separable depth-aware blur, which the
+shadow denoiser (:mod:`.lighting`) uses too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def separable_blur(r, radius: int, depth_sigma: float, src: str, tmp: str, dst: str, w: int, h: int) -> None:
+    """Depth-aware (bilateral) blur of frame texture ``src`` into ``dst``: horizontal, then vertical.
+
+    ``src``, ``tmp``, ``dst`` name two-channel (value, view depth) frame textures,
+    each with its framebuffer ``fbo_<name>``; ``radius`` in pixels, ``depth_sigma``
+    the relative depth difference at which a tap's weight falls to e^-½.
+    """
+    f = r._frame
+    prog = r.programs.get("ao_blur.glsl", BLUR_RADIUS=radius)
+    prog["u_depth_sigma"] = depth_sigma
+    for a, b, step in ((src, tmp, (1, 0)), (tmp, dst, (0, 1))):
+        fbo = f["fbo_" + b]
+        fbo.use()
+        fbo.viewport = (0, 0, w, h)
+        prog.bind_sampler("u_ao", f[a], 0)
+        prog["u_step"] = step
+        r._fullscreen(prog)
+
+
+def back_depth(r, ao, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tuple) -> None:
+    """GTAO's back-face depth and the packed (depth, thickness) target ``ao_depth``; ``ao`` is ``settings.ao``."""
+    import moderngl
+
+    ctx = r.ctx
+    f = r._frame
+    fbo = f["fbo_back"]
+    fbo.use()
+    fbo.viewport = (0, 0, w, h)
+    fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+    ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+    # Meshes wind CCW around their geometric normal (the Scene
+    # contract): culling front faces leaves the back faces to
+    # the shader, which still tests the smooth normal.
+    ctx.front_face = "ccw"
+    ctx.cull_face = "front"
+    for g in r._groups:
+        # Instanced groups need the per-copy transforms in the vertex stage.
+        prog = r.programs.get("back_depth.glsl", INSTANCED=int(g.inst is not None))
+        prog.set("u_view_proj", view_proj)
+        prog.set("u_view", view)
+        prog["u_eye"] = eye
+        prog.bind_sampler("g_depth", f["g_depth"], 0)
+        r._draw(r._vao(g, prog), g, view_proj)
+    ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+    ctx.cull_face = "back"
+    fbo = f["fbo_ao_depth"]
+    fbo.use()
+    fbo.viewport = (0, 0, w, h)
+    prog = r.programs.get("ao_depth.glsl")
+    for unit, (name, tex) in enumerate((("g_depth", f["g_depth"]), ("g_vnormal", f["g_vnormal"]), ("g_back_depth", f["back_depth"]))):
+        prog.bind_sampler(name, tex, unit)
+    prog["u_thickness"] = ao.effective_thickness
+    prog["u_bias"] = ao.bias
+    r._fullscreen(prog)
+
+
+def occlusion(r, ao, w: int, h: int, view: np.ndarray) -> None:
+    """Raw SSAO or GTAO into ``ao_raw``; ``ao`` is ``settings.ao`` (technique not ``none``)."""
+    f = r._frame
+    if ao.technique == "gtao":
+        prog = r.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps)
+        prog.bind_sampler("u_depth_thickness", f["ao_depth"], 3)
+    else:
+        prog = r.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps)
+        prog.set_array("u_kernel", r._kernel("hemisphere", ao.samples))
+    fbo = f["fbo_ao_raw"]
+    fbo.use()
+    fbo.viewport = (0, 0, w, h)
+    prog.bind_sampler("g_depth", f["g_depth"], 0)
+    prog.bind_sampler("g_vnormal", f["g_vnormal"], 1)
+    # Raw SSAO uses one kernel for every pixel: per-pixel rotation
+    # without a blur scored under no AO in SSIM on every built-in
+    # scene (crevices 0.807 vs 0.815, relief 0.803 vs 0.875 at 32
+    # samples; still under at 128), the banding of one kernel less so.
+    prog.bind_sampler("u_noise", r._noise(1 if ao.technique == "ssao" else ao.noise_size), 2)
+    prog.set("u_view_rotation", view[:3, :3])
+    r._set_camera(prog, r._cam_uniforms)
+    prog["u_radius"] = ao.radius
+    prog["u_bias"] = ao.bias
+    if ao.technique != "gtao":
+        prog["u_thickness"] = ao.effective_thickness
+    r._fullscreen(prog)
+
+
+def blurred(ao) -> bool:
+    """Whether ``settings.ao`` asks for the ``ao_blur`` pass."""
+    return ao.technique in ("ssao_blur", "gtao") and ao.blur_radius > 0
+
+
+def blur(r, ao, w: int, h: int) -> None:
+    """The ``ao_blur`` pass: ``ao_raw`` → ``ao_blur``."""
+    separable_blur(r, ao.blur_radius, ao.blur_depth_sigma, "ao_raw", "ao_tmp", "ao_blur", w, h)

@@ -1,0 +1,178 @@
+"""The per-light lighting pass (``shaders/lighting.glsl``, ``shadow_lookup.glsl``, ``light_accumulate.glsl``).
+
+Reads the G-buffer (``g_depth, g_normal, g_kd, g_f0, g_fnormal, g_vnormal``) and
+each light's shadow map (:mod:`.shadow_maps`). One full-screen pass per emitter:
+normalised Blinn-Phong or GGX in the units of DESIGN.md × the shadow technique
+(hard, PCF, PCSS), blended additively into ``fbo_l`` = ``l_shading`` (unshadowed
+radiance, light weight) and ``l_direct`` (shadowed radiance, weighted visibility).
+With the shadow denoiser a light is rendered split into ``fbo_ls`` (``ls_light``,
+``ls_vis``), its visibility blurred (:func:`.ao.separable_blur`, the
+``shadow_denoise`` pass) and added back by :func:`accumulate`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ...scene.model import DistantLight, SphereLight
+from ...settings import RenderSettings
+from .. import maths
+from ..constants import SHARED_CONSTANTS
+from .shadow_maps import light_radius, map_kind
+
+
+def denoised(settings: RenderSettings) -> bool:
+    """Whether shadowed lights go through the split / denoise / accumulate path."""
+    return settings.shadows.technique in ("pcf", "pcss") and settings.shadows.denoise_radius > 0
+
+
+def begin(r, w: int, h: int) -> None:
+    """Clear ``fbo_l`` and set additive blending for the light passes."""
+    import moderngl
+
+    ctx = r.ctx
+    fbo = r._frame["fbo_l"]
+    fbo.use()
+    fbo.viewport = (0, 0, w, h)
+    fbo.clear(0.0, 0.0, 0.0, 0.0)
+    ctx.disable(moderngl.DEPTH_TEST)
+    ctx.enable(moderngl.BLEND)
+    ctx.blend_func = moderngl.ONE, moderngl.ONE
+    ctx.blend_equation = moderngl.FUNC_ADD
+
+
+def end(r) -> None:
+    """Turn blending off again."""
+    import moderngl
+
+    r.ctx.disable(moderngl.BLEND)
+
+
+def begin_split(r, w: int, h: int) -> None:
+    """Clear ``fbo_ls`` for one light rendered split (radiance, visibility) for the denoiser."""
+    fbo = r._frame["fbo_ls"]
+    fbo.use()
+    fbo.viewport = (0, 0, w, h)
+    fbo.clear(0.0, 0.0, 0.0, 0.0)
+
+
+def accumulate(r, w: int, h: int) -> None:
+    """Add ``ls_light`` × the denoised ``ls_vis_blur`` into ``fbo_l`` (``light_accumulate.glsl``)."""
+    import moderngl
+
+    ctx = r.ctx
+    f = r._frame
+    fbo = f["fbo_l"]
+    fbo.use()
+    fbo.viewport = (0, 0, w, h)
+    ctx.enable(moderngl.BLEND)
+    ctx.blend_func = moderngl.ONE, moderngl.ONE
+    prog = r.programs.get("light_accumulate.glsl")
+    prog.bind_sampler("u_light", f["ls_light"], 0)
+    prog.bind_sampler("u_visibility", f["ls_vis_blur"], 1)
+    r._fullscreen(prog)
+    ctx.disable(moderngl.BLEND)
+
+
+def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None, eye, split: bool = False) -> None:
+    """Draw one emitter's full-screen pass into the bound framebuffer.
+
+    Parameters
+    ----------
+    r : Renderer
+    index : int
+        The emitter's index in ``scene.emitters``.
+    light : SphereLight, DiskLight, RectLight or DistantLight
+    settings : RenderSettings
+    smap : dict or None
+        The light's shadow-map uniforms (:func:`.shadow_maps.render`); None = unshadowed.
+    eye : (3,) tuple of float
+        Camera position, world metres.
+    split : bool
+        Write (radiance, weight) and (visibility, depth) separately, for the denoiser.
+    """
+    f = r._frame
+    sh = settings.shadows
+    technique = sh.technique if smap is not None else "none"
+    if isinstance(light, DistantLight):
+        lk = "distant"
+        kind = "ortho"
+    else:
+        lk = "sphere" if isinstance(light, SphereLight) else "area"
+        kind = map_kind(light, settings)
+    if technique == "pcf":
+        blocker_taps, filter_taps = 1, settings.pcf.taps
+    elif technique == "pcss":
+        blocker_taps, filter_taps = settings.pcss.blocker_taps, settings.pcss.filter_taps
+    else:
+        blocker_taps, filter_taps = 1, 1
+    prog = r.programs.get(
+        "lighting.glsl",
+        LIGHT_KIND=SHARED_CONSTANTS[f"LIGHT_{lk.upper()}"],
+        MAP_KIND=SHARED_CONSTANTS[f"MAP_{kind.upper()}"],
+        TECHNIQUE=SHARED_CONSTANTS[f"SHADOW_{technique.upper()}"],
+        BLOCKER_TAPS=blocker_taps,
+        FILTER_TAPS=filter_taps,
+        FRESNEL=int(settings.shading.fresnel),
+        SHADING_MODEL=SHARED_CONSTANTS[f"SHADING_{settings.shading.model.upper()}"],
+        SPLIT=int(split),
+    )
+    r._set_camera(prog, r._cam_uniforms)
+    for unit, name in enumerate(("depth", "normal", "kd", "f0", "fnormal", "vnormal")):
+        prog.bind_sampler("g_" + name, f["g_" + name], unit)
+    prog["u_eye"] = eye
+    sd = settings.shading
+    if sd.model == "blinn_phong":
+        prog["u_exponent_min"] = sd.exponent_min
+        prog["u_exponent_max"] = sd.exponent_max
+    prog["u_roughness_floor"] = sd.roughness_floor
+    # Widening is Blinn-Phong's: GGX's long-tailed lobe matches the
+    # principled references better without it (settings.ShadingSettings).
+    prog["u_widen"] = int(sd.light_size_widening and sd.model == "blinn_phong")
+    prog["u_light_radius"] = float(light_radius(light))
+    prog["u_light_tan_half"] = math.tan(light.half_angle) if isinstance(light, DistantLight) else 0.0
+    if isinstance(light, DistantLight):
+        prog["u_light_dir"] = light.direction
+        prog["u_light_power"] = light.irradiance
+        prog["u_light_pos"] = (0.0, 0.0, 0.0)
+    else:
+        prog["u_light_pos"] = light.position
+        if isinstance(light, SphereLight):
+            power = light.intensity
+            prog["u_light_dir"] = (0.0, 0.0, 1.0)
+        else:
+            power = np.asarray(light.radiance) * light.area
+            prog["u_light_dir"] = tuple(float(x) for x in light.normal)
+        prog["u_light_power"] = tuple(float(x) for x in power)
+    if technique != "none":
+        prog.bind_sampler("u_shadow_map", smap["texture"], 6)
+        prog["u_map_res"] = smap["res"]
+        _, right, up = maths.cube_face_bases()
+        prog.set_array("u_face_right", right)
+        prog.set_array("u_face_up", up)
+        prog.set("u_shadow_view_proj", smap["view_proj"])
+        prog.set("u_map_origin", np.asarray(smap["origin"], dtype=np.float64))
+        if kind == "ortho":
+            prog.set("u_map_dir", np.asarray(smap["direction"], dtype=np.float64))
+            prog.set("u_map_right", np.asarray(smap["right"], dtype=np.float64))
+            prog.set("u_map_up", np.asarray(smap["up"], dtype=np.float64))
+            prog["u_map_extent"] = float(smap["extent"])
+            light_size = math.tan(light.half_angle) * settings.pcss.light_size_scale
+        else:
+            light_size = light_radius(light) * settings.pcss.light_size_scale
+        prog["u_texel"] = float(smap["texel"])
+        prog["u_depth_bias"] = sh.depth_bias
+        prog["u_slope_bias"] = sh.slope_bias
+        prog["u_normal_offset"] = sh.normal_offset
+        prog["u_light_size"] = float(light_size)
+        prog["u_search_near"] = float(smap["search_near"])
+        prog["u_radius_min"] = settings.pcss.min_radius
+        prog["u_radius_max"] = settings.pcss.max_radius
+        prog["u_pcf_radius"] = settings.pcf.radius
+        if technique in ("pcf", "pcss"):
+            prog.set_array("u_filter_taps", r._kernel(sh.kernel, filter_taps))
+        if technique == "pcss":
+            prog.set_array("u_blocker_taps", r._kernel("blocker:" + sh.kernel, blocker_taps))
+    r._fullscreen(prog)
