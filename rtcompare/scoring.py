@@ -23,6 +23,7 @@ the images before that fill.
 from __future__ import annotations
 
 import functools
+import inspect
 
 import dataclasses
 import math
@@ -838,7 +839,16 @@ class SceneScorer:
         return (RenderJob(job.settings, job.digest, tuple(keep)) if keep else None), skipped
 
     def render(self, job: RenderJob, width: int, height: int) -> Any:
-        result = self.renderer.render(job.settings, width, height)
+        """Render ``job.settings``: only the AOVs its pairs score (and the mask) when the renderer takes ``aovs=``."""
+        try:  # the renderer may be swapped (scorer.renderer = ...), so asked each time (microseconds)
+            takes_aovs = "aovs" in inspect.signature(self.renderer.render).parameters
+        except (TypeError, ValueError):
+            takes_aovs = False
+        if takes_aovs:
+            names = tuple(dict.fromkeys([eff.gl_aov for eff, _ in job.pairs] + ["mask"]))
+            result = self.renderer.render(job.settings, width, height, aovs=names)
+        else:
+            result = self.renderer.render(job.settings, width, height)
         for w in getattr(result, "warnings", ()):
             if w not in self.gl_warnings:
                 self.gl_warnings.append(w)

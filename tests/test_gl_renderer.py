@@ -30,6 +30,24 @@ def render(ctx, sc, settings=None, size=64, **changes):
         return r.render(settings, size, size)
 
 
+def test_aov_subsets_render_the_same_pixels(ctx):
+    # Asking for some AOVs renders only the passes they need (shading alone: no shadow
+    # pass) and reads back only their textures; every AOV equals the full render's.
+    sc = _plane_scene(blockers=[box("/blk", 0.3, (0.0, 0.5, 0.0), 1)])
+    for settings in (RenderSettings(), RenderSettings().replace(supersample=2)):
+        with Renderer(sc, ctx=ctx) as r:
+            full = r.render(settings, 32, 32).aovs
+            for names in (("shading",), ("visibility", "mask"), ("direct",), ("ao",), ("display", "mask"), ("depth", "normal", "albedo")):
+                part = r.render(settings, 32, 32, aovs=names)
+                assert tuple(part.aovs) == names
+                for n in names:
+                    np.testing.assert_allclose(part.aovs[n], full[n], rtol=1e-6, atol=1e-7, err_msg=n)
+            t = r.render(settings, 32, 32, aovs=("ao",)).timings
+            assert t["lighting"] == 0 and t["shadow_maps"] == 0 and t["composite"] == 0 and t["ssao"] > 0
+    with Renderer(sc, ctx=ctx) as r, pytest.raises(SettingsError, match="aovs: unknown AOV 'colour'"):
+        r.render(RenderSettings(), 16, 16, aovs=("colour",))
+
+
 def _plane_scene(light=None, material=None, blockers=(), cam=None):
     light = light or SphereLight("/l", (0.0, 2.0, 0.0), 0.1, (10.0, 10.0, 10.0))
     mats = [material or lambert(albedo=0.8), lambert("/b", 0.5)]

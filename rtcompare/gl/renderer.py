@@ -80,8 +80,8 @@ class GLResult:
     Attributes
     ----------
     aovs : dict of str → (H, W, C) float32
-        ``shading, visibility, direct, ao, color, display, depth, normal, albedo, mask``;
-        row 0 = top. Colour AOVs are linear RGB radiance (W m⁻² sr⁻¹) except
+        ``shading, visibility, direct, ao, color, display, depth, normal, albedo, mask``
+        (those the render asked for; all by default); row 0 = top. Colour AOVs are linear RGB radiance (W m⁻² sr⁻¹) except
         ``display`` (sRGB-encoded [0, 1]); ``depth`` is view depth in metres
         (0 without geometry); ``normal`` the world-space shading normal.
     timings : dict of str → float
@@ -507,23 +507,41 @@ class Renderer:
 
     # ------------------------------------------------------------------ render
 
-    def render(self, settings: RenderSettings | None = None, width: int = 512, height: int = 512) -> GLResult:
-        """Render every AOV at ``width`` × ``height`` (× ``settings.supersample`` internally).
+    def render(self, settings: RenderSettings | None = None, width: int = 512, height: int = 512, *, aovs=None) -> GLResult:
+        """Render at ``width`` × ``height`` (× ``settings.supersample`` internally).
+
+        Parameters
+        ----------
+        settings : RenderSettings, optional
+        width, height : int
+            Image size in pixels.
+        aovs : iterable of str, optional
+            The AOVs to return (names of :data:`AOV_NAMES`); None = all. Only the
+            passes they need are rendered (:func:`needed_passes`) and only their
+            textures read back; ``GLResult.aovs`` holds exactly these.
 
         Raises
         ------
         SettingsError
-            A non-positive or too large image size.
+            A non-positive or too large image size; an unknown AOV name.
         """
         if self._released:
             raise RuntimeError("Renderer.render called after release()")
+        names = AOV_NAMES if aovs is None else tuple(dict.fromkeys(aovs))
+        unknown = [n for n in names if n not in AOV_NAMES]
+        if unknown or not names:
+            raise SettingsError(f"aovs: unknown AOV {', '.join(map(repr, unknown))} (known: {', '.join(AOV_NAMES)})" if unknown
+                                else f"aovs: at least one AOV (known: {', '.join(AOV_NAMES)})")
         self._make_current()
-        return self._render(settings, width, height)
+        return self._render(settings, width, height, names)
 
-    def _render(self, settings: RenderSettings | None, width: int, height: int) -> GLResult:
+    def _render(self, settings: RenderSettings | None, width: int, height: int, names: tuple = AOV_NAMES) -> GLResult:
+        import contextlib
+
         import moderngl
 
         settings = RenderSettings() if settings is None else settings
+        needs = needed_passes(names)
         for name, v in (("width", width), ("height", height)):
             if not isinstance(v, (int, np.integer)) or not 1 <= int(v) <= 8192:
                 raise SettingsError(f"{name}: must be an integer in [1, 8192] (got {v!r})")
@@ -544,8 +562,6 @@ class Renderer:
         timings = {p: 0.0 for p in PASS_NAMES}
         queries = []
 
-        import contextlib
-
         @contextlib.contextmanager
         def timed(name):
             q = ctx.query(time=True)
@@ -564,8 +580,12 @@ class Renderer:
             gbuffer.render(self, w, h, view, view_proj, eye)
 
         # 2. shadow maps
-        technique = settings.shadows.technique
-        lights = [(i, l) for i, l in enumerate(self.scene.emitters) if isinstance(l, (SphereLight, DistantLight, DiskLight, RectLight))]
+        technique = settings.shadows.technique if "shadows" in needs else "none"
+        lights = [(i, l) for i, l in enumerate(self.scene.emitters)
+                  if "lighting" in needs and isinstance(l, (SphereLight, DistantLight, DiskLight, RectLight))]
+        if technique != settings.shadows.technique:
+            # shading alone is the unshadowed term: the same radiance without the shadow passes
+            settings = settings.replace(**{"shadows.technique": "none"})
         maps: dict[int, dict | None] = {}
         if technique != "none" and lights:
             for i, light in lights:
@@ -578,30 +598,31 @@ class Renderer:
 
         # 3. lighting (shadowed lights through the denoiser, when on, one at a time)
         denoise = lighting.denoised(settings)
-        with timed("lighting"):
-            lighting.begin(self, w, h)
-            for i, light in lights:
-                if denoise and maps.get(i) is not None:
-                    continue
-                lighting.light_pass(self, i, light, settings, maps.get(i), eye)
-            lighting.end(self)
-        if denoise:
-            for i, light in lights:
-                if maps.get(i) is None:
-                    continue
-                with timed("lighting"):
-                    lighting.begin_split(self, w, h)
-                    lighting.light_pass(self, i, light, settings, maps[i], eye, split=True)
-                with timed("shadow_denoise"):
-                    ao_passes.separable_blur(self, settings.shadows.denoise_radius, settings.shadows.denoise_depth_sigma,
-                                             "ls_vis", "ls_vis_tmp", "ls_vis_blur", w, h)
-                with timed("lighting"):
-                    lighting.accumulate(self, w, h)
+        if "lighting" in needs:
+            with timed("lighting"):
+                lighting.begin(self, w, h)
+                for i, light in lights:
+                    if denoise and maps.get(i) is not None:
+                        continue
+                    lighting.light_pass(self, i, light, settings, maps.get(i), eye)
+                lighting.end(self)
+            if denoise:
+                for i, light in lights:
+                    if maps.get(i) is None:
+                        continue
+                    with timed("lighting"):
+                        lighting.begin_split(self, w, h)
+                        lighting.light_pass(self, i, light, settings, maps[i], eye, split=True)
+                    with timed("shadow_denoise"):
+                        ao_passes.separable_blur(self, settings.shadows.denoise_radius, settings.shadows.denoise_depth_sigma,
+                                                 "ls_vis", "ls_vis_tmp", "ls_vis_blur", w, h)
+                    with timed("lighting"):
+                        lighting.accumulate(self, w, h)
 
         # 4. SSAO / GTAO
         ao_tex = self._white
         ao = settings.ao
-        if ao.technique != "none":
+        if ao.technique != "none" and "ao" in needs:
             if ao.technique == "gtao":
                 with timed("back_depth"):
                     ao_passes.back_depth(self, ao, w, h, view, view_proj, eye)
@@ -614,13 +635,14 @@ class Renderer:
                 ao_tex = self._frame["ao_blur"]
 
         # 5. composite
-        with timed("composite"):
-            composite.render(self, settings, ao_tex, view_proj, w, h)
+        if "composite" in needs:
+            with timed("composite"):
+                composite.render(self, settings, ao_tex, view_proj, w, h)
 
         for name, q in queries:
             timings[name] += q.elapsed / 1e6
         t0 = time.perf_counter()
-        aovs = readback.read_aovs(self, settings, ao_tex, k)
+        aovs = readback.read_aovs(self, settings, ao_tex, k, names)
         timings["readback"] = (time.perf_counter() - t0) * 1e3
         timings["total"] = (time.perf_counter() - t_start) * 1e3
         return GLResult(aovs=aovs, timings=timings, warnings=tuple(self.scene.warnings) + tuple(self.warnings), renderer=self.renderer_name)
@@ -637,6 +659,21 @@ class Renderer:
         if vao is None:
             vao = self._empty_vaos[id(prog)] = self.ctx.vertex_array(prog.glprog, [])
         vao.render(moderngl.TRIANGLES, vertices=3)
+#: The passes (besides the G-buffer) each AOV needs: ``lighting`` fills ``shading``, ``shadows`` its
+#: shadowed half (``direct``, ``visibility``); ``color`` / ``display`` need everything.
+AOV_PASSES = {
+    "shading": ("lighting",), "visibility": ("lighting", "shadows"), "direct": ("lighting", "shadows"),
+    "ao": ("ao",), "color": ("lighting", "shadows", "ao", "composite"), "display": ("lighting", "shadows", "ao", "composite"),
+    "depth": (), "normal": (), "albedo": (), "mask": (),
+}
+
+
+def needed_passes(aovs) -> frozenset:
+    """The passes a render of ``aovs`` (names of :data:`AOV_NAMES`) needs: a subset of
+    ``{"lighting", "shadows", "ao", "composite"}`` (the G-buffer is always drawn)."""
+    return frozenset(p for a in aovs for p in AOV_PASSES[a])
+
+
 def render_gl(scene: Scene, settings: RenderSettings | None = None, width: int = 512, height: int = 512) -> GLResult:
     """Render ``scene`` once (creates and releases a context); see :class:`Renderer`."""
     with Renderer(scene) as r:

@@ -1,9 +1,11 @@
 """Reading the AOVs back (CPU; no shader).
 
 Reads ``g_depth, g_normal, g_albedo``, ``l_shading, l_direct``, ``color`` and the AO
-texture; returns the AOVs of :data:`~rtcompare.gl.constants.AOV_NAMES` as float32
-(H, W, C) arrays, row 0 at the top, box-downsampled by the supersampling factor,
-with ``display`` from the one display transform (:mod:`rtcompare.color`).
+texture, each only when an AOV the caller asked for needs it; returns those AOVs
+of :data:`~rtcompare.gl.constants.AOV_NAMES` as float32 (H, W, C) arrays, row 0 at
+the top, box-downsampled by the supersampling factor, with ``display`` from the one
+display transform (:mod:`rtcompare.color`). ``mask`` (coverage) is view depth > 0:
+the G-buffer clears depth to 0 and every fragment lies beyond the near plane.
 """
 
 from __future__ import annotations
@@ -33,43 +35,67 @@ def visibility(direct_weight: np.ndarray, weight: np.ndarray, mask: np.ndarray) 
     return np.clip(np.where(weight > 1e-12, direct_weight / np.maximum(weight, 1e-30), unreached), 0.0, 1.0).astype(np.float32)
 
 
-def read_aovs(r, settings: RenderSettings, ao_tex, k: int) -> dict:
-    """Every AOV of the frame just rendered; ``ao_tex`` is the AO texture or ``r._white``, ``k`` the supersampling factor."""
+def read_aovs(r, settings: RenderSettings, ao_tex, k: int, names=AOV_NAMES) -> dict:
+    """The AOVs ``names`` of the frame just rendered (float32 (H, W, C), row 0 at the top).
+
+    Parameters
+    ----------
+    r : Renderer
+    settings : RenderSettings
+    ao_tex : moderngl.Texture
+        The AO texture, or ``r._white`` without AO (AO = 1).
+    k : int
+        The supersampling factor: each AOV is the mean of k × k frame pixels.
+    names : sequence of str
+        Which AOVs (a subset of :data:`AOV_NAMES`): only their textures are read.
+    """
     f = r._frame
     w, h = r._frame_size
+    raw: dict = {}
 
-    def read(tex, comps):
-        a = np.frombuffer(tex.read(), dtype=tex.dtype).reshape(h, w, comps)
-        return a[::-1].astype(np.float32)
+    def texture(name):
+        # One transfer per texture, flipped and converted on demand (one copy per AOV).
+        if name not in raw:
+            tex = ao_tex if name == "ao" else f[name]
+            raw[name] = np.frombuffer(tex.read(), dtype=tex.dtype).reshape(h, w, tex.components)[::-1]
+        return raw[name]
 
-    depth = read(f["g_depth"], 1)
-    nrm = read(f["g_normal"], 4)
-    alb = read(f["g_albedo"], 4)
-    sh = read(f["l_shading"], 4)
-    di = read(f["l_direct"], 4)
-    col = read(f["color"], 4)
-    mask = nrm[:, :, 3:4]
-    if ao_tex is r._white:
-        ao = np.ones((h, w, 1), np.float32)
-    else:
-        ao = read(ao_tex, 2)[:, :, :1]
-    weight = sh[:, :, 3:4]
-    aovs = {
-        "shading": sh[:, :, :3],
-        "visibility": visibility(di[:, :, 3:4], weight, mask),
-        "direct": di[:, :, :3],
-        "ao": ao,
-        "color": col[:, :, :3],
-        "depth": depth,
-        "normal": nrm[:, :, :3],
-        "albedo": alb[:, :, :3],
-        "mask": mask,
-    }
+    def channels(name, sl):
+        return np.ascontiguousarray(texture(name)[:, :, sl], dtype=np.float32)
+
+    def mask():
+        return (texture("g_depth")[:, :, 0:1] > 0.0).astype(np.float32)
+
+    want = set(names)
+    if k > 1 and "visibility" in want:
+        want.add("mask")  # downsampled visibility needs the downsampled coverage
+    aovs: dict = {}
+    for n in want:
+        if n == "shading":
+            aovs[n] = channels("l_shading", slice(0, 3))
+        elif n == "direct":
+            aovs[n] = channels("l_direct", slice(0, 3))
+        elif n == "visibility" and k == 1:
+            aovs[n] = visibility(channels("l_direct", slice(3, 4)), channels("l_shading", slice(3, 4)), mask())
+        elif n == "ao":
+            aovs[n] = np.ones((h, w, 1), np.float32) if ao_tex is r._white else channels("ao", slice(0, 1))
+        elif n in ("color", "display") and "color" not in aovs:
+            aovs["color"] = channels("color", slice(0, 3))
+        elif n == "depth":
+            aovs[n] = channels("g_depth", slice(0, 1))
+        elif n == "normal":
+            aovs[n] = channels("g_normal", slice(0, 3))
+        elif n == "albedo":
+            aovs[n] = channels("g_albedo", slice(0, 3))
+        elif n == "mask":
+            aovs[n] = mask()
     if k > 1:
-        # Visibility is the ratio of the downsampled sums, as a light-weighted mean.
-        wsum = box_down(weight, k)
-        vsum = box_down(di[:, :, 3:4], k)
         aovs = {n: box_down(a, k) for n, a in aovs.items()}
-        aovs["visibility"] = visibility(vsum, wsum, aovs["mask"])
-    aovs["display"] = _color.DisplayParams.for_scene(r.scene, settings).apply(aovs["color"])
-    return {n: np.ascontiguousarray(aovs[n], dtype=np.float32) for n in AOV_NAMES}
+        if "visibility" in want:
+            # Visibility is the ratio of the downsampled sums, as a light-weighted mean.
+            wsum = box_down(channels("l_shading", slice(3, 4)), k)
+            vsum = box_down(channels("l_direct", slice(3, 4)), k)
+            aovs["visibility"] = visibility(vsum, wsum, aovs["mask"])
+    if "display" in want:
+        aovs["display"] = _color.DisplayParams.for_scene(r.scene, settings).apply(aovs["color"])
+    return {n: aovs[n] for n in AOV_NAMES if n in names}
