@@ -6,6 +6,9 @@
 #include "common.glsl"
 #include "fullscreen.glsl"
 
+// 0: no material emits (the G-buffer has no emission target).
+#default EMISSION 1
+
 #if defined(FRAGMENT_SHADER)
 uniform sampler2D g_depth;
 uniform sampler2D g_kd;
@@ -46,7 +49,11 @@ void main() {
     vec3 kd = texelFetch(g_kd, px, 0).rgb;
     vec3 f0 = texelFetch(g_f0, px, 0).rgb;
     float ao = u_has_ao != 0 ? texelFetch(u_ao, px, 0).r : 1.0;
-    vec3 c = texelFetch(u_direct, px, 0).rgb + texelFetch(g_emission, px, 0).rgb + u_ambient * (kd + f0) * ao;
+    vec3 c = texelFetch(u_direct, px, 0).rgb;
+#if EMISSION
+    c += texelFetch(g_emission, px, 0).rgb;
+#endif
+    c += u_ambient * (kd + f0) * ao;
     o_color = vec4(c, 1.0);
 }
 #endif

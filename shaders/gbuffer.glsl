@@ -1,10 +1,14 @@
-// Pass 1: G-buffer. View depth (0 = no geometry), normal-mapped shading normal +
-// coverage, spec/gloss diffuse + roughness, F0 + metallic, smooth vertex normal,
-// camera-facing face normal, base colour and emission. The smooth normal's w is 1
-// on alpha-tested (cut-out) materials: sheets with no thickness, for GTAO.
+// Pass 1: G-buffer. View depth (0 = no geometry, so also the coverage), the
+// normal-mapped shading normal and the camera-facing face normal (octahedral, one
+// 16-bit target), spec/gloss diffuse + roughness, F0, smooth vertex normal, and
+// where asked for (rtcompare.gl.passes.gbuffer) emission and base colour. The smooth
+// normal's w is 1 on alpha-tested (cut-out) materials: sheets with no thickness, for GTAO.
 #include "common.glsl"
 
 #default CUTOUT 0
+// Output locations of the optional targets, -1 = not drawn (llvmpipe pays for every target).
+#default EMISSION_LOCATION -1
+#default ALBEDO_LOCATION -1
 // 1: a PointInstancer prototype drawn instanced (per-instance model and normal matrices).
 #default INSTANCED 0
 
@@ -44,13 +48,16 @@ in vec3 v_nrm;
 in vec2 v_uv;
 in vec4 v_tan;
 layout(location = 0) out float o_depth;
-layout(location = 1) out vec4 o_normal;
+layout(location = 1) out vec4 o_normals;
 layout(location = 2) out vec4 o_kd;
 layout(location = 3) out vec4 o_f0;
 layout(location = 4) out vec4 o_vnormal;
-layout(location = 5) out vec4 o_fnormal;
-layout(location = 6) out vec4 o_albedo;
-layout(location = 7) out vec4 o_emission;
+#if EMISSION_LOCATION >= 0
+layout(location = EMISSION_LOCATION) out vec4 o_emission;
+#endif
+#if ALBEDO_LOCATION >= 0
+layout(location = ALBEDO_LOCATION) out vec4 o_albedo;
+#endif
 
 void main() {
 #if CUTOUT
@@ -96,12 +103,15 @@ void main() {
     }
     float view_depth = -(u_view * vec4(v_pos, 1.0)).z;
     o_depth = view_depth;
-    o_normal = vec4(ns, 1.0);
+    o_normals = vec4(oct_encode(ns), oct_encode(fn));
     o_kd = vec4(kd, rough);
     o_f0 = vec4(f0, metallic);
     o_vnormal = vec4(n, float(CUTOUT));  // alpha-tested: a sheet, no thickness (gtao.glsl)
-    o_fnormal = vec4(fn, 0.0);
-    o_albedo = vec4(base, 1.0);
+#if EMISSION_LOCATION >= 0
     o_emission = vec4(emission, 0.0);
+#endif
+#if ALBEDO_LOCATION >= 0
+    o_albedo = vec4(base, 1.0);
+#endif
 }
 #endif

@@ -26,10 +26,9 @@
 #include "shadow_lookup.glsl"
 
 uniform sampler2D g_depth;
-uniform sampler2D g_normal;
+uniform sampler2D g_normals;   // octahedral (shading normal, face normal)
 uniform sampler2D g_kd;
 uniform sampler2D g_f0;
-uniform sampler2D g_fnormal;
 uniform sampler2D g_vnormal;
 uniform vec3 u_eye;
 uniform vec3 u_light_pos;
@@ -61,8 +60,9 @@ void main() {
     float depth = texelFetch(g_depth, px, 0).r;
     if (depth <= 0.0) discard;
     vec3 p = world_position(gl_FragCoord.xy, depth);
-    vec3 n = texelFetch(g_normal, px, 0).xyz;
-    vec3 fn = texelFetch(g_fnormal, px, 0).xyz;
+    vec4 normals = texelFetch(g_normals, px, 0);
+    vec3 n = oct_decode(normals.xy);
+    vec3 fn = oct_decode(normals.zw);
     vec4 kd_r = texelFetch(g_kd, px, 0);
     vec3 f0 = texelFetch(g_f0, px, 0).rgb;
 

@@ -11,9 +11,9 @@ Passes (timed with GPU timer queries, ms), one module each in :mod:`rtcompare.gl
 (this module keeps the resources and calls them in order in ``Renderer._render``):
 
 ``gbuffer``
-    position + view depth, normal-mapped shading normal, spec/gloss diffuse and
-    F0 (glTF conversion), roughness, smooth and face normals, base colour, emission;
-    alpha-tested cut-outs.
+    view depth, normal-mapped shading and face normals (packed), spec/gloss diffuse
+    and F0 (glTF conversion), roughness, smooth normal; emission and base colour
+    only when needed; alpha-tested cut-outs.
 ``shadow_maps``
     one float-distance map per emitter: sphere/disk/rect lights a cube map (six
     faces in a 3×2 atlas; every tap picks its face, so kernels cross face edges)
@@ -340,10 +340,9 @@ class Renderer:
             o.release()
         ctx = self.ctx
         f: dict[str, object] = {}
-        for name, comps, dtype in gbuffer.TARGETS:
+        for name, comps, dtype in gbuffer.TARGETS + gbuffer.OPTIONAL_TARGETS:
             f["g_" + name] = ctx.texture((w, h), comps, dtype=dtype)
-        f["g_zbuffer"] = ctx.depth_renderbuffer((w, h))
-        f["fbo_g"] = ctx.framebuffer([f["g_" + n] for n, _, _ in gbuffer.TARGETS], f["g_zbuffer"])
+        f["g_zbuffer"] = ctx.depth_renderbuffer((w, h))  # framebuffers: gbuffer.framebuffer
         f["l_shading"] = ctx.texture((w, h), 4, dtype="f4")
         f["l_direct"] = ctx.texture((w, h), 4, dtype="f4")
         f["fbo_l"] = ctx.framebuffer([f["l_shading"], f["l_direct"]])
@@ -576,8 +575,9 @@ class Renderer:
         ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
 
         # 1. G-buffer
+        optional = gbuffer.optional_targets(self.scene, albedo="albedo" in names)
         with timed("gbuffer"):
-            gbuffer.render(self, w, h, view, view_proj, eye)
+            gbuffer.render(self, w, h, view, view_proj, eye, optional)
 
         # 2. shadow maps
         technique = settings.shadows.technique if "shadows" in needs else "none"

@@ -1,6 +1,6 @@
 """The composite pass (``shaders/composite.glsl``).
 
-Reads ``g_depth, g_kd, g_f0, g_emission``, ``l_direct`` (:mod:`.lighting`), the AO
+Reads ``g_depth, g_kd, g_f0``, ``g_emission`` (when a material emits), ``l_direct`` (:mod:`.lighting`), the AO
 texture (:mod:`.ao`, or the renderer's white texture without AO) and the dome.
 Writes ``color``: direct + emission + ambient × (kd + F0) × AO, and the dome's
 radiance behind the geometry.
@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...settings import RenderSettings
+from . import gbuffer
 
 
 def ambient(scene, settings: RenderSettings) -> np.ndarray:
@@ -24,7 +25,7 @@ def ambient(scene, settings: RenderSettings) -> np.ndarray:
 def render(r, settings: RenderSettings, ao_tex, view_proj: np.ndarray, w: int, h: int) -> None:
     """Composite the frame into ``fbo_color``; ``ao_tex`` is the AO texture or ``r._white``."""
     f = r._frame
-    prog = r.programs.get("composite.glsl")
+    prog = r.programs.get("composite.glsl", EMISSION=int(gbuffer.emissive(r.scene)))
     fbo = f["fbo_color"]
     fbo.use()
     fbo.viewport = (0, 0, w, h)

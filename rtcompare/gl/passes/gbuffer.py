@@ -1,23 +1,51 @@
 """The G-buffer pass (``shaders/gbuffer.glsl``).
 
 Reads the uploaded vertex groups and their materials (textures bound per group).
-Writes ``fbo_g``: the targets of :data:`TARGETS` (``g_depth`` view depth,
-``g_normal`` normal-mapped shading normal + coverage in alpha, ``g_kd`` / ``g_f0``
-diffuse and F0 (glTF spec/gloss conversion), ``g_vnormal`` / ``g_fnormal`` smooth
-and face normals, ``g_albedo`` base colour, ``g_emission``) and the depth buffer
-``g_zbuffer``; alpha-tested cut-outs are discarded.
+Writes the targets of :data:`TARGETS` (``g_depth`` view depth, 0 = no geometry;
+``g_normals`` the normal-mapped shading normal and the camera-facing face normal,
+octahedral in one 16-bit normalised target; ``g_kd`` / ``g_f0`` diffuse +
+roughness and F0 (glTF spec/gloss conversion); ``g_vnormal`` the smooth normal),
+those of :data:`OPTIONAL_TARGETS` that the frame needs (``g_emission`` when a
+material emits, ``g_albedo`` base colour for the ``albedo`` AOV) and the depth
+buffer ``g_zbuffer``; alpha-tested cut-outs are discarded. On llvmpipe each target
+costs about 3 ms CPU at 512² (8 targets: 29 ms, 5: 18 ms, box_on_plane), so the
+normals are packed and the optional targets left out when unused.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-#: G-buffer targets: (name, components, dtype); the frame holds them as ``g_<name>``.
-TARGETS = (("depth", 1, "f4"), ("normal", 4, "f2"), ("kd", 4, "f2"), ("f0", 4, "f2"),
-           ("vnormal", 4, "f2"), ("fnormal", 4, "f2"), ("albedo", 4, "f2"), ("emission", 4, "f2"))
+from ...scene.model import Texture
+
+#: G-buffer targets always drawn: (name, components, dtype); the frame holds them as ``g_<name>``.
+#: ``nu2`` is RGBA16 normalised: the octahedral normals in [0, 1] (common.glsl ``oct_encode``).
+TARGETS = (("depth", 1, "f4"), ("normals", 4, "nu2"), ("kd", 4, "f2"), ("f0", 4, "f2"), ("vnormal", 4, "f2"))
+#: Targets drawn only when needed, at the locations after :data:`TARGETS`, in this order.
+OPTIONAL_TARGETS = (("emission", 4, "f2"), ("albedo", 4, "f2"))
 
 
-def render(r, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tuple) -> None:
+def emissive(scene) -> bool:
+    """Whether any material of ``scene`` emits (an emissive texture or a non-zero colour)."""
+    return any(isinstance(m.emissive_color, Texture) or any(float(c) > 0.0 for c in m.emissive_color) for m in scene.materials)
+
+
+def optional_targets(scene, albedo: bool) -> tuple[str, ...]:
+    """The names of :data:`OPTIONAL_TARGETS` a frame draws: emission if the scene emits, albedo if asked for."""
+    return tuple(n for n, _, _ in OPTIONAL_TARGETS if (n == "emission" and emissive(scene)) or (n == "albedo" and albedo))
+
+
+def framebuffer(r, optional: tuple[str, ...]):
+    """The G-buffer framebuffer with the ``optional`` targets after :data:`TARGETS` (made once per frame size)."""
+    f = r._frame
+    key = "fbo_g" + "".join("+" + n for n in optional)
+    if key not in f:
+        names = [n for n, _, _ in TARGETS] + list(optional)
+        f[key] = r.ctx.framebuffer([f["g_" + n] for n in names], f["g_zbuffer"])
+    return f[key]
+
+
+def render(r, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tuple, optional: tuple[str, ...] = ()) -> None:
     """Rasterise every group into the G-buffer.
 
     Parameters
@@ -29,18 +57,21 @@ def render(r, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tupl
         Camera view and projection × view matrices (row-major).
     eye : (3,) tuple of float
         Camera position, world metres.
+    optional : tuple of str
+        Names of :data:`OPTIONAL_TARGETS` to draw too (:func:`optional_targets`).
     """
     import moderngl
 
     ctx = r.ctx
-    fbo = r._frame["fbo_g"]
+    fbo = framebuffer(r, optional)
+    locations = {f"{n.upper()}_LOCATION": len(TARGETS) + optional.index(n) if n in optional else -1 for n, _, _ in OPTIONAL_TARGETS}
     fbo.use()
     fbo.viewport = (0, 0, w, h)
     fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
     ctx.enable(moderngl.DEPTH_TEST)
     for g in r._groups:
         mat = r.scene.materials[g.material]
-        prog = r.programs.get("gbuffer.glsl", TEX_FLAGS=r._tex_flags(mat), CUTOUT=int(mat.has_cutout), INSTANCED=int(g.inst is not None))
+        prog = r.programs.get("gbuffer.glsl", TEX_FLAGS=r._tex_flags(mat), CUTOUT=int(mat.has_cutout), INSTANCED=int(g.inst is not None), **locations)
         prog.set("u_view_proj", view_proj)
         prog.set("u_view", view)
         prog["u_eye"] = eye
