@@ -8,6 +8,10 @@
 
 // 0: no material emits (the G-buffer has no emission target).
 #default EMISSION 1
+// Defines, not uniforms: llvmpipe runs both sides of a branch, so the dome's
+// lat-long lookup (atan, asin, a texture fetch) would cost every pixel.
+#default DOME_TEXTURE 0
+#default HAS_AO 1
 
 #if defined(FRAGMENT_SHADER)
 uniform sampler2D g_depth;
@@ -16,9 +20,7 @@ uniform sampler2D g_f0;
 uniform sampler2D g_emission;
 uniform sampler2D u_direct;
 uniform sampler2D u_ao;
-uniform int u_has_ao;              // 0: AO technique none (AO = 1)
-uniform sampler2D u_dome;          // lat-long, rows flipped on upload
-uniform int u_has_dome_texture;
+uniform sampler2D u_dome;          // lat-long, rows flipped on upload (DOME_TEXTURE 1)
 uniform vec3 u_dome_radiance;      // multiplies the texture
 uniform mat3 u_light_from_world;   // dome orientation
 uniform vec3 u_ambient;            // La, W m^-2 sr^-1
@@ -27,8 +29,8 @@ uniform vec2 u_size;
 
 out vec4 o_color;
 
+#if DOME_TEXTURE
 vec3 dome(vec3 d) {
-    if (u_has_dome_texture == 0) return u_dome_radiance;
     vec3 l = normalize(u_light_from_world * d);
     // Lat-long as Storm and Mitsuba's envmap read it: top row +Y, u = 0 at -Z,
     // u = 0.25 at +X (the texture repeats in u).
@@ -36,19 +38,28 @@ vec3 dome(vec3 d) {
     float v = 0.5 + asin(clamp(l.y, -1.0, 1.0)) / PI;
     return u_dome_radiance * texture(u_dome, vec2(u, v)).rgb;
 }
+#endif
 
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
     if (texelFetch(g_depth, px, 0).r <= 0.0) {
+#if DOME_TEXTURE
         vec2 ndc = gl_FragCoord.xy / u_size * 2.0 - 1.0;
         vec4 a = u_inv_view_proj * vec4(ndc, -1.0, 1.0);
         vec4 b = u_inv_view_proj * vec4(ndc, 1.0, 1.0);
         o_color = vec4(dome(normalize(b.xyz / b.w - a.xyz / a.w)), 1.0);
+#else
+        o_color = vec4(u_dome_radiance, 1.0);
+#endif
         return;
     }
     vec3 kd = texelFetch(g_kd, px, 0).rgb;
     vec3 f0 = texelFetch(g_f0, px, 0).rgb;
-    float ao = u_has_ao != 0 ? texelFetch(u_ao, px, 0).r : 1.0;
+#if HAS_AO
+    float ao = texelFetch(u_ao, px, 0).r;
+#else
+    float ao = 1.0;  // AO technique none
+#endif
     vec3 c = texelFetch(u_direct, px, 0).rgb;
 #if EMISSION
     c += texelFetch(g_emission, px, 0).rgb;

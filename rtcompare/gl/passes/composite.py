@@ -25,7 +25,8 @@ def ambient(scene, settings: RenderSettings) -> np.ndarray:
 def render(r, settings: RenderSettings, ao_tex, view_proj: np.ndarray, w: int, h: int) -> None:
     """Composite the frame into ``fbo_color``; ``ao_tex`` is the AO texture or ``r._white``."""
     f = r._frame
-    prog = r.programs.get("composite.glsl", EMISSION=int(gbuffer.emissive(r.scene)))
+    prog = r.programs.get("composite.glsl", EMISSION=int(gbuffer.emissive(r.scene)), DOME_TEXTURE=int(r._dome_tex is not None),
+                          HAS_AO=int(ao_tex is not r._white))
     fbo = f["fbo_color"]
     fbo.use()
     fbo.viewport = (0, 0, w, h)
@@ -35,8 +36,6 @@ def render(r, settings: RenderSettings, ao_tex, view_proj: np.ndarray, w: int, h
         prog.bind_sampler(name, tex, unit)
     dome = r.scene.dome
     prog.bind_sampler("u_dome", r._dome_tex if r._dome_tex is not None else r._white, 6)
-    prog["u_has_dome_texture"] = int(r._dome_tex is not None)
-    prog["u_has_ao"] = int(ao_tex is not r._white)
     prog["u_dome_radiance"] = tuple(float(x) for x in (dome.radiance if dome is not None else (0.0, 0.0, 0.0)))
     prog.set("u_light_from_world", (dome.world_from_light.T if dome is not None else np.eye(3)).astype(np.float64))
     prog["u_ambient"] = tuple(float(x) for x in ambient(r.scene, settings))
