@@ -31,19 +31,17 @@ void basis(vec3 n, out vec3 t, out vec3 b) {
     b = vec3(c, s + n.y * n.y * a, -n.y);
 }
 
-// Octahedral unit-vector encoding (Cigolle et al. 2014): two numbers in [-1, 1],
-// stored in [0, 1] (x * 0.5 + 0.5) in a 16-bit normalised target, so that two
-// normals share one RGBA16 target, 3e-5 apart at most (a half float per
-// component is 5e-4): rtcompare.gl.passes.readback.oct_decode is the CPU side.
+// Octahedral unit-vector encoding (Cigolle et al. 2014): two numbers in [-1, 1]
+// for a unit vector, so that the G-buffer's face normal fits in two spare half-float
+// channels (about 5e-4 rad apart at most, as three half floats were).
 vec2 oct_encode(vec3 n) {
     n /= abs(n.x) + abs(n.y) + abs(n.z);
     vec2 p = n.xy;
     if (n.z < 0.0) p = (1.0 - abs(n.yx)) * vec2(n.x >= 0.0 ? 1.0 : -1.0, n.y >= 0.0 ? 1.0 : -1.0);
-    return p * 0.5 + 0.5;
+    return p;
 }
 
-vec3 oct_decode(vec2 e) {
-    vec2 p = e * 2.0 - 1.0;
+vec3 oct_decode(vec2 p) {
     vec3 n = vec3(p, 1.0 - abs(p.x) - abs(p.y));
     float t = max(-n.z, 0.0);
     n.xy -= vec2(n.x >= 0.0 ? t : -t, n.y >= 0.0 ? t : -t);

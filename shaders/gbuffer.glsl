@@ -1,8 +1,9 @@
 // Pass 1: G-buffer. View depth (0 = no geometry, so also the coverage), the
-// normal-mapped shading normal and the camera-facing face normal (octahedral, one
-// 16-bit target), spec/gloss diffuse + roughness, F0, smooth vertex normal, and
-// where asked for (rtcompare.gl.passes.gbuffer) emission and base colour. The smooth
-// normal's w is 1 on alpha-tested (cut-out) materials: sheets with no thickness, for GTAO.
+// normal-mapped shading normal, spec/gloss diffuse + roughness, F0, the smooth
+// vertex normal, the camera-facing face normal (octahedral, in the spare w of the
+// shading normal and F0 targets), and where asked for (rtcompare.gl.passes.gbuffer)
+// emission and base colour. The smooth normal's w is 1 on alpha-tested (cut-out)
+// materials: sheets with no thickness, for GTAO.
 #include "common.glsl"
 
 #default CUTOUT 0
@@ -48,7 +49,7 @@ in vec3 v_nrm;
 in vec2 v_uv;
 in vec4 v_tan;
 layout(location = 0) out float o_depth;
-layout(location = 1) out vec4 o_normals;
+layout(location = 1) out vec4 o_normal;
 layout(location = 2) out vec4 o_kd;
 layout(location = 3) out vec4 o_f0;
 layout(location = 4) out vec4 o_vnormal;
@@ -103,9 +104,10 @@ void main() {
     }
     float view_depth = -(u_view * vec4(v_pos, 1.0)).z;
     o_depth = view_depth;
-    o_normals = vec4(oct_encode(ns), oct_encode(fn));
+    vec2 fn_oct = oct_encode(fn);
+    o_normal = vec4(ns, fn_oct.x);
     o_kd = vec4(kd, rough);
-    o_f0 = vec4(f0, metallic);
+    o_f0 = vec4(f0, fn_oct.y);
     o_vnormal = vec4(n, float(CUTOUT));  // alpha-tested: a sheet, no thickness (gtao.glsl)
 #if EMISSION_LOCATION >= 0
     o_emission = vec4(emission, 0.0);

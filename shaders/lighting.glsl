@@ -26,9 +26,9 @@
 #include "shadow_lookup.glsl"
 
 uniform sampler2D g_depth;
-uniform sampler2D g_normals;   // octahedral (shading normal, face normal)
+uniform sampler2D g_normal;    // (shading normal, face normal octahedral x)
 uniform sampler2D g_kd;
-uniform sampler2D g_f0;
+uniform sampler2D g_f0;        // (F0, face normal octahedral y)
 uniform sampler2D g_vnormal;
 uniform vec3 u_eye;
 uniform vec3 u_light_pos;
@@ -60,11 +60,12 @@ void main() {
     float depth = texelFetch(g_depth, px, 0).r;
     if (depth <= 0.0) discard;
     vec3 p = world_position(gl_FragCoord.xy, depth);
-    vec4 normals = texelFetch(g_normals, px, 0);
-    vec3 n = oct_decode(normals.xy);
-    vec3 fn = oct_decode(normals.zw);
+    vec4 n_fx = texelFetch(g_normal, px, 0);
+    vec3 n = n_fx.xyz;
     vec4 kd_r = texelFetch(g_kd, px, 0);
-    vec3 f0 = texelFetch(g_f0, px, 0).rgb;
+    vec4 f0_fy = texelFetch(g_f0, px, 0);
+    vec3 f0 = f0_fy.rgb;
+    vec3 fn = oct_decode(vec2(n_fx.w, f0_fy.w));
 
     vec3 l;
     vec3 e;  // irradiance on a surface facing the light, W/m^2

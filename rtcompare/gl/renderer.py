@@ -11,7 +11,7 @@ Passes (timed with GPU timer queries, ms), one module each in :mod:`rtcompare.gl
 (this module keeps the resources and calls them in order in ``Renderer._render``):
 
 ``gbuffer``
-    view depth, normal-mapped shading and face normals (packed), spec/gloss diffuse
+    view depth, normal-mapped shading normal (the face normal packed beside), spec/gloss diffuse
     and F0 (glTF conversion), roughness, smooth normal; emission and base colour
     only when needed; alpha-tested cut-outs.
 ``shadow_maps``

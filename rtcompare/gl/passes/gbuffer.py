@@ -2,14 +2,14 @@
 
 Reads the uploaded vertex groups and their materials (textures bound per group).
 Writes the targets of :data:`TARGETS` (``g_depth`` view depth, 0 = no geometry;
-``g_normals`` the normal-mapped shading normal and the camera-facing face normal,
-octahedral in one 16-bit normalised target; ``g_kd`` / ``g_f0`` diffuse +
-roughness and F0 (glTF spec/gloss conversion); ``g_vnormal`` the smooth normal),
+``g_normal`` the normal-mapped shading normal; ``g_kd`` / ``g_f0`` diffuse +
+roughness and F0 (glTF spec/gloss conversion); ``g_vnormal`` the smooth normal;
+the camera-facing face normal octahedral in the w of ``g_normal`` and ``g_f0``),
 those of :data:`OPTIONAL_TARGETS` that the frame needs (``g_emission`` when a
 material emits, ``g_albedo`` base colour for the ``albedo`` AOV) and the depth
 buffer ``g_zbuffer``; alpha-tested cut-outs are discarded. On llvmpipe each target
-costs about 3 ms CPU at 512² (8 targets: 29 ms, 5: 18 ms, box_on_plane), so the
-normals are packed and the optional targets left out when unused.
+costs about 3 ms CPU at 512² (box_on_plane: 8 targets 29 ms, 1 target 8 ms), so the
+face normal rides in spare channels and the optional targets are left out when unused.
 """
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ import numpy as np
 from ...scene.model import Texture
 
 #: G-buffer targets always drawn: (name, components, dtype); the frame holds them as ``g_<name>``.
-#: ``nu2`` is RGBA16 normalised: the octahedral normals in [0, 1] (common.glsl ``oct_encode``).
-TARGETS = (("depth", 1, "f4"), ("normals", 4, "nu2"), ("kd", 4, "f2"), ("f0", 4, "f2"), ("vnormal", 4, "f2"))
+#: Half floats as before the packing: the shading normal's precision moves the sharpest
+#: highlights (GGX at the roughness floor) by whole percents.
+TARGETS = (("depth", 1, "f4"), ("normal", 4, "f2"), ("kd", 4, "f2"), ("f0", 4, "f2"), ("vnormal", 4, "f2"))
 #: Targets drawn only when needed, at the locations after :data:`TARGETS`, in this order.
 OPTIONAL_TARGETS = (("emission", 4, "f2"), ("albedo", 4, "f2"))
 

@@ -1,6 +1,6 @@
 """The per-light lighting pass (``shaders/lighting.glsl``, ``shadow_lookup.glsl``, ``light_accumulate.glsl``).
 
-Reads the G-buffer (``g_depth, g_normals, g_kd, g_f0, g_vnormal``) and
+Reads the G-buffer (``g_depth, g_normal, g_kd, g_f0, g_vnormal``) and
 each light's shadow map (:mod:`.shadow_maps`). One full-screen pass per emitter:
 normalised Blinn-Phong or GGX in the units of DESIGN.md × the shadow technique
 (hard, PCF, PCSS), blended additively into ``fbo_l`` = ``l_shading`` (unshadowed
@@ -120,7 +120,7 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         SPLIT=int(split),
     )
     r._set_camera(prog, r._cam_uniforms)
-    for unit, name in enumerate(("depth", "normals", "kd", "f0", "vnormal")):
+    for unit, name in enumerate(("depth", "normal", "kd", "f0", "vnormal")):
         prog.bind_sampler("g_" + name, f["g_" + name], unit)
     prog["u_eye"] = eye
     sd = settings.shading

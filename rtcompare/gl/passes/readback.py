@@ -1,6 +1,6 @@
 """Reading the AOVs back (CPU; no shader).
 
-Reads ``g_depth, g_normals, g_albedo``, ``l_shading, l_direct``, ``color`` and the AO
+Reads ``g_depth, g_normal, g_albedo``, ``l_shading, l_direct``, ``color`` and the AO
 texture, each only when an AOV the caller asked for needs it; returns those AOVs
 of :data:`~rtcompare.gl.constants.AOV_NAMES` as float32 (H, W, C) arrays, row 0 at
 the top, box-downsampled by the supersampling factor, with ``display`` from the one
@@ -21,20 +21,6 @@ def box_down(a: np.ndarray, k: int) -> np.ndarray:
     """(H, W, C) → (H/k, W/k, C) float32: the mean of each k × k block (H, W multiples of k)."""
     h, w, c = a.shape
     return a.reshape(h // k, k, w // k, k, c).mean(axis=(1, 3), dtype=np.float64).astype(np.float32)
-
-
-def oct_decode(e: np.ndarray) -> np.ndarray:
-    """(..., 2) octahedral codes in [0, 1] → (..., 3) float32 unit vectors (``oct_decode`` of ``shaders/common.glsl``)."""
-    e = np.asarray(e, dtype=np.float32)
-    x = e[..., 0] * np.float32(2.0) - np.float32(1.0)
-    y = e[..., 1] * np.float32(2.0) - np.float32(1.0)
-    z = np.float32(1.0) - np.abs(x) - np.abs(y)
-    t = np.maximum(-z, np.float32(0.0))
-    x -= np.where(x >= 0.0, t, -t)
-    y -= np.where(y >= 0.0, t, -t)
-    n = np.stack([x, y, z], axis=-1)
-    n /= np.sqrt(x * x + y * y + z * z)[..., None]
-    return n
 
 
 def visibility(direct_weight: np.ndarray, weight: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -73,9 +59,7 @@ def read_aovs(r, settings: RenderSettings, ao_tex, k: int, names=AOV_NAMES) -> d
         # One transfer per texture, flipped and converted on demand (one copy per AOV).
         if name not in raw:
             tex = ao_tex if name == "ao" else f[name]
-            # "nu2" (16-bit normalised) is read as its integers: channels() does not read it
-            a = np.frombuffer(tex.read(), dtype=np.uint16 if tex.dtype == "nu2" else tex.dtype)
-            raw[name] = a.reshape(h, w, tex.components)[::-1]
+            raw[name] = np.frombuffer(tex.read(), dtype=tex.dtype).reshape(h, w, tex.components)[::-1]
         return raw[name]
 
     def channels(name, sl):
@@ -102,7 +86,7 @@ def read_aovs(r, settings: RenderSettings, ao_tex, k: int, names=AOV_NAMES) -> d
         elif n == "depth":
             aovs[n] = channels("g_depth", slice(0, 1))
         elif n == "normal":
-            aovs[n] = oct_decode(texture("g_normals")[:, :, 0:2] * np.float32(1.0 / 65535.0))
+            aovs[n] = channels("g_normal", slice(0, 3))
         elif n == "albedo":
             aovs[n] = channels("g_albedo", slice(0, 3))
         elif n == "mask":
