@@ -294,6 +294,7 @@ def score_images(
     settings_digest: str = "",
     gl_timings: Mapping[str, float] | None = None,
     keep_maps: bool = False,
+    flip: bool = True,
 ) -> Score:
     """Score GL AOVs against a reference for one effect.
 
@@ -310,6 +311,9 @@ def score_images(
     gl_timings : dict, optional
     keep_maps : bool
         Keep the images, mask, SSIM map and error map in :attr:`Score.maps`.
+    flip : bool
+        Compute ꟻLIP for display-space effects (about 0.1 s a 256² image); False
+        leaves ``Score.flip`` None, for callers that read only SSIM and PSNR (the tuner).
 
     Returns
     -------
@@ -328,8 +332,8 @@ def score_images(
     filled = a if eff.mask == MASK_ALL else np.where(mask[:, :, None], a, b)
     ssim, smap = metrics.masked_ssim(filled, b, mask, data_range=eff.data_range, channel_axis=eff.channel_axis, full=True)
     psnr = metrics.masked_psnr(a, b, mask, data_range=eff.data_range, channel_axis=eff.channel_axis)
-    flip = fmap = None
-    if eff.space == SPACE_DISPLAY:
+    want_flip, flip, fmap = flip, None, None
+    if want_flip and eff.space == SPACE_DISPLAY:
         flip, fmap = metrics.masked_flip(filled, b, mask, data_range=eff.data_range, channel_axis=eff.channel_axis, full=True)
     maps = None
     if keep_maps:
@@ -854,8 +858,9 @@ class SceneScorer:
                 self.gl_warnings.append(w)
         return result
 
-    def score_job(self, job: RenderJob, *, keep_maps: bool = False, result: Any = None, skipped: list[Skipped] | None = None) -> tuple[list[Score], Any]:
-        """Render ``job`` (unless ``result`` is given) and score every pair it serves.
+    def score_job(self, job: RenderJob, *, keep_maps: bool = False, result: Any = None, skipped: list[Skipped] | None = None,
+                  flip: bool = True) -> tuple[list[Score], Any]:
+        """Render ``job`` (unless ``result`` is given) and score every pair it serves (``flip``: as :func:`score_images`).
 
         With a ``skipped`` list, a pair that cannot be scored (an empty mask; a
         GL result and reference that do not fit) is appended to it instead of
@@ -886,6 +891,7 @@ class SceneScorer:
                         settings_digest=job.digest,
                         gl_timings=getattr(result, "timings", {}),
                         keep_maps=keep_maps,
+                        flip=flip,
                     )
                 )
                 by_effect[eff.name] = scores[-1]

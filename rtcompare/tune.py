@@ -279,7 +279,8 @@ class Evaluator:
 
         settings = render_settings(self.effect.name, settings)
         job = RenderJob(settings, settings.digest(), ((self.effect, self.technique),))
-        return {sc.scene.name: sc.score_job(job)[0][0] for sc in self.scorers}
+        # The objectives are SSIM and PSNR (objective_values): no ꟻLIP (most of a display-space trial).
+        return {sc.scene.name: sc.score_job(job, flip=False)[0][0] for sc in self.scorers}
 
 
 def objective_values(scores: dict[str, Any], objectives: Sequence[str]) -> list[float]:

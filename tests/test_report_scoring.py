@@ -45,6 +45,27 @@ def test_reference_against_itself_is_ssim_one_psnr_inf(store):
         assert s.psnr == math.inf and s.identical, eff.name
 
 
+def test_flip_can_be_left_out_and_the_scorer_asks_only_for_the_scored_aovs(store, scene):
+    # flip=False (the tuner: SSIM/PSNR objectives) leaves Score.flip None, the rest unchanged.
+    aovs, refs = _gl_from_refs(store)
+    aovs["display"] = (aovs["display"] * 0.9).astype(np.float32)
+    with_flip = score_images(aovs, refs["color"], "full", DisplayParams())
+    without = score_images(aovs, refs["color"], "full", DisplayParams(), flip=False)
+    assert with_flip.flip > 0 and without.flip is None
+    assert (without.ssim, without.psnr) == (with_flip.ssim, with_flip.psnr)
+
+    class Asking(F.FakeRenderer):
+        def render(self, settings, width, height, *, aovs=None):
+            self.asked.append(tuple(aovs))
+            return super().render(settings, width, height)
+
+    r = Asking(scene)
+    r.open, r.asked = True, []
+    scorer = SceneScorer(scene, r, store)
+    scorer.score_pairs([(get_effect("ao"), get_effect("ao").technique("ssao"))], RenderSettings())
+    assert r.asked == [("ao", "mask")]
+
+
 def test_differences_outside_the_mask_do_not_count(store):
     aovs, refs = _gl_from_refs(store)
     ref = refs["visibility"]
