@@ -348,13 +348,42 @@ def make_storage(url: str) -> Any:
             raise TuneError(f"--storage {url!r}: folder {folder} does not exist")
     if parsed.get_backend_name() == "sqlite" and parsed.database in (None, "", ":memory:"):
         raise TuneError(f"--storage {url!r}: an in-memory database cannot be shared; name a file (sqlite:///study.db)")
+    sqlite = parsed.get_backend_name() == "sqlite"
     try:
-        return optuna.storages.RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 60}} if parsed.get_backend_name() == "sqlite" else None)
+        storage = optuna.storages.RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 60}} if sqlite else None)
+        if sqlite:
+            _serialise_sqlite_transactions(storage.engine)
+        return storage
     except (NoSuchModuleError, ModuleNotFoundError, ImportError) as exc:
         raise TuneError(f"--storage {_redact(url)}: no database driver for {parsed.drivername!r} ({exc}); e.g. pip install psycopg2-binary for PostgreSQL") from None
     except (SQLAlchemyError, OSError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise TuneError(f"--storage {_redact(url)}: cannot open the database ({first})") from None
+
+
+def _serialise_sqlite_transactions(engine: Any) -> None:
+    """Make every transaction on ``engine`` take SQLite's write lock when it begins.
+
+    Optuna pops a queued trial by reading its state and then writing RUNNING,
+    relying on ``SELECT ... FOR UPDATE``, which SQLite ignores: two processes
+    that read the same WAITING trial before either writes both run it, and the
+    second to finish fails with "Cannot tell a COMPLETE trial" (optuna#4002).
+    ``BEGIN IMMEDIATE`` turns each read-then-write into one critical section.
+    pysqlite's own implicit BEGIN is switched off so that it cannot start a
+    deferred transaction first (the SQLAlchemy recipe for pysqlite).
+    """
+    from sqlalchemy import event
+
+    @event.listens_for(engine, "connect")
+    def _no_implicit_begin(dbapi_connection, _record):  # noqa: ANN001 - SQLAlchemy callback
+        dbapi_connection.isolation_level = None
+
+    @event.listens_for(engine, "begin")
+    def _begin_immediate(conn):  # noqa: ANN001 - SQLAlchemy callback
+        conn.exec_driver_sql("BEGIN IMMEDIATE")
+
+    # connections pooled while RDBStorage created its tables predate the hooks
+    engine.dispose()
 
 
 def _redact(url: str) -> str:
@@ -376,17 +405,29 @@ def make_sampler(config: TuneConfig, worker: int = 0) -> Any:
     return optuna.samplers.TPESampler(seed=config.seed + worker, multivariate=True, constant_liar=config.workers > 1)
 
 
-def open_study(config: TuneConfig, worker: int = 0) -> Any:
-    """Create (or load) the study in its storage."""
+def open_study(config: TuneConfig, worker: int = 0) -> tuple[Any, bool]:
+    """Create (or load) the study in its storage.
+
+    Returns
+    -------
+    study : optuna.Study
+    created : bool
+        True for the one process that created the study. The storage decides
+        (a unique study name), so of two commands started at once on a new
+        study exactly one is the creator: only it queues the defaults' trial.
+    """
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage = make_storage(config.storage)
     directions = ["maximize"] * len(config.objectives)
+    sampler = make_sampler(config, worker)
     try:
-        study = optuna.create_study(storage=storage, study_name=config.study, sampler=make_sampler(config, worker), directions=directions, load_if_exists=True)
-    except ValueError as exc:  # an existing study with other directions
-        raise TuneError(f"--study {config.study}: {exc}") from None
+        study = optuna.create_study(storage=storage, study_name=config.study, sampler=sampler, directions=directions)
+        created = True
+    except optuna.exceptions.DuplicatedStudyError:
+        study = optuna.load_study(storage=storage, study_name=config.study, sampler=sampler)
+        created = False
     if list(study.directions) != [optuna.study.StudyDirection.MAXIMIZE] * len(directions):
         raise TuneError(f"--study {config.study}: exists in the storage with {len(study.directions)} objective(s); --metric {config.metric} needs {len(directions)} (choose another --study)")
     attrs = study.user_attrs
@@ -397,7 +438,7 @@ def open_study(config: TuneConfig, worker: int = 0) -> Any:
             raise TuneError(f"--study {config.study}: exists in the storage for {other}, not {mine} (choose another --study)")
     elif worker == 0:
         study.set_user_attr("config", mine | {"scenes": list(config.scenes)})
-    return study
+    return study, created
 
 
 # --------------------------------------------------------------------------- trials
@@ -460,7 +501,7 @@ def _split(total: int, workers: int) -> list[int]:
 
 def worker_main(config: TuneConfig, worker: int, n_trials: int) -> None:
     """One worker process: load the study, render the scenes, run ``n_trials`` trials."""
-    study = open_study(config, worker)
+    study, _ = open_study(config, worker)
     scenes = load_scenes(config.scenes, "--scenes", config.rig)
     effect, technique = _effect_technique(config)
     store = reference_store(config.resolution, config.references or None)
@@ -541,9 +582,9 @@ def run_tune(config: TuneConfig, out: Path, *, log: Callable[[str], None] = prin
         from .fsutil import make_dirs
 
         make_dirs(Path(config.storage[len("journal:"):]).parent, "--storage")
-    study = open_study(config)
+    study, created = open_study(config)
     before = len(study.trials)
-    if before == 0:
+    if created:
         study.enqueue_trial(base_values(params, base), user_attrs={"base": True})
     else:
         log(f"tune: resuming study {config.study!r} ({before} trials in {_redact(config.storage)})")

@@ -320,3 +320,52 @@ def test_two_objectives_list_the_pareto_front_and_plot_it(tmp_path, capsys):
     for t in summary["pareto"]:  # no front member is dominated by another
         assert not any(o["values"][0] >= t["values"][0] and o["values"][1] >= t["values"][1] and o["values"] != t["values"] for o in summary["pareto"])
     assert Path(f"{out.with_suffix('')}.pareto.png").is_file()
+
+
+_POP_WORKER = """
+import sys, time
+import optuna
+from rtcompare import tune
+optuna.logging.set_verbosity(optuna.logging.ERROR)
+study = optuna.load_study(study_name="q", storage=tune.make_storage(sys.argv[1]))
+start = float(sys.argv[2])
+while time.time() < start:
+    pass
+popped = []
+while (tid := study._pop_waiting_trial_id()) is not None:
+    popped.append(tid)
+print(" ".join(map(str, popped)))
+"""
+
+
+def test_sqlite_storage_hands_each_queued_trial_to_one_process_only(tmp_path):
+    """Four processes pop 40 queued trials from one SQLite study at the same instant: each trial once.
+
+    Without BEGIN IMMEDIATE this popped 47-52 trials (7-12 twice) in five of five runs here.
+    """
+    import time
+
+    import optuna
+
+    url = f"sqlite:///{tmp_path / 'q.db'}"
+    study = optuna.create_study(study_name="q", storage=tune.make_storage(url))
+    for i in range(40):
+        study.enqueue_trial({"x": i})
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    start = time.time() + 4.0  # all four imported and waiting before the first pop
+    procs = [subprocess.Popen([sys.executable, "-c", _POP_WORKER, url, str(start)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(4)]
+    popped = []
+    for p in procs:
+        out, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err
+        popped += [int(t) for t in out.split()]
+    assert len(popped) == 40 and len(set(popped)) == 40
+
+
+def test_of_two_commands_on_a_new_study_only_the_creator_queues_the_defaults(tmp_path):
+    config = tune.TuneConfig(effect="shadows", technique="pcss", scenes=("box_on_plane",), storage=f"sqlite:///{tmp_path / 'c.db'}", study="c")
+    first, created_first = tune.open_study(config)
+    second, created_second = tune.open_study(config)
+    assert (created_first, created_second) == (True, False)
+    assert second.study_name == first.study_name
