@@ -159,16 +159,22 @@ class UpdatePlan:
         return tuple(m for m in self.moves if m.lowered)
 
 
+#: The precision thresholds are stored at (``derive`` rounds to it): one unit of the
+#: last stored digit, the smallest change an update treats as a move.
+_SSIM_DIGITS, _PSNR_DIGITS = 6, 4
+ROUNDING = {"ssim": 10.0 ** -_SSIM_DIGITS, "psnr": 10.0 ** -_PSNR_DIGITS}
+
+
 def derive(m: Measured, *, margin_ssim: float = MARGIN_SSIM, margin_psnr: float = MARGIN_PSNR,
            date: str = "", commit: str = "") -> Threshold:
     """The threshold a measured score implies: score − margin (PSNR inf stays inf)."""
     if not (margin_ssim >= 0 and margin_psnr >= 0 and math.isfinite(margin_ssim) and math.isfinite(margin_psnr)):
         raise ThresholdsError(f"margins must be finite and >= 0 (got ssim {margin_ssim}, psnr {margin_psnr})")
     return Threshold(
-        min_ssim=round(m.ssim - margin_ssim, 6),
-        min_psnr=m.psnr if math.isinf(m.psnr) else round(m.psnr - margin_psnr, 4),
-        derived_ssim=round(m.ssim, 6),
-        derived_psnr=m.psnr if math.isinf(m.psnr) else round(m.psnr, 4),
+        min_ssim=round(m.ssim - margin_ssim, _SSIM_DIGITS),
+        min_psnr=m.psnr if math.isinf(m.psnr) else round(m.psnr - margin_psnr, _PSNR_DIGITS),
+        derived_ssim=round(m.ssim, _SSIM_DIGITS),
+        derived_psnr=m.psnr if math.isinf(m.psnr) else round(m.psnr, _PSNR_DIGITS),
         margin_ssim=margin_ssim,
         margin_psnr=margin_psnr,
         date=date,
@@ -211,7 +217,11 @@ def plan_update(current: Mapping[Key, Threshold], scores: Iterable[Measured], *,
         for metric in ("ssim", "psnr"):
             o = None if old is None else getattr(old, f"min_{metric}")
             n = getattr(new, f"min_{metric}")
-            if o is None or n != o:
+            if o is not None and abs(n - o) < 1.5 * ROUNDING[metric]:  # 1.5: a step in float arithmetic
+                # one step of the stored rounding is not a move: a score re-measured
+                # as 0.9517915 against 0.9517916 must neither "lower" nor churn the entry
+                new = dataclasses.replace(new, **{f"min_{metric}": o, f"derived_{metric}": getattr(old, f"derived_{metric}")})
+            elif o is None or n != o:
                 moves.append(Move(m.key, metric, o, n))
         if old is not None and old.min_ssim == new.min_ssim and old.min_psnr == new.min_psnr:
             continue  # unchanged: keep its provenance as it was

@@ -133,3 +133,19 @@ def test_committed_thresholds_have_no_max_flip_and_round_trip():
     table = th.load()
     assert table and all(t.max_flip is None for t in table.values())
     assert th.dumps(table) == text
+
+
+def test_a_rescore_one_rounding_step_below_is_neither_lowered_nor_rewritten():
+    """Scores re-measured 5e-7 lower (SSIM) or 5e-5 dB lower (PSNR) used to be refused as 'lowered by 0.0000'."""
+    key = ("s", "e", "t")
+    old = th.derive(th.Measured(*key, ssim=0.9517916, psnr=34.57830), date="2026-12-01", commit="abc")
+    plan = th.plan_update({key: old}, [th.Measured(*key, ssim=0.9517911, psnr=34.57825)], date="2026-12-15", commit="def")
+    assert plan.moves == () and plan.lowered == ()
+    assert plan.thresholds[key] == old  # provenance kept too
+    # a real drop of two steps is still a lowering
+    plan = th.plan_update({key: old}, [th.Measured(*key, ssim=0.9517896, psnr=34.5780)])
+    assert [m.metric for m in plan.lowered] == ["ssim", "psnr"]
+    # one metric within a step, the other raised: the raised one moves, the other keeps its old value
+    plan = th.plan_update({key: old}, [th.Measured(*key, ssim=0.9517912, psnr=35.0)])
+    assert [m.metric for m in plan.moves] == ["psnr"]
+    assert plan.thresholds[key].min_ssim == old.min_ssim and plan.thresholds[key].derived_ssim == old.derived_ssim
