@@ -18,6 +18,24 @@ SRGB_LINEAR_THRESHOLD = 0.0031308
 SRGB_ENCODED_THRESHOLD = 0.04045
 
 
+#: Linear ACEScg (AP1 primaries, ACES white ≈ D60) → linear Rec.709 / sRGB primaries (D65),
+#: with a Bradford chromatic adaptation; acts on column vectors (``rgb709 = M @ rgb_ap1``).
+#: Derived from the AP1 chromaticities of SMPTE ST 2065-1 / ACES S-2014-004 (ACEScg) and the
+#: ITU-R BT.709 primaries; the same numbers as colour-science's
+#: ``RGB_to_RGB(..., "ACEScg", "sRGB", "Bradford")`` and OCIO's ACES configs (rows sum to 1:
+#: white stays white). tests/test_color_spaces.py re-derives it from the chromaticities.
+ACESCG_TO_REC709 = (
+    (1.7050509927, -0.6217921207, -0.0832588720),
+    (-0.1302564175, 1.1408047366, -0.0105483191),
+    (-0.0240033568, -0.1289689761, 1.1529723329),
+)
+
+
+def acescg_to_rec709(rgb: np.ndarray) -> np.ndarray:
+    """(..., 3) linear ACEScg → (..., 3) linear Rec.709 (float64; out-of-gamut values may be negative)."""
+    return np.asarray(rgb, dtype=np.float64) @ np.asarray(ACESCG_TO_REC709).T
+
+
 def srgb_encode(linear: np.ndarray) -> np.ndarray:
     """Linear [0, 1] → sRGB-encoded [0, 1] (values are clipped to [0, 1] first)."""
     x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)

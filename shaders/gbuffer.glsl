@@ -7,6 +7,8 @@
 #default CUTOUT 0
 // 1: a PointInstancer prototype drawn instanced (per-instance model and normal matrices).
 #default INSTANCED 0
+// 1: the group carries per-vertex colours (Mesh.colors) that multiply the base colour.
+#default VERTEX_COLORS 0
 
 uniform mat4 u_view_proj;
 uniform mat4 u_view;
@@ -21,6 +23,10 @@ out vec3 v_pos;
 out vec3 v_nrm;
 out vec2 v_uv;
 out vec4 v_tan;
+#if VERTEX_COLORS
+in vec3 in_color;
+out vec3 v_color;
+#endif
 #include "instancing.glsl"
 void main() {
     v_pos = instance_position(in_position);
@@ -33,6 +39,9 @@ void main() {
     v_tan = in_tangent;
 #endif
     v_uv = in_uv;
+#if VERTEX_COLORS
+    v_color = in_color;
+#endif
     gl_Position = u_view_proj * vec4(v_pos, 1.0);
 }
 #endif
@@ -43,6 +52,9 @@ in vec3 v_pos;
 in vec3 v_nrm;
 in vec2 v_uv;
 in vec4 v_tan;
+#if VERTEX_COLORS
+in vec3 v_color;
+#endif
 layout(location = 0) out float o_depth;
 layout(location = 1) out vec4 o_normal;
 layout(location = 2) out vec4 o_kd;
@@ -78,6 +90,9 @@ void main() {
         }
     }
     vec3 base = has_tex(SLOT_DIFFUSE) ? tex(u_tex_diffuse, v_uv, SLOT_DIFFUSE).rgb : u_diffuse;
+#if VERTEX_COLORS
+    base *= v_color;  // Mesh.colors × the material's diffuse colour (constant or texel)
+#endif
     float metallic = clamp(has_tex(SLOT_METALLIC) ? tex(u_tex_metallic, v_uv, SLOT_METALLIC).r : u_metallic, 0.0, 1.0);
     float rough = clamp(has_tex(SLOT_ROUGHNESS) ? tex(u_tex_roughness, v_uv, SLOT_ROUGHNESS).r : u_roughness, 0.0, 1.0);
     vec3 emission = has_tex(SLOT_EMISSIVE) ? tex(u_tex_emissive, v_uv, SLOT_EMISSIVE).rgb : u_emissive;

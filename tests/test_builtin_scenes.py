@@ -1,4 +1,4 @@
-"""The six built-in scenes: committed files match the author script, and each is a sound test case."""
+"""The built-in scenes: committed files match the author script, and each is a sound test case."""
 
 from __future__ import annotations
 
@@ -238,3 +238,21 @@ def test_distant_sun_is_a_normalized_soft_sun_at_a_low_elevation():
     assert 20 <= elevation <= 50
     # Normalized in the file: intensity is the irradiance; radiance follows from the angle.
     assert sun.radiance[0] == pytest.approx(sun.irradiance[0] / (math.pi * math.sin(math.radians(sun.angle) / 2) ** 2))
+
+
+def test_instanced_looks_has_instancer_materialx_and_vertex_colours():
+    s = scene("instanced_looks")
+    by_name = {m.name.rsplit("/", 1)[-1]: m for m in s.meshes}
+    ball, block, ground = by_name["Ball"], by_name["Block"], by_name["Ground"]
+    # 9 copies on a ring + 1 in the middle, invisibleIds = [4] (a ball) hidden
+    assert (ball.instance_count, block.instance_count) == (4, 5)
+    mats = {m.name: m for m in s.materials}
+    brass, clay = mats["/MaterialX/Materials/Brass"], mats["/MaterialX/Materials/Clay"]
+    assert s.materials[ball.material] is brass and brass.metallic == 1.0 and brass.diffuse_color == pytest.approx((0.91, 0.72, 0.38))
+    assert s.materials[block.material] is clay and clay.roughness == pytest.approx(0.8)
+    # the ground's colour comes from its displayColor through a primvar reader: white factor × a warm-to-cool gradient
+    assert s.materials[ground.material].diffuse_color == (1.0, 1.0, 1.0)
+    assert ground.colors is not None and ball.colors is None
+    left, right = ground.colors[np.argmin(ground.positions[:, 0])], ground.colors[np.argmax(ground.positions[:, 0])]
+    assert left[0] > left[2] and right[2] > right[0]
+    assert ground.colors.mean() == pytest.approx(0.5, abs=0.02)  # the usual ground albedo on average

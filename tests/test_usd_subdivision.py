@@ -142,5 +142,6 @@ def test_builtin_scenes_have_no_subdivision_surfaces():
         text = builtin_path(name).read_text()
         assert text.count('subdivisionScheme = "none"') == text.count('def Mesh "'), name
         scene = load_scene(name)
-        assert not any(kind == "option" for kind, _, _ in scene.provenance), name
+        # (instanced_looks has a PointInstancer: its key carries the point_instancer option, not a level)
+        assert not any(kind == "option" and opt == "subdiv_level" for kind, opt, _ in scene.provenance), name
         assert scene.content_hash() == load_scene(name, subdiv_level=0).content_hash()

@@ -63,7 +63,8 @@ from .passes.shadow_maps import ShadowMap
 from .shaders import ProgramCache, ShaderError
 
 __all__ = ["AOV_NAMES", "PASS_NAMES", "SHARED_CONSTANTS", "SLOTS", "WRAPS", "MAP_KINDS", "LIGHT_KINDS",
-           "GLResult", "Renderer", "render_gl", "instance_attributes", "VERTEX_LAYOUT", "INSTANCE_LAYOUT"]
+           "GLResult", "Renderer", "render_gl", "instance_attributes", "VERTEX_LAYOUT", "INSTANCE_LAYOUT",
+           "COLOR_LAYOUT"]
 
 #: Per-vertex buffer layout of a group: (attribute, float count, meaning).
 VERTEX_LAYOUT = (("in_position", 3, "world/mesh position, m"), ("in_normal", 3, "smooth normal"),
@@ -71,6 +72,9 @@ VERTEX_LAYOUT = (("in_position", 3, "world/mesh position, m"), ("in_normal", 3, 
 #: Per-instance buffer layout of an instanced group (see :func:`instance_attributes`).
 INSTANCE_LAYOUT = (("in_model", 16, "world-from-mesh mat4, column-major"),
                    ("in_normal_matrix", 9, "inverse-transpose mat3, column-major"))
+#: Per-vertex colour buffer of a group whose meshes carry ``Mesh.colors`` (the VERTEX_COLORS
+#: define of gbuffer.glsl); a buffer of its own, so groups without colours keep their layout.
+COLOR_LAYOUT = (("in_color", 3, "base-colour factor, linear RGB"),)
 
 
 @dataclass(frozen=True)
@@ -110,6 +114,7 @@ class _Group:
     # and a per-instance buffer (model matrix, normal matrix), drawn with one instanced call.
     inst: object = None
     instance_count: int = 0
+    colors: object = None  # per-vertex colour buffer (COLOR_LAYOUT) when a mesh has Mesh.colors
 
 
 def instance_attributes(instances: np.ndarray) -> np.ndarray:
@@ -263,6 +268,10 @@ class Renderer:
             vbo = ctx.buffer(np.concatenate(verts).tobytes())
             ibo = ctx.buffer(np.concatenate(idx).tobytes())
             group = _Group(mat_index, vbo, ibo, ranges=ranges, bounds=np.asarray(bounds))
+            if any(mesh.colors is not None for mesh in meshes):
+                # a mesh of the group without colours multiplies by white
+                cols = [mesh.colors if mesh.colors is not None else np.ones((mesh.positions.shape[0], 3), np.float32) for mesh in meshes]
+                group.colors = ctx.buffer(np.concatenate(cols).astype(np.float32).tobytes())
             if is_instanced:
                 group.inst = ctx.buffer(instance_attributes(meshes[0].instances).tobytes())
                 group.instance_count = meshes[0].instance_count
@@ -392,6 +401,8 @@ class Renderer:
             layouts = [(group.vbo, VERTEX_LAYOUT, "")]
             if group.inst is not None:
                 layouts.append((group.inst, INSTANCE_LAYOUT, "/i"))
+            if group.colors is not None:
+                layouts.append((group.colors, COLOR_LAYOUT, ""))
             known = {name for _, layout, _ in layouts for name, _, _ in layout}
             missing = sorted(declared - known)
             if missing:

@@ -44,7 +44,9 @@ Conventions (verified by the tests in ``tests/test_reference_convert.py``)
   the map with green negated, because Mitsuba's normal-map frame is always right-handed while
   the Scene's bitangent follows +v (``_Builder._mesh_parts``). Cut-outs: ``mask`` with a binary,
   nearest-filtered opacity (opacity >= threshold), i.e. an alpha test, not a blend.
-  Every BSDF is ``twosided`` (both renderers shade back faces).
+  Every BSDF is ``twosided`` (both renderers shade back faces). ``Mesh.colors`` (vertex
+  colours) become the mesh's ``vertex_color`` attribute, premultiplied by the constant
+  diffuse colour, read as base_color by a ``mesh_attribute`` texture.
 - SphereLight → ``sphere`` + ``area`` (radiance as given; ``treat_as_point`` → ``point`` of
   intensity L·π·r²); DiskLight → ``disk``; RectLight → ``rectangle``; DistantLight with an
   angle → a far ``sphere`` emitter at distance D subtending the angle (radius D·sin(θ/2),
@@ -266,7 +268,7 @@ class _Builder:
 
     # ------------------------------------------------------------------ materials
 
-    def _bsdf(self, mat: Material, mirrored: bool = False) -> dict:
+    def _bsdf(self, mat: Material, mirrored: bool = False, vertex_colors: bool = False) -> dict:
         if mat.use_specular_workflow:
             spec = mat.specular_color
             if isinstance(spec, Texture):
@@ -281,7 +283,8 @@ class _Builder:
             metallic = self._scalar(mat.metallic)
         bsdf: dict = {
             "type": "principled",
-            "base_color": self._color(mat.diffuse_color),
+            # Mesh.colors, already multiplied by the constant diffuse colour (see _mesh)
+            "base_color": {"type": "mesh_attribute", "name": "vertex_color"} if vertex_colors else self._color(mat.diffuse_color),
             "metallic": metallic,
             "roughness": self._scalar(mat.roughness),
             "specular": specular,
@@ -347,13 +350,15 @@ class _Builder:
         m = self.scene.meshes[index]
         mat = self.scene.materials[m.material]
         props = mi.Properties()
-        props["bsdf"] = mi.load_dict(self._bsdf(mat, mirrored))
+        props["bsdf"] = mi.load_dict(self._bsdf(mat, mirrored, vertex_colors=m.colors is not None))
         positions, normals, uvs = m.positions, m.normals, m.uvs
+        colors = self._vertex_colors(m, mat)
         if bake:
             from ..scene.geometry import bake_instances
 
             positions, normals, faces = bake_instances(m.positions, m.normals, faces, m.instances)
             uvs = np.tile(m.uvs, (m.instance_count, 1)) if m.uvs is not None else None
+            colors = np.tile(colors, (m.instance_count, 1)) if colors is not None else None
         if emission and m.instances is not None and not bake:
             if self._emission(mat) is not None:
                 self.warnings.append(f"mesh {m.name}: emissive instanced mesh; Mitsuba shape groups hold no emitters, so it does not emit")
@@ -377,7 +382,25 @@ class _Builder:
         if has_uv:
             params["vertex_texcoords"] = mi.Float(np.ascontiguousarray(uvs, dtype=np.float32).reshape(-1))
         params.update()
+        if colors is not None:
+            mesh.add_attribute("vertex_color", 3, np.ascontiguousarray(colors, dtype=np.float32).reshape(-1).tolist())
         return mesh
+
+    def _vertex_colors(self, m, mat: Material):
+        """(N, 3) base colour per vertex: ``Mesh.colors`` × the constant diffuse colour, or None.
+
+        Mitsuba's ``mesh_attribute`` texture cannot be multiplied by another texture, so a
+        textured diffuse colour under vertex colours uses the texture's mean (with a warning;
+        the loader never makes this: a primvar reader replaces the diffuse input).
+        """
+        if m.colors is None:
+            return None
+        base = mat.diffuse_color
+        if isinstance(base, Texture):
+            mean = base.mean[:3] if base.mean.size >= 3 else np.repeat(base.mean[:1], 3)
+            self.warnings.append(f"mesh {m.name}: vertex colours over a textured diffuse colour; Mitsuba uses the texture's mean")
+            base = mean
+        return np.asarray(m.colors, dtype=np.float64) * np.asarray(base, dtype=np.float64)
 
     def _lights(self) -> dict:
         mi = self.mi

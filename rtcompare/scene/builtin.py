@@ -22,6 +22,7 @@ BUILTIN_SCENES: tuple[str, ...] = (
     "relief",
     "material_grid",
     "distant_sun",
+    "instanced_looks",
 )
 
 REPO_ROOT = Path(__file__).resolve().parents[2]

@@ -61,6 +61,10 @@ def _mesh_summary(mesh: Mesh) -> dict[str, Any]:
     if mesh.uvs is not None:
         uv = np.asarray(mesh.uvs, dtype=np.float64)
         out["uv_mean"] = _nums(uv.mean(axis=0))
+    if mesh.colors is not None:  # (absent without vertex colours: older fingerprints stay as they were)
+        col = np.asarray(mesh.colors, dtype=np.float64)
+        out["color_mean"] = _nums(col.mean(axis=0))
+        out["color_range"] = _nums(np.stack([col.min(axis=0), col.max(axis=0)]))
     if mesh.instances is not None:  # (absent for plain meshes: their fingerprints stay as they were)
         out["instances"] = int(mesh.instance_count)
         if mesh.instance_count:

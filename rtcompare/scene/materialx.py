@@ -24,7 +24,9 @@ Supported surface shaders and how they map
 
 An input is a constant or an ``image`` / ``tiledimage`` node (``uvtiling`` and
 ``uvoffset`` become the texture's ``st`` transform), possibly through a ``nodegraph``
-output. Anything else that is authored (another node, a coat's own specular, sheen,
+output; the base colour may also be a ``geompropvalue`` (the primvar it names becomes
+per-vertex colour, :attr:`~rtcompare.scene.model.Mesh.colors`, and the material's own
+factor white). Anything else that is authored (another node, a coat's own specular, sheen,
 subsurface, ...) is one warning per input, naming the material and the input.
 """
 
@@ -51,6 +53,10 @@ _HANDLED = {
     "open_pbr_surface": set(_OPEN_PBR) | {"geometry_normal", "specular_weight"},
     "UsdPreviewSurface": set(_PREVIEW) | {"normal", "useSpecularWorkflow", "specularColor"},
 }
+
+
+#: The base-colour input of each supported shader: the one a ``geompropvalue`` may feed.
+_COLOR_INPUTS = {"base_color", "diffuseColor"}
 
 
 def _mx():
@@ -149,6 +155,8 @@ class _Reader:
         if cat in ("image", "tiledimage") and kind != "normal":
             tex = self.image(node, name, kind)
             return tex if tex is not None else (default if default is None else _as(default, kind))
+        if cat == "geompropvalue" and name in _COLOR_INPUTS:
+            return (1.0, 1.0, 1.0)  # the primvar reaches the meshes as Mesh.colors (see color_primvar)
         self.warn(f"material {self.key}: input {name} reads a {cat} node, which is not supported; using the default")
         return default
 
@@ -162,8 +170,15 @@ class _Reader:
         if not path.is_file():
             self.warn(f"material {self.key}: input {name}: texture file {rel} not found (relative to {self.folder}); using the default")
             return None
-        cs = (file_inp.getColorSpace() or self.doc.getColorSpace() or "").lower()
-        color_space = "sRGB" if cs.startswith("srgb") else "raw" if cs.startswith("lin") or cs == "raw" else "auto"
+        from .textures import canonical_color_space
+
+        cs = file_inp.getActiveColorSpace() if hasattr(file_inp, "getActiveColorSpace") else ""
+        cs = cs or file_inp.getColorSpace() or self.doc.getColorSpace() or ""
+        color_space = canonical_color_space(cs)
+        if color_space is None:
+            self.warn(f"material {self.key}: texture {rel}: colour space {cs!r} is not supported "
+                      f"(sRGB, raw, ACEScg and their MaterialX/OCIO names are); decoded as auto")
+            color_space = "auto"
         channels = "rgb" if kind in ("color", "normal") else "r"
         tex = self.texture(str(path), channels=channels, color_space=color_space, scale=scale, bias=bias)
         tiling = node.getInputValue("uvtiling") if node.getCategory() == "tiledimage" else None
@@ -298,6 +313,41 @@ def material_inputs(documents, name: str, key: str, warn: Callable[[str], None],
     if normal is not None and not isinstance(normal, tuple):
         kw["normal"] = normal
     return {k: v for k, v in kw.items() if v is not None}
+
+
+def color_primvar(documents, name: str) -> tuple[str, tuple[float, float, float]] | None:
+    """(primvar name, default rgb) when material ``name``'s base colour is a ``geompropvalue``, else None.
+
+    The node's ``geomprop`` names the primvar (USD's usdMtlx reads it so); its ``default``
+    (0 when unauthored, as the node definition says) stands in where a gprim lacks it.
+    Errors are left to :func:`material_inputs`, which warns about them.
+    """
+    mx = _mx()
+    if mx is None:
+        return None
+    for document in [documents] if isinstance(documents, str) else list(documents):
+        doc = mx.createDocument()
+        try:
+            mx.readFromXmlFile(doc, str(document))
+        except (mx.ExceptionParseError, mx.ExceptionFileMissing):
+            continue
+        material = doc.getChild(name)
+        if material is None or material.getCategory() != "surfacematerial":
+            continue
+        shaders = mx.getShaderNodes(material)
+        if not shaders:
+            return None
+        r = _Reader(doc, Path(document).parent, name, lambda _msg: None, lambda *a, **k: None)
+        for inp_name in _COLOR_INPUTS:
+            inp = shaders[0].getInput(inp_name)
+            node = r.node_of(inp) if inp is not None else None
+            if node is not None and node.getCategory() == "geompropvalue":
+                prop = node.getInputValue("geomprop")
+                default = node.getInputValue("default")
+                rgb = _as(default, "color") if default is not None else (0.0, 0.0, 0.0)
+                return (str(prop) if prop else "", tuple(float(x) for x in rgb))
+        return None
+    return None
 
 
 def _tint(tex, tint):

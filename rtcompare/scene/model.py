@@ -92,8 +92,9 @@ class Texture:
     channels : str
         The UsdUVTexture output the material reads: ``"rgb"``, ``"r"``, ``"g"``,
         ``"b"`` or ``"a"``.
-    color_space : {"sRGB", "raw"}
-        How the file's values were decoded (sRGB → linear, or raw).
+    color_space : {"sRGB", "raw", "ACEScg"}
+        How the file's values were decoded (sRGB → linear, raw, or ACEScg → linear
+        Rec.709 primaries).
     wrap_s, wrap_t : {"repeat", "clamp", "mirror", "black"}
         Addressing outside [0, 1] (USD's ``useMetadata`` resolves to ``repeat``).
     uv_set : str
@@ -268,6 +269,13 @@ class Mesh:
         Mitsuba ``shapegroup`` + ``instance``). Winding is counter-clockwise in the
         mesh's space; a negative-determinant instance mirrors it (both renderers shade
         both sides).
+    colors : (N, 3) float32 or None
+        Per-vertex linear RGB factor of the base colour: the shaded base colour is
+        ``material.diffuse_color × colors`` (constant or texel), interpolated across
+        each triangle. Set when the material's diffuse colour reads a primvar
+        (``UsdPrimvarReader_float3`` / MaterialX ``geompropvalue``; the loader then makes
+        the material's own factor white) or a material-less mesh has a non-constant
+        ``displayColor``. None: no per-vertex factor (white).
     """
 
     name: str
@@ -279,6 +287,7 @@ class Mesh:
     tangents: np.ndarray | None = None
     double_sided: bool = False
     instances: np.ndarray | None = None
+    colors: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         pos = _frozen_array(self.positions, np.float32, (3,), f"mesh {self.name}: positions")
@@ -302,6 +311,13 @@ class Mesh:
             if tan.shape[0] != n:
                 raise ValueError(f"mesh {self.name}: {tan.shape[0]} tangents for {n} positions")
             object.__setattr__(self, "tangents", tan)
+        if self.colors is not None:
+            col = _frozen_array(self.colors, np.float32, (3,), f"mesh {self.name}: colors")
+            if col.shape[0] != n:
+                raise ValueError(f"mesh {self.name}: {col.shape[0]} colors for {n} positions")
+            if not np.isfinite(col).all():
+                raise ValueError(f"mesh {self.name}: colors contain NaN or inf")
+            object.__setattr__(self, "colors", col)
         object.__setattr__(self, "material", int(self.material))
         if self.instances is not None:
             inst = np.array(self.instances, dtype=np.float64)
@@ -798,8 +814,8 @@ def _hash_into(h, obj) -> None:
         for f in fields(obj):
             if f.name in ("name", "source"):
                 continue
-            if f.name == "instances" and obj.instances is None:
-                continue  # a plain mesh hashes as it did before instancing existed (format-1 keys)
+            if f.name in ("instances", "colors") and getattr(obj, f.name) is None:
+                continue  # a plain mesh hashes as it did before instancing / vertex colours existed (format-1 keys)
             _hash_into(h, getattr(obj, f.name))
     else:
         raise TypeError(f"cannot hash {type(obj).__name__}")

@@ -100,6 +100,7 @@ def describe(scene: Scene) -> dict:
                 "vertices": int(m.positions.shape[0]),
                 "material": scene.materials[m.material].name,
                 "uvs": m.uvs is not None,
+                "vertex_colors": m.colors is not None,
                 "double_sided": m.double_sided,
                 "instances": m.instance_count if m.instances is not None else None,
             }
@@ -131,6 +132,7 @@ def format_text(d: dict) -> str:
     lines.append(f"  meshes: {d['mesh_count']}, triangles: {d['triangle_count']}")
     for m in d["meshes"]:
         extra = ", uvs" if m["uvs"] else ""
+        extra += ", vertex colours" if m.get("vertex_colors") else ""
         extra += ", double-sided" if m["double_sided"] else ""
         if m.get("instances") is not None:
             extra += f", instanced x{m['instances']} (vertices stored once)"

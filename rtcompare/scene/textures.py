@@ -13,6 +13,12 @@ a 2-channel image is (L, L, L, A), a 3-channel image is (R, G, B, 1).
 ``raw`` keeps the stored values; ``auto`` (and an unauthored value) means sRGB for
 8-bit images with three or four channels and raw otherwise (single-channel
 masks, 16-bit and float images), which is the rule Hydra's image loader applies.
+``ACEScg`` (``acescg``, ``lin_ap1``, ``ACES - ACEScg``: from ``sourceColorSpace``, the
+file attribute's ``colorSpace`` metadata or a MaterialX ``colorspace``) is read raw and
+converted to linear Rec.709 primaries with :data:`rtcompare.color.ACESCG_TO_REC709`,
+negative (out-of-gamut) results clipped to 0; :func:`canonical_color_space` maps the
+MaterialX / OCIO names (``lin_rec709`` → raw, ``srgb_texture`` → sRGB, ...) and says
+None for a space it does not know (the loader warns and uses ``auto``).
 
 Size: a texture is held as float32 RGBA (16 bytes a texel, in the scene and again
 on the GPU), so an image with a side longer than :data:`MAX_TEXTURE_SIZE` is
@@ -32,12 +38,23 @@ from pathlib import Path
 
 import numpy as np
 
-from ..color import srgb_decode
+from ..color import acescg_to_rec709, srgb_decode
 from ..errors import ImageFileError
 from .model import Texture
 
 CHANNEL_OUTPUTS = {"r": (0,), "g": (1,), "b": (2,), "a": (3,), "rgb": (0, 1, 2), "rgba": (0, 1, 2, 3)}
-COLOR_SPACES = ("auto", "raw", "sRGB")
+COLOR_SPACES = ("auto", "raw", "sRGB", "ACEScg")
+#: Authored colour-space names (lower case, as USD, MaterialX and OCIO's ACES configs spell
+#: them) → the decoding used.
+_COLOR_SPACE_NAMES = {
+    **dict.fromkeys(("", "auto"), "auto"),
+    **dict.fromkeys(("raw", "lin_rec709", "lin_rec709_scene", "lin_srgb", "linear", "srgb_linear", "scene_linear",
+                     "data", "non-color", "utility - raw", "utility - linear - srgb", "utility - linear - rec.709",
+                     "linear rec.709 (srgb)"), "raw"),
+    **dict.fromkeys(("srgb", "srgb_texture", "srgb_rec709_scene", "srgb_rec709_display", "utility - srgb - texture",
+                     "srgb - texture", "srgb encoded rec.709 (srgb)"), "sRGB"),
+    **dict.fromkeys(("acescg", "lin_ap1", "lin_ap1_scene", "aces - acescg", "aces_acescg", "acescg (ap1)"), "ACEScg"),
+}
 #: Longest texture side kept, in texels; larger images are reduced while decoded.
 #: Images are scored at 512², so 2048 texels a side is 4× more than a texture filling
 #: the frame can show; 2048² float32 RGBA is 64 MB (4096² would be 256 MB, and 4 s of
@@ -62,12 +79,21 @@ def expand_to_rgba(encoded: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a[:, :, :4])
 
 
+def canonical_color_space(name: str | None) -> str | None:
+    """The decoding (one of :data:`COLOR_SPACES`) for an authored colour-space name; None if unknown.
+
+    Case and surrounding spaces are ignored: ``"ACES - ACEScg"``, ``"lin_ap1"`` → ``"ACEScg"``;
+    ``"lin_rec709"``, ``"raw"`` → ``"raw"``; ``"srgb_texture"`` → ``"sRGB"``; None or ``""`` → ``"auto"``.
+    """
+    return _COLOR_SPACE_NAMES.get(" ".join(str(name or "").split()).lower())
+
+
 def resolve_color_space(color_space: str, channels: int, eight_bit: bool) -> str:
-    """The effective colour space ("sRGB" or "raw") for an authored ``sourceColorSpace``.
+    """The effective colour space ("sRGB", "raw" or "ACEScg") for an authored ``sourceColorSpace``.
 
     ``auto`` is sRGB for 8-bit images with three or four channels, raw otherwise.
     """
-    if color_space in ("sRGB", "raw"):
+    if color_space in ("sRGB", "raw", "ACEScg"):
         return color_space
     return "sRGB" if channels >= 3 and eight_bit else "raw"
 
@@ -175,6 +201,10 @@ class TextureCache:
             rgba = expand_to_rgba(encoded)
             if cs == "sRGB":
                 rgba[:, :, :3] = srgb_decode(rgba[:, :, :3]).astype(np.float32)
+            elif cs == "ACEScg":
+                # Both renderers work in linear Rec.709: convert once; the gamut Rec.709
+                # lacks (negative components) is clipped, a base colour cannot be negative.
+                rgba[:, :, :3] = np.maximum(acescg_to_rec709(rgba[:, :, :3]), 0.0).astype(np.float32)
             rgba.setflags(write=False)
             self._decoded[key] = rgba
         return rgba, cs
@@ -216,7 +246,8 @@ class TextureCache:
         return tex
 
 
-__all__ = ["CHANNEL_OUTPUTS", "COLOR_SPACES", "TextureCache", "expand_to_rgba", "read_encoded", "resolve_color_space"]
+__all__ = ["CHANNEL_OUTPUTS", "COLOR_SPACES", "TextureCache", "canonical_color_space", "expand_to_rgba", "read_encoded",
+           "resolve_color_space"]
 
 
 def black_border(data: np.ndarray, wrap_s: str, wrap_t: str) -> tuple[np.ndarray, tuple[float, float, float, float]]:

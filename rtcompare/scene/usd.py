@@ -46,7 +46,12 @@ Conventions and choices (what a user may want to know):
   a warning and the input's fallback: the texture node's authored ``fallback``,
   else the surface input's authored value, else UsdPreviewSurface's default (a
   missing normal map means no normal map). Gprims without a material use their
-  constant ``displayColor`` when authored, else the UsdPreviewSurface defaults.
+  constant ``displayColor`` when authored (a varying one becomes per-vertex colour on a
+  white material), else the UsdPreviewSurface defaults. A ``UsdPrimvarReader_float3``
+  (float4, float) feeding ``diffuseColor`` — or a MaterialX ``geompropvalue`` feeding the
+  base colour — reads its primvar (any interpolation) into :attr:`Mesh.colors`, which
+  replaces the constant diffuse colour (the material's factor becomes white); a gprim
+  without that primvar gets the reader's ``fallback`` with a warning naming the prim.
   Material bindings on ``GeomSubset`` s split a mesh into one :class:`Mesh` per
   material. A NaN or infinite constant input is an error naming the material. A
   texture with a side over 2048 texels is reduced while decoded, with a warning
@@ -98,7 +103,7 @@ from .model import (
     SphereLight,
     Texture,
 )
-from .textures import TextureCache
+from .textures import TextureCache, canonical_color_space
 from .provenance import stage_provenance
 from . import subdivision
 
@@ -117,6 +122,12 @@ _SURFACE_INPUTS = {
 }
 _WRAP = {"repeat": "repeat", "clamp": "clamp", "mirror": "mirror", "black": "black", "useMetadata": "repeat"}
 _DEFAULT_MATERIAL = "<default>"
+_DEFAULT_DIFFUSE = (0.18, 0.18, 0.18)  # UsdPreviewSurface's diffuseColor default
+#: A material-less gprim with a non-constant displayColor: white, times the per-vertex colours.
+_DISPLAY_COLOR_MATERIAL = "<displayColor primvar>"
+#: Primvar readers whose value can be a diffuse colour (a float is replicated, a float4 drops w).
+_COLOR_READERS = ("UsdPrimvarReader_float3", "UsdPrimvarReader_float4", "UsdPrimvarReader_float",
+                  "UsdPrimvarReader_color3", "UsdPrimvarReader_color4")
 
 
 def _pxr():
@@ -169,6 +180,7 @@ class _Context:
     missing_assets: set[str] = field(default_factory=set)  # authored ones that did not resolve
     subdiv_level: int = DEFAULT_SUBDIV_LEVEL
     subdiv_normals_ignored: list[str] = field(default_factory=list)  # prims whose authored normals were dropped
+    color_readers: dict = field(default_factory=dict)  # material key -> (primvar name, fallback rgb) feeding its diffuse colour
 
     def warn(self, msg: str) -> None:
         if msg not in self.warnings:
@@ -444,14 +456,54 @@ def _material_key(ctx: _Context, pxr, prim, material_prim=None) -> int:
             v = pv.ComputeFlattened(ctx.time)
             if v is not None and len(v):
                 color = tuple(round(float(x), 6) for x in v[0])
-        if color is None:
-            key, src = _DEFAULT_MATERIAL, None
-        else:
+        if color is not None:
             key, src = f"<displayColor {color[0]:g} {color[1]:g} {color[2]:g}>", color
+        elif pv and pv.HasAuthoredValue():
+            # Hydra's fallback surface shows a varying displayColor per vertex.
+            key, src = _DISPLAY_COLOR_MATERIAL, (1.0, 1.0, 1.0)
+            ctx.color_readers[key] = ("displayColor", _DEFAULT_DIFFUSE)
+        else:
+            key, src = _DEFAULT_MATERIAL, None
     if key not in ctx.materials:
         ctx.materials[key] = len(ctx.material_prims)
         ctx.material_prims.append((key, src))
+        reader = _color_reader(ctx, pxr, key, src)
+        if reader is not None:
+            ctx.color_readers[key] = reader
     return ctx.materials[key]
+
+
+def _color_reader(ctx: _Context, pxr, key: str, src):
+    """(primvar name, fallback rgb) when material ``src``'s diffuse colour reads a primvar, else None.
+
+    UsdPreviewSurface: ``diffuseColor`` connected to a ``UsdPrimvarReader_float3`` (or
+    float4/float); the reader's value replaces the constant, and its ``fallback`` (default 0)
+    stands in on gprims without the primvar. MaterialX: ``base_color`` reading a
+    ``geompropvalue`` node (see :func:`rtcompare.scene.materialx.color_primvar`).
+    """
+    if isinstance(src, _MtlxSource):
+        from . import materialx
+
+        return materialx.color_primvar(src.documents, src.name)
+    if src is None or isinstance(src, tuple):
+        return None
+    mat = pxr.UsdShade.Material(src)
+    shader = mat.ComputeSurfaceSource()[0] if mat else None
+    if not shader or (shader.GetIdAttr().Get() or "") != "UsdPreviewSurface":
+        return None
+    inp = shader.GetInput("diffuseColor")
+    conn = _connected_output(pxr, inp) if inp else None
+    if conn is None:
+        return None
+    reader = conn[0]
+    if (reader.GetIdAttr().Get() or "") not in _COLOR_READERS:
+        return None
+    name = _input_value(ctx, reader.GetInput("varname"))
+    if not name:
+        ctx.warn(f"material {key}: {reader.GetPath()} has no varname; its fallback colour is used")
+    fb = _input_value(ctx, reader.GetInput("fallback"))
+    fallback = _as_kind(fb, "color") if fb is not None else (0.0, 0.0, 0.0)
+    return (str(name) if name else "", tuple(float(x) for x in fallback))
 
 
 def _check_finite(ctx: _Context, prim, name: str, arr: np.ndarray) -> None:
@@ -523,11 +575,25 @@ def _mesh(ctx: _Context, pxr, prim, subdiv: list[str], world: np.ndarray | None 
         scheme = "none"
     if scheme != "none":
         subdiv.append(path)
+    # Materials first: the primvars their diffuse colours read are refined with the mesh.
+    base = _material_key(ctx, pxr, prim)
+    subset_keys = []
+    for subset in pxr.UsdShade.MaterialBindingAPI(prim).GetMaterialBindSubsets():
+        mat, _ = pxr.UsdShade.MaterialBindingAPI(subset.GetPrim()).ComputeBoundMaterial(pxr.UsdShade.Tokens.full)
+        if not mat:
+            continue
+        if subset.GetElementTypeAttr().Get() != "face":
+            continue
+        ids = np.asarray(ctx.get(subset.GetIndicesAttr(), []), dtype=np.int64)
+        subset_keys.append((ids, _material_key(ctx, pxr, prim, mat.GetPrim())))
+    color_names = {ctx.color_readers[ctx.material_prims[k][0]][0] for k in [base] + [k for _, k in subset_keys]
+                   if ctx.material_prims[k][0] in ctx.color_readers}
+    colors = {n: _color_primvar(ctx, pxr, prim, n, len(points), len(counts), len(fvi)) for n in sorted(color_names) if n}
     refined = None
     if scheme != "none" and ctx.subdiv_level > 0:
-        refined = _subdivide(ctx, pxr, prim, mesh, scheme, points, counts, fvi)
+        refined = _subdivide(ctx, pxr, prim, mesh, scheme, points, counts, fvi, colors)
     if refined is not None:
-        cage, normals, uvs, uv_name = refined
+        cage, normals, uvs, uv_name, colors = refined
         points, counts, fvi, parent = cage.points, cage.counts, cage.indices, cage.parent
     else:
         parent = None
@@ -550,17 +616,22 @@ def _mesh(ctx: _Context, pxr, prim, subdiv: list[str], world: np.ndarray | None 
     if refined is None:
         normals, uv_name, uvs = _mesh_primvars(ctx, pxr, prim, mesh, n_points, n_faces, n_corners)
 
-    shared = all(a is None or a[1] in ("vertex", "varying") for a in (normals, uvs))
+    shared = all(a is None or a[1] in ("vertex", "varying") for a in (normals, uvs)) and all(
+        c is None or c[1] in ("vertex", "varying", "constant") for c in colors.values()
+    )
     if shared:
         pos = points
         idx = fvi[corners]
         nrm = normals[0][:n_points, :3] if normals is not None else None
         uv = uvs[0][:n_points, :2] if uvs is not None else None
+        vcol = {n: (np.broadcast_to(c[0][0], (n_points, 3)) if c[1] == "constant" else c[0][:n_points])
+                for n, c in colors.items() if c is not None}
     else:
         pos = points[fvi[corners]].reshape(-1, 3)
         idx = np.arange(corners.size, dtype=np.int64).reshape(-1, 3)
         nrm = _per_corner(normals[0], normals[1], fvi, corners, faces).reshape(-1, normals[0].shape[1])[:, :3] if normals is not None else None
         uv = _per_corner(uvs[0], uvs[1], fvi, corners, faces).reshape(-1, uvs[0].shape[1])[:, :2] if uvs is not None else None
+        vcol = {n: _per_corner(c[0], c[1], fvi, corners, faces).reshape(-1, 3) for n, c in colors.items() if c is not None}
 
     wpos = geometry.transform_points(world, pos)
     if nrm is not None:
@@ -578,24 +649,44 @@ def _mesh(ctx: _Context, pxr, prim, subdiv: list[str], world: np.ndarray | None 
     double_sided = bool(ctx.get(mesh.GetDoubleSidedAttr(), False))
 
     # Per-triangle material, from GeomSubsets with their own bindings.
-    base = _material_key(ctx, pxr, prim)
     tri_material = np.full(len(corners), base, dtype=np.int64)
-    for subset in pxr.UsdShade.MaterialBindingAPI(prim).GetMaterialBindSubsets():
-        mat, _ = pxr.UsdShade.MaterialBindingAPI(subset.GetPrim()).ComputeBoundMaterial(pxr.UsdShade.Tokens.full)
-        if not mat:
-            continue
-        if subset.GetElementTypeAttr().Get() != "face":
-            continue
-        ids = np.asarray(ctx.get(subset.GetIndicesAttr(), []), dtype=np.int64)
-        key = _material_key(ctx, pxr, prim, mat.GetPrim())
+    for ids, key in subset_keys:
         tri_material[np.isin(orig_faces, ids)] = key
 
     out = []
     for key in np.unique(tri_material):
         sel = tri_material == key
         name = path if len(np.unique(tri_material)) == 1 else f"{path}:{ctx.material_prims[key][0].rsplit('/', 1)[-1]}"
-        out.append(_make_mesh(ctx, name, wpos, wnrm, uv, idx[sel], int(key), double_sided))
+        col = _mesh_colors(ctx, path, ctx.material_prims[key][0], vcol, len(pos))
+        out.append(_make_mesh(ctx, name, wpos, wnrm, uv, idx[sel], int(key), double_sided, col))
     return out
+
+
+def _color_primvar(ctx: _Context, pxr, prim, name: str, n_points: int, n_faces: int, n_corners: int):
+    """A colour primvar as ``((K, 3) float64, interpolation)`` (a float replicated, a float4's w dropped), or None."""
+    pv = _primvar(ctx, pxr, prim, name, n_points, n_faces, n_corners)
+    if pv is None:
+        return None
+    values, interp = pv
+    if values.shape[1] not in (1, 3, 4):
+        ctx.warn(f"prim {prim.GetPath()}: primvar {name} has {values.shape[1]} components, a colour needs 1, 3 or 4; ignored")
+        return None
+    values = np.repeat(values, 3, axis=1) if values.shape[1] == 1 else values[:, :3]
+    _check_finite(ctx, prim, f"primvar {name} values", values)
+    return values, interp
+
+
+def _mesh_colors(ctx: _Context, path: str, material_key: str, vcol: dict, n: int):
+    """(n, 3) per-vertex colours for a mesh part whose material reads a primvar, else None."""
+    reader = ctx.color_readers.get(material_key)
+    if reader is None:
+        return None
+    name, fallback = reader
+    if name in vcol:
+        return vcol[name]
+    ctx.warn(f"prim {path}: material {material_key} reads primvar {name or '(no varname)'}, which the prim does not have; "
+             f"using the reader's fallback ({', '.join(f'{x:g}' for x in fallback)})")
+    return np.broadcast_to(np.asarray(fallback, dtype=np.float64), (n, 3))
 
 
 def _mesh_primvars(ctx: _Context, pxr, prim, mesh, n_points: int, n_faces: int, n_corners: int):
@@ -629,13 +720,14 @@ def _mesh_primvars(ctx: _Context, pxr, prim, mesh, n_points: int, n_faces: int, 
     return normals, uv_name, uvs
 
 
-def _subdivide(ctx: _Context, pxr, prim, mesh, scheme: str, points, counts, fvi):
+def _subdivide(ctx: _Context, pxr, prim, mesh, scheme: str, points, counts, fvi, colors=None):
     """Refine a subdivision surface ``ctx.subdiv_level`` times.
 
-    Returns ``(cage, normals, uvs, uv_name)`` with ``cage`` the refined
+    Returns ``(cage, normals, uvs, uv_name, colors)`` with ``cage`` the refined
     :class:`~rtcompare.scene.subdivision.Cage`, ``normals`` None (computed on the
     refined mesh: USD ignores authored normals on subdivision surfaces) and ``uvs`` the
-    refined texture coordinates as ``(values, interpolation)`` or None; None when the mesh
+    refined texture coordinates as ``(values, interpolation)`` or None, ``colors`` the
+    colour primvars (name → ``(values, interpolation)`` or None) refined alike; None when the mesh
     cannot be refined (a warning says why; it is drawn as its cage).
     """
     path = str(prim.GetPath())
@@ -663,40 +755,47 @@ def _subdivide(ctx: _Context, pxr, prim, mesh, scheme: str, points, counts, fvi)
     if scheme == "loop" and (counts != 3).any():
         ctx.warn(f"prim {path}: loop subdivision of non-triangle faces; they are fan-triangulated first")
     cage = subdivision.Cage(points, counts, fvi, creases=creases, corners=corners)
-    kind = None
-    if uvs is not None:
-        values, kind = uvs[0][:, :2], uvs[1]
-        if kind == "vertex":
-            cage.vertex_data.append(values[:n_points])
-        elif kind == "varying":
-            cage.varying_data.append(values[:n_points])
-        elif kind == "faceVarying":
-            cage.face_varying.append(values[:n_corners])
+    lists = {"vertex": cage.vertex_data, "varying": cage.varying_data, "faceVarying": cage.face_varying}
+    slots = []  # (list kind, position in it) per primvar refined with the surface
+    for pv in [uvs] + list((colors or {}).values()):
+        if pv is not None and pv[1] in lists:
+            lst = lists[pv[1]]
+            slots.append((pv[1], len(lst)))
+            lst.append(pv[0][: n_corners if pv[1] == "faceVarying" else n_points])
+        else:
+            slots.append(None)
     out = subdivision.refine(cage, scheme, ctx.subdiv_level, boundary)
+    done = {"vertex": out.vertex_data, "varying": out.varying_data, "faceVarying": out.face_varying}
+
+    def refined(pv, slot):
+        if pv is None:
+            return None
+        if slot is not None:
+            kind, i = slot
+            return done[kind][i], ("faceVarying" if kind == "faceVarying" else "vertex")
+        if pv[1] == "uniform":
+            return pv[0][:n_faces][out.parent], "uniform"
+        return pv  # constant
+
     if uvs is not None:
-        if kind == "vertex":
-            uvs = (out.vertex_data[0], "vertex")
-        elif kind == "varying":
-            uvs = (out.varying_data[0], "vertex")
-        elif kind == "faceVarying":
-            uvs = (out.face_varying[0], "faceVarying")
-        elif kind == "uniform":
-            uvs = (uvs[0][:n_faces, :2][out.parent], "uniform")
-    return out, None, uvs, uv_name
+        uvs = refined((uvs[0][:, :2], uvs[1]), slots[0])
+    new_colors = {n: refined(pv, slot) for (n, pv), slot in zip((colors or {}).items(), slots[1:])}
+    return out, None, uvs, uv_name, new_colors
 
 
-def _make_mesh(ctx, name, pos, nrm, uv, idx, material, double_sided) -> Mesh:
+def _make_mesh(ctx, name, pos, nrm, uv, idx, material, double_sided, colors=None) -> Mesh:
     used = np.unique(idx)
     if len(used) < len(pos):
         remap = np.full(len(pos), -1, dtype=np.int64)
         remap[used] = np.arange(len(used))
         pos, nrm = pos[used], nrm[used]
         uv = uv[used] if uv is not None else None
+        colors = colors[used] if colors is not None else None
         idx = remap[idx]
     tan = geometry.tangents(pos, nrm, uv, idx) if uv is not None else None
     if double_sided:
         ctx.double_sided.add(ctx.material_prims[material][0])
-    return Mesh(name, pos, nrm, idx, material=material, uvs=uv, tangents=tan, double_sided=double_sided)
+    return Mesh(name, pos, nrm, idx, material=material, uvs=uv, tangents=tan, double_sided=double_sided, colors=colors)
 
 
 def _uv_set_for(ctx: _Context, pxr, prim) -> str:
@@ -748,6 +847,14 @@ def _implicit(ctx: _Context, pxr, prim, world: np.ndarray | None = None) -> list
     mat = _material_key(ctx, pxr, prim)
     double_sided = bool(ctx.get(UsdGeom.Gprim(prim).GetDoubleSidedAttr(), False))
     m = shapes.make_mesh(path, g, world, material=mat, double_sided=double_sided)
+    reader = ctx.color_readers.get(ctx.material_prims[mat][0])
+    if reader is not None:
+        # Tessellated shapes have no vertices of their own: only a constant primvar applies.
+        pv = _color_primvar(ctx, pxr, prim, reader[0], 0, 0, 0) if reader[0] else None
+        const = {reader[0]: np.broadcast_to(pv[0][0], (len(m.positions), 3))} if pv is not None and pv[1] == "constant" else {}
+        if pv is not None and pv[1] != "constant":
+            ctx.warn(f"prim {path}: {pv[1]} primvar {reader[0]} on an implicit {prim.GetTypeName()}; using the reader's fallback")
+        m = dataclasses.replace(m, colors=_mesh_colors(ctx, path, ctx.material_prims[mat][0], const, len(m.positions)))
     if double_sided:
         ctx.double_sided.add(ctx.material_prims[mat][0])
     return [m]
@@ -983,6 +1090,10 @@ def _surface_input(ctx: _Context, pxr, key: str, name: str, kind: str, inp, defa
         return None if value is None or kind == "normal" else _as_kind(value, kind)
     tex_shader, output = conn
     tex_id = tex_shader.GetIdAttr().Get() or ""
+    if name == "diffuseColor" and tex_id in _COLOR_READERS:
+        # The reader's value replaces the constant: it reaches the meshes as Mesh.colors
+        # (ctx.color_readers), so the material's own factor is white.
+        return (1.0, 1.0, 1.0)
     if not tex_id.startswith("UsdUVTexture"):
         ctx.warn(f"material {key}: input {name} is connected to {tex_id or 'an unknown node'}; using its constant value")
         return None if authored is None or kind == "normal" else _as_kind(authored, kind)
@@ -1013,9 +1124,16 @@ def _texture_input(ctx: _Context, pxr, key: str, name: str, kind: str, tex, outp
     inputs = {n: _input_value(ctx, tex.GetInput(n)) for n in ("scale", "bias", "fallback", "sourceColorSpace", "wrapS", "wrapT")}
     scale = tuple(inputs["scale"]) if inputs["scale"] is not None else (1.0, 1.0, 1.0, 1.0)
     bias = tuple(inputs["bias"]) if inputs["bias"] is not None else (0.0, 0.0, 0.0, 0.0)
-    color_space = str(inputs["sourceColorSpace"] or "auto")
-    if color_space not in ("auto", "raw", "sRGB"):
-        ctx.warn(f"material {key}: texture {tex.GetPath()}: unknown sourceColorSpace {color_space!r}; using auto")
+    authored_space = str(inputs["sourceColorSpace"] or "auto")
+    color_space = canonical_color_space(authored_space)
+    file_attr = tex.GetInput("file").GetAttr() if tex.GetInput("file") else None
+    if color_space == "auto" and file_attr is not None and file_attr.HasColorSpace():
+        # The asset's colorSpace metadata speaks where sourceColorSpace leaves it to 'auto'.
+        authored_space = str(file_attr.GetColorSpace())
+        color_space = canonical_color_space(authored_space)
+    if color_space is None:
+        ctx.warn(f"material {key}: texture {tex.GetPath()}: colour space {authored_space!r} is not supported "
+                 f"(sRGB, raw, ACEScg and their MaterialX/OCIO names are); decoded as auto")
         color_space = "auto"
     wraps = []
     for w in ("wrapS", "wrapT"):
