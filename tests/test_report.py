@@ -94,7 +94,9 @@ def test_names_and_warnings_are_escaped(report):
     out, _, _ = report
     for page in ("index.html", "scenes/alpha.html", "scenes/b_c.html"):
         html = (out / page).read_text(encoding="utf-8")
-        assert "<script" not in html, page
+        # the only script is the compare viewer's own file (scene pages); none from a scene name or warning
+        scripts = re.findall(r"<script[^>]*>", html)
+        assert scripts == (['<script src="../assets/viewer.js">'] if page.startswith("scenes/") else []), page
         assert "<c>" not in html
     index = (out / "index.html").read_text(encoding="utf-8")
     assert "&lt;script&gt;alert(&#39;x&#39;)&lt;/script&gt;" in index
@@ -276,5 +278,9 @@ def test_rerun_removes_pictures_of_the_previous_report(tmp_path):
     assert (out / "notes.txt").read_text() == "mine"
     html = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
     linked = {(out / "scenes" / s).resolve() for s in _img_srcs(html)}
+    linked |= {(out / s).resolve() for s in _img_srcs((out / "index.html").read_text(encoding="utf-8"))}  # the thumbnails
     on_disk = {p.resolve() for p in (out / "img" / "alpha").glob("*.png")}
     assert on_disk <= linked
+    # the compare viewer's data scripts: every one on disk is named by the page, every one named is there
+    named = {(out / "scenes" / ".." / s).resolve() for s in re.findall(r'data-(?:gl|ref|ssim)="([^"]+)"', html)}
+    assert {p.resolve() for p in (out / "img" / "alpha").glob("*.js")} == named

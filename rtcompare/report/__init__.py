@@ -1,10 +1,12 @@
 """The HTML quality report: every scene × effect × technique, with images, heatmaps and plots.
 
 :func:`build_report` runs the scoring (:mod:`.pipeline`) and writes the folder
-(:mod:`.html`): ``index.html`` (summary tables and bar charts), one page per
-scene under ``scenes/`` (GL image, reference, error heatmap and SSIM map per
-technique, GL timings, reference cost, warnings), ``report.json`` and
-``summary.md``. The folder is self-contained (relative links, no network).
+(:mod:`.html`): ``index.html`` (scenes at a glance, changes since a baseline,
+summary tables, bar charts, the run history), one page per scene under
+``scenes/`` (the compare viewer of :mod:`.viewer`: GL image, reference, error
+heatmap, SSIM and ꟻLIP maps per technique, GL timings, reference cost,
+warnings), ``report.json`` and ``summary.md``. The folder is self-contained
+(relative links, no network).
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ def build_report(
     progress: bool = True,
     compare_profile: RenderSettings | None = None,
     compare_source: str = "",
+    baseline: Any = None,
+    history: str | Path | None = None,
 ) -> ReportData:
     """Score and write a report folder; returns what it showed.
 
@@ -58,6 +62,10 @@ def build_report(
     compare_profile : RenderSettings, optional
         Score everything again with this profile too and add the "tuned vs
         defaults" section (:mod:`.compare`); ``compare_source`` names its file.
+    baseline : .changes.Baseline, optional
+        An earlier report: adds Δ per cell and the "changes" list (``data.changes``).
+    history : path, optional
+        ``history.jsonl`` to append this run to (capped); the index plots it. None: no history.
     """
     from .html import write_report
 
@@ -78,5 +86,13 @@ def build_report(
 
         compare = compare_profiles(data, specs, compare_profile, compare_source or "compare profile", store=store,
                                    load_scene=load_scene, renderer_factory=renderer_factory, effects=effects)
+    from . import changes as ch
+
+    if baseline is not None:
+        data.changes = ch.compare_to_baseline(data.scores, baseline)
+    if history is not None:
+        data.history = ch.with_entry(Path(history), ch.history_entry(data))
     write_report(data, out, compare=compare)
+    if history is not None:  # after the report, so a failed write leaves no line for a report that is not there
+        ch.write_history(Path(history), data.history)
     return data

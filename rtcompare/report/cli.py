@@ -7,6 +7,8 @@ import sys
 import time
 
 from ..cli_options import add_rig_argument, add_subdiv_level_argument, parse_rig
+from .changes import HISTORY_CAP, HISTORY_NAME, parse_delta
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -30,7 +32,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_rig_argument(p)
     add_subdiv_level_argument(p)
-    p.add_argument("--check-browser", action="store_true", help="afterwards, open every page in headless Chromium and fail if an image or script did not load")
+    p.add_argument("--check-browser", action="store_true", help="afterwards, open every page in headless Chromium and fail if an image or script did not load, and drive the compare viewer of each scene page (keys, zoom, pixel readout)")
+    p.add_argument("--baseline", metavar="FILE", help="an earlier report.json to compare with: Δ SSIM per cell and a 'changes' list (default: the report in DIR that this run replaces, else the newest */report.json beside DIR)")
+    p.add_argument("--no-baseline", action="store_true", help="compare with no earlier report")
+    p.add_argument("--fail-on-regression", metavar="DELTA", type=parse_delta, help="exit status 1, naming each cell, when a cell's SSIM dropped by more than DELTA against the baseline")
+    p.add_argument("--history", metavar="FILE", help=f"run history the index plots, one JSON line per run, the last {HISTORY_CAP} kept (default: {HISTORY_NAME} beside DIR, i.e. reports/{HISTORY_NAME})")
     p.set_defaults(func=run)
 
 
@@ -49,8 +55,11 @@ def run(args: argparse.Namespace) -> int:
     compare = RenderSettings.load(args.compare_profile) if args.compare_profile else None
     loader = scoring.with_rig(scoring.default_scene_loader(), parse_rig(args.rig))
     loader = scoring.with_subdiv_level(loader, args.subdiv_level)
+    baseline = _baseline(args, out)
+    history = Path(args.history) if args.history else out.parent / HISTORY_NAME
     data = build_report(args.scenes or None, out, profile, profile_source=args.profile or "defaults", store=store, progress=not args.no_progress,
-                        load_scene=loader, compare_profile=compare, compare_source=args.compare_profile or "")
+                        load_scene=loader, compare_profile=compare, compare_source=args.compare_profile or "",
+                        baseline=baseline, history=history)
     n_scored = sum(1 for s in data.scenes if not s.skipped)
     print(f"rtcompare: wrote {out / 'index.html'} ({len(data.scores)} scores, {n_scored} scene(s)) in {time.perf_counter() - t0:.1f} s")
     status = 0
@@ -58,19 +67,63 @@ def run(args: argparse.Namespace) -> int:
         for line in scoring.summary_lines(data.skipped, len(data.scores), what="report"):
             print(line, file=sys.stderr)
         status = 1
+    if data.changes is not None:
+        cs = data.changes
+        print(f"changes since {cs.baseline.path} ({cs.baseline.created}): {len(cs.changes)} outside noise, {cs.n_noise} within noise"
+              + (f", {len(cs.added)} new, {len(cs.removed)} gone" if cs.added or cs.removed else ""))
+        for d in cs.changes:
+            print(f"  {d.key}: SSIM {d.old:.4f} -> {d.new:.4f} ({d.d:+.4f}, {'up' if d.d > 0 else 'DOWN'})")
+    if args.fail_on_regression is not None:
+        if data.changes is None:
+            print("rtcompare: --fail-on-regression: no baseline report to compare with; nothing checked", file=sys.stderr)
+        else:
+            worse = data.changes.regressions(args.fail_on_regression)
+            for d in worse:
+                print(f"regression: {d.key}: SSIM {d.old:.4f} -> {d.new:.4f} (dropped {d.old - d.new:.4f} > {args.fail_on_regression:g})", file=sys.stderr)
+            if worse:
+                print(f"rtcompare: {len(worse)} cell(s) dropped by more than {args.fail_on_regression:g} SSIM against {data.changes.baseline.path}", file=sys.stderr)
+                status = 1
     if args.check_browser:
-        from .browser import check_page
+        from .browser import check_page, check_viewer
 
         pages = [out / "index.html"] + sorted((out / "scenes").glob("*.html"))
         bad = 0
         for page in pages:
             r = check_page(page, screenshot=out / "screenshots" / f"{page.stem}.png")
-            status = "ok" if r.ok else "FAILED"
-            print(f"browser: {page.relative_to(out)}: {len(r.images)} images, {status}")
+            verdict = "ok" if r.ok else "FAILED"
+            print(f"browser: {page.relative_to(out)}: {len(r.images)} images, {verdict}")
             for src in r.broken_images:
                 print(f"  image did not load: {src}")
             for e in r.console_errors:
                 print(f"  {e}")
             bad += not r.ok
+            if page.parent.name == "scenes":
+                v = check_viewer(page)
+                print(f"browser: {page.relative_to(out)}: compare viewer ({v.summary}), {'ok' if v.ok else 'FAILED'}")
+                for problem in v.problems:
+                    print(f"  {problem}")
+                bad += not v.ok
         return 1 if bad else status
     return status
+
+
+def _baseline(args: argparse.Namespace, out):
+    """The baseline to compare with: --baseline (bad file: exit 2), else the previous report if one reads."""
+    from .changes import BaselineError, default_baseline, load_baseline
+
+    if args.baseline and args.no_baseline:
+        from ..errors import RtcompareError
+
+        raise RtcompareError("--baseline and --no-baseline: give one of them")
+    if args.baseline:
+        return load_baseline(args.baseline)
+    if args.no_baseline:
+        return None
+    found = default_baseline(out)
+    if found is None:
+        return None
+    try:
+        return load_baseline(found)
+    except BaselineError as exc:  # not the user's input: say so and go on without
+        print(f"rtcompare: previous report not used as baseline: {exc}", file=sys.stderr)
+        return None

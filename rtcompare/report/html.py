@@ -17,7 +17,7 @@ from typing import Any
 
 from .. import __version__
 from ..fsutil import make_dirs, write_text
-from . import images, plots
+from . import images, plots, viewer
 from .pipeline import IMG_DIR, ReportData, SceneReport
 
 CHART_DIR = "charts"
@@ -92,15 +92,25 @@ def write_report(data: ReportData, out: Path, compare: Any = None) -> dict[str, 
         images.write_png_fast(out / IMG_DIR / f"colorbar_{cmap}.png", images.colorbar_strip(cmap))
 
     summary = summary_tables(data)
+    glance = at_a_glance(data, out)
+    from markupsafe import Markup
+
+    from .changes import history_svg
+
+    history = [{"effect": eff, "svg": Markup(svg)} for eff in data.effects if (svg := history_svg(eff.name, data.history))]
+    viewer.write_assets(out)
     common = dict(data=data, version=__version__, error_cmap=images.ERROR_CMAP, ssim_cmap=images.SSIM_CMAP, ssim_min=images.SSIM_MIN, flip_cmap=images.FLIP_CMAP)
-    index = env.get_template("index.html.j2").render(charts=charts, summary=summary, root="", compare=compare, **common)
+    index = env.get_template("index.html.j2").render(charts=charts, summary=summary, glance=glance, history=history, root="", compare=compare,
+                                                      slugs={sc.name: sc.slug for sc in data.scenes}, **common)
     write_text(out / "index.html", index)
     for sc in data.scenes:
         if sc.skipped:
             continue
-        page = env.get_template("scene.html.j2").render(scene=sc, timing_columns=timing_columns(sc), root="../", **common)
+        page = env.get_template("scene.html.j2").render(scene=sc, timing_columns=timing_columns(sc), root="../", modes=viewer.MODES, **common)
         write_text(out / "scenes" / f"{sc.slug}.html", page)
     doc = report_json(data)
+    if data.changes is not None:
+        doc["baseline"] = data.changes.to_dict()
     md = summary_markdown(data)
     if compare is not None:
         from .compare import markdown
@@ -120,6 +130,8 @@ def prune(out: Path, data: ReportData, charts: list[dict[str, Any]]) -> list[Pat
     and ``charts/``, ``*.html`` under ``scenes/``. Returns what was removed.
     """
     keep = {out / IMG_DIR / f"colorbar_{c}.png" for c in (images.ERROR_CMAP, images.SSIM_CMAP, images.FLIP_CMAP)}
+    keep |= {out / p for sc in data.scenes for p in thumbnail_paths(sc).values()}
+    keep |= {out / p for p in viewer.data_paths(data)}
     keep |= {out / ch["png"] for ch in charts}
     for sc in data.scenes:
         if sc.skipped:
@@ -129,7 +141,7 @@ def prune(out: Path, data: ReportData, charts: list[dict[str, Any]]) -> list[Pat
             for r in sec.rows:
                 keep |= {out / p for p in (r.gl_png, r.ref_png, r.err_png, r.ssim_png, r.flip_png) if p}
     removed = []
-    for sub, pattern in ((IMG_DIR, "*.png"), (CHART_DIR, "*.png"), ("scenes", "*.html")):
+    for sub, pattern in ((IMG_DIR, "*.png"), (IMG_DIR, "*.js"), (CHART_DIR, "*.png"), ("scenes", "*.html")):
         for f in sorted((out / sub).rglob(pattern)):
             if f.is_file() and f not in keep:
                 f.unlink()
@@ -138,6 +150,65 @@ def prune(out: Path, data: ReportData, charts: list[dict[str, Any]]) -> list[Pat
         if d.is_dir() and not any(d.iterdir()):
             d.rmdir()
     return removed
+
+
+#: Longest side of the index's thumbnails, pixels.
+THUMB_PX = 160
+
+
+def _glance_rows(sc: SceneReport) -> dict[str, Any]:
+    """The rows the thumbnails show: the ``full`` effect's ``default`` (else its first scored) row."""
+    sec = next((s for s in sc.effects if s.effect.name == "full"), None) or next((s for s in sc.effects if s.scored), None)
+    if sec is None or not sec.scored:
+        return {}
+    row = next((r for r in sec.scored if r.technique == "default"), sec.scored[0])
+    return {"gl": row.gl_png, "ref": row.ref_png, "flip": row.flip_png or row.err_png, "effect": sec.effect.name, "technique": row.technique,
+            "third": "ꟻLIP map" if row.flip_png else "|error|"}
+
+
+def thumbnail_paths(sc: SceneReport) -> dict[str, str]:
+    """Where the index thumbnails of a scene go (``img/<scene>/thumb_{gl,ref,flip}.png``)."""
+    rows = _glance_rows(sc) if not sc.skipped else {}
+    return {k: f"{IMG_DIR}/{sc.slug}/thumb_{k}.png" for k in ("gl", "ref", "flip") if rows.get(k)}
+
+
+def winners(sec: Any) -> tuple[list[str], bool]:
+    """An effect section's winning technique(s): ``([best], False)``, ``(tied, True)`` or ``([], False)``.
+
+    Uses the rows' ``best`` / ``tie`` marks (:func:`.pipeline.mark_ties`), so the index says
+    what the tables say: within the reference's noise nobody wins alone.
+    """
+    best = [r.technique for r in sec.rows if r.best]
+    if best:
+        return best, False
+    tied = [r.technique for r in sec.rows if r.tie]
+    return tied, bool(tied)
+
+
+def at_a_glance(data: ReportData, out: Path) -> list[dict[str, Any]]:
+    """Per scored scene: thumbnails (GL full / reference / ꟻLIP map, written now) and each effect's winner."""
+    from PIL import Image
+
+    from ..fsutil import atomic_path
+
+    cards = []
+    for sc in data.scenes:
+        if sc.skipped:
+            continue
+        rows = _glance_rows(sc)
+        thumbs = thumbnail_paths(sc)
+        for k, rel in thumbs.items():
+            with Image.open(out / rows[k]) as im:
+                im = im.convert("RGB")
+                im.thumbnail((THUMB_PX, THUMB_PX), Image.Resampling.BOX)
+                with atomic_path(out / rel) as tmp:
+                    im.save(tmp, format="PNG", compress_level=images.PNG_COMPRESS_LEVEL)
+        wins = []
+        for sec in sc.effects:
+            names, tie = winners(sec)
+            wins.append({"effect": sec.effect.name, "names": names, "tie": tie, "scored": len(sec.scored)})
+        cards.append({"scene": sc, "thumbs": thumbs, "rows": rows, "winners": wins})
+    return cards
 
 
 def timing_columns(sc: SceneReport) -> list[str]:
@@ -224,6 +295,14 @@ def summary_markdown(data: ReportData) -> str:
         f"Profile: {data.profile_source} (settings {data.profile.digest()}), wall time {data.wall_s:.1f} s.", "",
         f"GL: {_md(fmt_gl(data.gl_info))}; references: {_md(fmt_backends(data.reference_backend))}.", "",
     ]
+    cs = data.changes
+    if cs is not None:
+        lines += [f"## Changes since {_md(cs.baseline.created or cs.baseline.path)}", "",
+                  f"Baseline `{_md(cs.baseline.path)}`: {len(cs.changes)} cell(s) moved by more than the reference noise, "
+                  f"{cs.n_noise} within noise" + (f", {len(cs.added)} new, {len(cs.removed)} no longer scored" if cs.added or cs.removed else "") + ".", ""]
+        lines += [f"- {'▲' if d.d > 0 else '▼'} {_md(d.key)}: SSIM {d.old:.4f} → {d.new:.4f} ({d.d:+.4f}; noise ±{d.noise:.4f})" for d in cs.changes]
+        lines += [f"- new: {_md('/'.join(k))}" for k in cs.added] + [f"- gone: {_md('/'.join(k))}" for k in cs.removed]
+        lines.append("")
     for table in summary_tables(data):
         eff = table["effect"]
         techs = [t.name for t in table["techniques"]]
@@ -238,14 +317,19 @@ def summary_markdown(data: ReportData) -> str:
                 txt = f"{fmt_ssim(r.score.ssim)} / {fmt_psnr(r.score.psnr)} dB"
                 if r.score.flip is not None:
                     txt += f" / ꟻLIP {fmt_flip(r.score.flip)}"
-                cells.append(f"**{txt}**" if r.best else (f"≈ {txt}" if r.tie else txt))
+                txt = f"**{txt}**" if r.best else (f"≈ {txt}" if r.tie else txt)
+                d = cs.delta(row["scene"].name, eff.name, t) if cs is not None else None
+                if d is not None and d.verdict != "same":
+                    txt += f" (Δ {d.d:+.4f}{'' if d.verdict != 'noise' else ', noise'})"
+                cells.append(txt)
             floor = f"{fmt_ssim(row['floor_ssim'])} / {fmt_psnr(row['floor_psnr'])} dB"
             lines.append(f"| {_md(row['scene'].name)} | " + " | ".join(cells) + f" | {floor} | {fmt_ssim(row['ceiling_ssim'])} |")
         lines.append("")
     lines += [
         "SSIM / PSNR over each effect's mask (and mean LDR-ꟻLIP for the display-space effects, lower is better); **bold**: best SSIM of the row; ≈: tied for best, "
         "within the reference's noise (1 − SSIM ceiling) of each other. SSIM ceiling: the SSIM the "
-        "converged image is expected to score against this reference (rtcompare.metrics.ssim_ceiling).",
+        "converged image is expected to score against this reference (rtcompare.metrics.ssim_ceiling). "
+        "Δ: SSIM change against the baseline report; \"noise\" when smaller than the reference's noise (1 − SSIM ceiling, else 1 − floor SSIM).",
         "",
     ]
     if data.skipped:

@@ -36,7 +36,7 @@ from ..effects import EFFECTS, Effect
 from ..errors import ReferenceStoreError, RtcompareError
 from ..scoring import SCENE_ERROR, RenderJob, SceneScorer, Score, Skipped, floor_target, plan, rebuild_command, reference_backends, reference_cost, select
 from ..settings import RenderSettings
-from . import images
+from . import images, viewer
 
 IMG_DIR = "img"
 
@@ -165,6 +165,10 @@ class ReportData:
     created: str
     wall_s: float = 0.0
     effects: Sequence[Effect] = EFFECTS
+    #: This run against a baseline report (:class:`.changes.ChangeSet`), when there is one.
+    changes: Any = None
+    #: The run history the index plots (:mod:`.changes`), this run last; empty without a history file.
+    history: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def scores(self) -> list[Score]:
@@ -351,6 +355,10 @@ def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, n_ready: int
         pending.append(pool.submit(images.write_png_fast, out / rel, arr))
         return rel
 
+    def submit_data(rel_png: str, write: Callable[..., None], *arrays: np.ndarray) -> None:
+        """The compare viewer's data script beside a PNG (:mod:`.viewer`)."""
+        pending.append(pool.submit(write, out, viewer.js_path(rel_png), *arrays))
+
     ready = []
     for job in jobs:
         ok, dropped = scorer.usable(job)
@@ -378,6 +386,7 @@ def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, n_ready: int
                     key = (job.digest, gl_aov[s.effect])
                     if key not in gl_images:
                         gl_images[key] = submit(f"{img_rel}/gl_{key[1]}_{job.digest}.png", s.maps.image)
+                        submit_data(gl_images[key], viewer.write_value_js, s.maps.image)
                 del result, scores
                 bar.update(1)
     rep.gl_warnings = list(scorer.gl_warnings)
@@ -416,6 +425,7 @@ def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, n_ready: int
                 m = s.maps
                 if eff.ref_aov not in ref_images:
                     ref_images[eff.ref_aov] = submit(f"{img_rel}/ref_{eff.ref_aov}.png", m.reference)
+                    submit_data(ref_images[eff.ref_aov], viewer.write_value_js, m.reference)
                 row.ref_png = ref_images[eff.ref_aov]
                 row.gl_png = gl_images[(s.settings_digest, eff.gl_aov)]
                 key = (eff.name, s.settings_digest)  # "default" is often the same render as a named technique
@@ -425,6 +435,7 @@ def _score_scene(rep: SceneReport, scene: Any, scorer: SceneScorer, n_ready: int
                         submit(f"{img_rel}/ssim_{eff.name}_{t.name}.png", images.apply_colormap(m.ssim, images.SSIM_MIN, 1.0, images.SSIM_CMAP, m.mask)),
                         submit(f"{img_rel}/flip_{eff.name}_{t.name}.png", images.apply_colormap(m.flip, 0.0, 1.0, images.FLIP_CMAP, m.mask)) if m.flip is not None else "",
                     )
+                    submit_data(map_images[key][1], viewer.write_ssim_js, m.ssim, m.mask)
                 row.err_png, row.ssim_png, row.flip_png = map_images[key]
                 row.tie = s.ssim in tied_ssims
                 row.best = best is not None and len(scored) > 1 and s.ssim == best and not row.tie
