@@ -71,6 +71,55 @@ def test_browser_check_reports_script_errors(tmp_path):
     assert any("undefinedFunction" in e for e in result.console_errors)
 
 
+@needs_chromium
+def test_compare_viewer_keys_zoom_and_readout(synthetic_report, tmp_path):
+    """Keys flip the shown layer, zoom keeps the pixel under the pointer in both techniques, the readout is the data's."""
+    import numpy as np
+
+    from rtcompare import scoring
+    from rtcompare.effects import EFFECTS
+    from rtcompare.report.viewer_check import check_viewer
+    from rtcompare.settings import RenderSettings
+
+    r = check_viewer(synthetic_report / "scenes" / "alpha.html", screenshot=tmp_path / "viewer.png")
+    assert r.ok, r.problems
+    assert r.effect == "shading" and r.techniques == ("default", "blinn_phong")
+    # the key press changed what is shown (not merely an attribute): GL, then |error|, reference, SSIM, FLIP
+    shown = {k: v[0] for k, v in r.details["keys"].items()}
+    assert "/err_shading_default.png" in shown["3"] and "/ref_shading.png" in shown["2"] and "/flip_shading_default.png" in shown["5"]
+    assert "/gl_shading_" in shown["1"]
+    d = r.details
+    assert d["zoom"] > 1.5 and d["pixel_after"] == d["pixel_before"] == d["pixel_b"]
+    assert d["pixel_after_pan"] == d["pixel_b_after_pan"] != d["pixel_after"]
+    # the readout against an independent scoring of the same pair (not the report's files)
+    v = d["readout"]
+    scene = F.make_scene("alpha")
+    eff = next(e for e in EFFECTS if e.name == "shading")
+    tech = next(t for t in eff.techniques if t.name == "default")
+    with F.FakeRenderer(scene) as gl:
+        scores, _ = scoring.SceneScorer(scene, gl, F.FakeStore((64, 64))).score_available([(eff, tech)], RenderSettings(), keep_maps=True)
+    m = scores[0].maps
+    x, y = v["x"], v["y"]
+    assert abs(v["ssim"] - float(m.ssim[y, x])) <= 1.6e-5  # 16-bit quantisation over [-1, 1]
+    assert np.allclose(v["gl"], np.rint(np.clip(m.image[y, x], 0, 1) * 255) / 255)
+    assert np.allclose(v["ref"], np.rint(np.clip(m.reference[y, x], 0, 1) * 255) / 255)
+    assert v["inMask"] == bool(m.mask[y, x])
+    assert f"SSIM {v['ssim']:.4f}" in d["readout_text"]
+
+
+@needs_chromium
+def test_compare_viewer_check_catches_a_viewer_that_does_not_flip(synthetic_report, tmp_path):
+    broken = tmp_path / "broken"
+    shutil.copytree(synthetic_report, broken)
+    js = broken / "assets" / "viewer.js"
+    js.write_text(js.read_text(encoding="utf-8").replace("if (k) { targets", "if (false) { targets"), encoding="utf-8")
+    from rtcompare.report.viewer_check import check_viewer
+
+    r = check_viewer(broken / "scenes" / "alpha.html")
+    assert not r.ok
+    assert any(p.startswith("key 3: expected the err layer") for p in r.problems), r.problems
+
+
 def _real_pipeline_available():
     try:
         from rtcompare.gl import Renderer  # noqa: F401
@@ -106,6 +155,10 @@ def test_real_report_one_scene_in_chromium(tmp_path):
     _assert_page_ok(index, min_images=5)
     page = check_page(out / "scenes" / f"{name}.html", screenshot=tmp_path / "real-scene.png")
     _assert_page_ok(page, min_images=4 * 25)
+    from rtcompare.report.viewer_check import check_viewer
+
+    viewer = check_viewer(out / "scenes" / f"{name}.html")
+    assert viewer.ok, viewer.problems
     if os.environ.get("RTCOMPARE_KEEP_SCREENSHOTS"):
         keep = os.environ["RTCOMPARE_KEEP_SCREENSHOTS"]
         os.makedirs(keep, exist_ok=True)

@@ -7,6 +7,9 @@ the ``load`` event (fired after every non-lazy image finished, or failed, to
 load), reads the state of every ``<img>``, collects console errors, uncaught
 exceptions and failed requests, and takes a screenshot.
 
+:func:`open_page` gives a :class:`Page` to drive (keys, pointer, wheel, drag) and
+query; :mod:`.viewer_check` drives the scene pages' compare viewer with it.
+
 Used by ``tests/test_browser.py`` and ``rtcompare report --check-browser``.
 """
 
@@ -21,9 +24,10 @@ import shutil
 import subprocess
 import tempfile
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 from ..errors import RtcompareError
 
@@ -201,6 +205,106 @@ def _errors_from(events: list[dict[str, Any]]) -> list[str]:
     return out
 
 
+class Page:
+    """One page open in headless Chromium, to drive like a user (keys, pointer, wheel) and to query.
+
+    Use :func:`open_page`; coordinates are CSS pixels of the viewport.
+    """
+
+    def __init__(self, pipe: _Pipe, session: str, url: str, width: int, height: int) -> None:
+        self.pipe, self.session, self.url, self.width, self.height = pipe, session, url, width, height
+
+    def evaluate(self, expression: str, *, await_promise: bool = False) -> Any:
+        """The JSON value of a JS expression (a promise is awaited when asked)."""
+        r = self.pipe.send("Runtime.evaluate", {"expression": expression, "returnByValue": True, "awaitPromise": await_promise}, self.session)
+        if "exceptionDetails" in r:
+            d = r["exceptionDetails"]
+            raise BrowserError(f"page script failed: {d.get('exception', {}).get('description') or d.get('text', '')}")
+        return r.get("result", {}).get("value")
+
+    def key(self, key: str) -> None:
+        """Press and release one printable key (e.g. ``"3"``)."""
+        code = ord(key.upper()) if len(key) == 1 else 0
+        base = {"key": key, "text": key, "unmodifiedText": key, "windowsVirtualKeyCode": code, "nativeVirtualKeyCode": code,
+                "code": f"Digit{key}" if key.isdigit() else f"Key{key.upper()}"}
+        self.pipe.send("Input.dispatchKeyEvent", {"type": "keyDown", **base}, self.session)
+        self.pipe.send("Input.dispatchKeyEvent", {"type": "keyUp", **{k: v for k, v in base.items() if k not in ("text", "unmodifiedText")}}, self.session)
+
+    def mouse(self, kind: str, x: float, y: float, *, button: str = "none", buttons: int = 0, click_count: int = 0) -> None:
+        """``kind``: mouseMoved, mousePressed or mouseReleased."""
+        self.pipe.send("Input.dispatchMouseEvent", {"type": kind, "x": x, "y": y, "button": button, "buttons": buttons, "clickCount": click_count}, self.session)
+
+    def move(self, x: float, y: float) -> None:
+        self.mouse("mouseMoved", x, y)
+
+    def click(self, x: float, y: float) -> None:
+        self.move(x, y)
+        self.mouse("mousePressed", x, y, button="left", buttons=1, click_count=1)
+        self.mouse("mouseReleased", x, y, button="left", click_count=1)
+
+    def drag(self, x0: float, y0: float, x1: float, y1: float, steps: int = 5) -> None:
+        self.move(x0, y0)
+        self.mouse("mousePressed", x0, y0, button="left", buttons=1, click_count=1)
+        for i in range(1, steps + 1):
+            self.mouse("mouseMoved", x0 + (x1 - x0) * i / steps, y0 + (y1 - y0) * i / steps, button="left", buttons=1)
+        self.mouse("mouseReleased", x1, y1, button="left", click_count=1)
+
+    def wheel(self, x: float, y: float, delta_y: float) -> None:
+        """One wheel step at (x, y); negative ``delta_y`` scrolls up (zooms in, in the viewer)."""
+        self.pipe.send("Input.dispatchMouseEvent", {"type": "mouseWheel", "x": x, "y": y, "deltaX": 0, "deltaY": delta_y}, self.session)
+
+    def scroll_into_view(self, selector: str) -> None:
+        self.evaluate(f"document.querySelector({json.dumps(selector)}).scrollIntoView({{block: 'center'}})")
+
+    def screenshot(self, path: str | os.PathLike, *, full: bool = False, max_height: int = 12000) -> Path:
+        params: dict[str, Any] = {"format": "png"}
+        if full:
+            metrics = self.pipe.send("Page.getLayoutMetrics", session=self.session)
+            size = metrics.get("cssContentSize") or metrics.get("contentSize") or {}
+            params.update(captureBeyondViewport=True, clip={"x": 0, "y": 0, "width": self.width, "height": min(int(size.get("height", self.height)), max_height), "scale": 1})
+        data = self.pipe.send("Page.captureScreenshot", params, self.session)["data"]
+        shot = Path(path)
+        shot.parent.mkdir(parents=True, exist_ok=True)
+        shot.write_bytes(base64.b64decode(data))
+        return shot
+
+    def errors(self) -> list[str]:
+        """Console errors, exceptions and failed requests seen so far."""
+        return _errors_from(self.pipe.events)
+
+
+@contextmanager
+def open_page(page: str | os.PathLike, *, width: int = 1600, height: int = 1000, chromium: str | None = None, timeout: float = 60.0) -> Iterator[Page]:
+    """Open an HTML file in headless Chromium, wait for its ``load`` event, yield a :class:`Page`.
+
+    Raises
+    ------
+    BrowserError
+        No Chromium, no such page, or Chromium did not start or answer.
+    """
+    exe = chromium or find_chromium()
+    if not exe:
+        raise BrowserError("chromium not found (install Debian's chromium: sh tools/system-deps.sh)")
+    path = Path(page).resolve()
+    if not path.is_file():
+        raise BrowserError(f"{path}: no such page")
+    url = path.as_uri()
+    with tempfile.TemporaryDirectory(prefix="rtcompare-chromium-") as profile_dir:
+        pipe = _Pipe(exe, profile_dir, timeout)
+        try:
+            target = pipe.send("Target.createTarget", {"url": "about:blank"})["targetId"]
+            session = pipe.send("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+            for domain in ("Page", "Runtime", "Log", "Network"):
+                pipe.send(f"{domain}.enable", session=session)
+            pipe.send("Emulation.setDeviceMetricsOverride", {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False}, session)
+            pipe.events.clear()  # nothing from about:blank counts
+            pipe.send("Page.navigate", {"url": url}, session)
+            pipe.wait_event("Page.loadEventFired", session)
+            yield Page(pipe, session, url, width, height)
+        finally:
+            pipe.close()
+
+
 def check_page(
     page: str | os.PathLike,
     *,
@@ -230,42 +334,13 @@ def check_page(
     BrowserError
         No Chromium, or it did not start or answer.
     """
-    exe = chromium or find_chromium()
-    if not exe:
-        raise BrowserError("chromium not found (install Debian's chromium: sh tools/system-deps.sh)")
-    path = Path(page).resolve()
-    if not path.is_file():
-        raise BrowserError(f"{path}: no such page")
-    url = path.as_uri()
-    with tempfile.TemporaryDirectory(prefix="rtcompare-chromium-") as profile_dir:
-        pipe = _Pipe(exe, profile_dir, timeout)
-        try:
-            target = pipe.send("Target.createTarget", {"url": "about:blank"})["targetId"]
-            session = pipe.send("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
-            for domain in ("Page", "Runtime", "Log", "Network"):
-                pipe.send(f"{domain}.enable", session=session)
-            pipe.send("Emulation.setDeviceMetricsOverride", {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False}, session)
-            pipe.events.clear()  # nothing from about:blank counts
-            pipe.send("Page.navigate", {"url": url}, session)
-            pipe.wait_event("Page.loadEventFired", session)
-            imgs = json.loads(pipe.send("Runtime.evaluate", {"expression": _IMAGES_JS, "returnByValue": True}, session)["result"]["value"])
-            title = pipe.send("Runtime.evaluate", {"expression": "document.title", "returnByValue": True}, session)["result"].get("value", "")
-            metrics = pipe.send("Page.getLayoutMetrics", session=session)
-            size = metrics.get("cssContentSize") or metrics.get("contentSize") or {}
-            page_h = int(size.get("height", height))
-            result = PageCheck(url=url, title=title, images=imgs, page_height=page_h)
-            if screenshot is not None:
-                shot_h = min(page_h, max_screenshot_height)
-                data = pipe.send(
-                    "Page.captureScreenshot",
-                    {"format": "png", "captureBeyondViewport": True, "clip": {"x": 0, "y": 0, "width": width, "height": shot_h, "scale": 1}},
-                    session,
-                )["data"]
-                shot = Path(screenshot)
-                shot.parent.mkdir(parents=True, exist_ok=True)
-                shot.write_bytes(base64.b64decode(data))
-                result.screenshot = shot
-            result.console_errors = _errors_from(pipe.events)
-            return result
-        finally:
-            pipe.close()
+    with open_page(page, width=width, height=height, chromium=chromium, timeout=timeout) as p:
+        imgs = json.loads(p.evaluate(_IMAGES_JS))
+        title = p.evaluate("document.title") or ""
+        metrics = p.pipe.send("Page.getLayoutMetrics", session=p.session)
+        size = metrics.get("cssContentSize") or metrics.get("contentSize") or {}
+        result = PageCheck(url=p.url, title=title, images=imgs, page_height=int(size.get("height", height)))
+        if screenshot is not None:
+            result.screenshot = p.screenshot(screenshot, full=True, max_height=max_screenshot_height)
+        result.console_errors = p.errors()
+        return result

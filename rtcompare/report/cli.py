@@ -84,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
                 print(f"rtcompare: {len(worse)} cell(s) dropped by more than {args.fail_on_regression:g} SSIM against {data.changes.baseline.path}", file=sys.stderr)
                 status = 1
     if args.check_browser:
-        from .browser import check_page, check_viewer
+        from .browser import check_page
+        from .viewer_check import check_viewer
 
         pages = [out / "index.html"] + sorted((out / "scenes").glob("*.html"))
         bad = 0

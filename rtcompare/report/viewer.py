@@ -37,7 +37,7 @@ from . import images
 ASSET_DIR = "assets"
 ASSETS = ("viewer.js", "viewer.css")
 #: The modes of the viewer, in key order (1–5); the JS reads the same list from the page.
-MODES = (("gl", "GL"), ("ref", "reference"), ("err", "|error|"), ("ssim", "SSIM map"), ("flip", "ꟻLIP map"))
+MODES = (("gl", "GL"), ("ref", "ref"), ("err", "|err|"), ("ssim", "SSIM"), ("flip", "ꟻLIP"))
 
 
 def write_assets(out: Path) -> list[Path]:

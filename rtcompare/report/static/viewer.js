@@ -51,6 +51,12 @@
     return decoded[path];
   }
 
+  /* The area's padding box in client pixels: the stage (and its zoom offset) lives inside the border. */
+  function box(area) {
+    var r = area.getBoundingClientRect();
+    return { left: r.left + area.clientLeft, top: r.top + area.clientTop, width: area.clientWidth || r.width, height: area.clientHeight || r.height };
+  }
+
   function Group(el) {
     var self = this;
     this.el = el;
@@ -87,7 +93,7 @@
   Group.prototype.apply = function () {
     var self = this;
     this.viewers.forEach(function (v) {
-      var r = v.area.getBoundingClientRect();
+      var r = box(v.area);
       v.stage.style.transform = "translate(" + (self.tx * r.width) + "px," + (self.ty * r.height) + "px) scale(" + self.s + ")";
     });
     this.el.setAttribute("data-zoom", this.s.toFixed(3));
@@ -130,7 +136,7 @@
     var drag = null;
     this.area.addEventListener("wheel", function (e) {
       e.preventDefault();
-      var r = self.area.getBoundingClientRect();
+      var r = box(self.area);
       group.zoomAt((e.clientX - r.left) / r.width, (e.clientY - r.top) / r.height, Math.pow(1.0015, -e.deltaY));
       self.track(e);
     }, { passive: false });
@@ -141,7 +147,7 @@
     });
     this.area.addEventListener("pointermove", function (e) {
       if (drag) {
-        var r = self.area.getBoundingClientRect();
+        var r = box(self.area);
         group.tx = drag.tx + (e.clientX - drag.x) / r.width;
         group.ty = drag.ty + (e.clientY - drag.y) / r.height;
         group.clamp(); group.apply();
@@ -154,7 +160,7 @@
     this.area.addEventListener("dblclick", function () { group.reset(); });
   }
   Viewer.prototype.track = function (e) {
-    var r = this.area.getBoundingClientRect();
+    var r = box(this.area);
     this.group.readout(this.group.pixel((e.clientX - r.left) / r.width, (e.clientY - r.top) / r.height));
   };
   Viewer.prototype.load = function () {
