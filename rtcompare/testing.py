@@ -125,7 +125,11 @@ def _flip_shortfall(flip: float | None, max_flip: float | None, threshold: Any =
     if max_flip is None or (flip is not None and flip <= max_flip):
         return []
     how = f" (max_flip from references/thresholds.toml, {threshold.date} {threshold.commit})" if threshold is not None else ""
-    return [f"FLIP {flip:.4f} > threshold {max_flip:.4f}: over by {flip - max_flip:.4f}{how}"]
+    if flip is None:
+        return [f"FLIP not scored, threshold max_flip {max_flip:.4f}{how}"]
+    # "short by" like the SSIM / PSNR lines (and `rtcompare thresholds check`): FLIP is a maximum, so the
+    # shortfall is how far the score is above it.
+    return [f"FLIP {flip:.4f} > threshold {max_flip:.4f}: short by {flip - max_flip:.4f}{how}"]
 
 
 def _shortfalls(ssim: float, psnr: float, min_ssim: float | None, min_psnr: float | None,

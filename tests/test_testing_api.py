@@ -61,7 +61,7 @@ def test_max_flip_passes_and_fails_with_the_flip_map(tmp_path):
     with pytest.raises(RegressionFailure) as e:
         assert_image_matches(img, ref, min_ssim=-1.0, max_flip=flip - 0.05, name="col", folder=tmp_path)
     msg = str(e.value)
-    assert f"FLIP {flip:.4f} > threshold {flip - 0.05:.4f}: over by 0.0500" in msg
+    assert f"FLIP {flip:.4f} > threshold {flip - 0.05:.4f}: short by 0.0500" in msg
     assert "flip.png" in {p.name for p in (tmp_path / "col").iterdir()}
 
 
@@ -84,7 +84,7 @@ def test_assert_effect_max_flip(tmp_path):
         loose = th.Threshold(min_ssim=-1.0, min_psnr=-math.inf, derived_ssim=0.0, derived_psnr=0.0)
         sc = assert_effect(scene, "direct", "hard", thresholds={key: loose}, store=store, renderer=r, folder=tmp_path)
         assert 0.0 < sc.flip < 1.0
-        with pytest.raises(RegressionFailure, match=r"FLIP .* over by"):
+        with pytest.raises(RegressionFailure, match=r"FLIP .* short by"):
             assert_effect(scene, "direct", "hard", thresholds={key: loose}, store=store, renderer=r,
                           max_flip=sc.flip - 0.01, folder=tmp_path)
         # the entry's max_flip holds too, and names where it came from
