@@ -106,9 +106,13 @@ def _drive(p: Page, page: Path, res: ViewerCheck) -> None:
           return vis.length === 1 ? vis[0].getAttribute('src') : 'visible layers: ' + vis.length; }})()""")
 
     a, b = rect("#rtc-a .vt-area"), rect("#rtc-b .vt-area")
-    fu, fv = 0.37, 0.61  # a point inside the image, off its centre
-    ax, ay = a["x"] + fu * a["w"], a["y"] + fv * a["h"]
-    bx, by = b["x"] + fu * b["w"], b["y"] + fv * b["h"]
+    ia, ib = rect("#rtc-a img.layer.on"), rect("#rtc-b img.layer.on")
+    w, h = p.evaluate("(() => { const g = document.getElementById('rtc-a').closest('.viewer-group'); return [+g.getAttribute('data-w'), +g.getAttribute('data-h')]; })()")
+    # Chromium hands pointer events whole CSS pixels (clientX is an integer), so A's pointer goes to
+    # whole pixels away from an image-pixel edge; B is compared at the exact same spot of its own
+    # area, which only RTC.pixelUnder reads (no event), so it may be fractional.
+    ax, ay = _off_edge(ia["x"], ia["w"], w, 0.37), _off_edge(ia["y"], ia["h"], h, 0.61)
+    bx, by = ib["x"] + (ax - ia["x"]) * ib["w"] / ia["w"], ib["y"] + (ay - ia["y"]) * ib["h"] / ia["h"]
     p.move(ax, ay)
 
     # 1. keys
@@ -157,7 +161,9 @@ def _drive(p: Page, page: Path, res: ViewerCheck) -> None:
         res.problems.append(f"zooming moved the pixel under the pointer: {p0} -> {p1}")
     if p1b != p1:
         res.problems.append(f"after zooming A, B shows pixel {p1b} where A shows {p1}")
-    p.drag(bx, by, bx - 45, by - 30)
+    # Pan by dragging over B, by whole CSS pixels (as a pointer would).
+    sx, sy = round(b["x"] + b["w"] / 2), round(b["y"] + b["h"] / 2)
+    p.drag(sx, sy, sx - 40, sy - 30)
     p2, p2b = under("a", ax, ay), under("b", bx, by)
     res.details.update(pixel_after_pan=p2, pixel_b_after_pan=p2b)
     if p2 == p1:
@@ -178,6 +184,17 @@ def _drive(p: Page, page: Path, res: ViewerCheck) -> None:
         res.problems.append(f"the readout is of pixel ({v['x']}, {v['y']}), the pointer is over {p2}")
     srcs = p.evaluate("(() => { const o = {}; document.querySelectorAll('#rtc-a img.layer').forEach(i => o[i.getAttribute('data-mode')] = i.getAttribute('src')); return o; })()")
     _check_values(res, page.parent, srcs, v)
+
+
+def _off_edge(start: float, size: float, n: int, frac: float) -> int:
+    """A whole client pixel near ``start + frac·size`` whose image coordinate is not within 0.1 px of an edge."""
+    c = round(start + frac * size)
+    for k in range(8):
+        x = c + k
+        t = (x - start) / size * n
+        if 0.1 < t - int(t) < 0.9:
+            return x
+    return c
 
 
 def _check_values(res: ViewerCheck, base: Path, srcs: dict[str, str], v: dict[str, Any]) -> None:

@@ -53,8 +53,9 @@
 
   /* The area's padding box in client pixels: the stage (and its zoom offset) lives inside the border. */
   function box(area) {
-    var r = area.getBoundingClientRect();
-    return { left: r.left + area.clientLeft, top: r.top + area.clientTop, width: area.clientWidth || r.width, height: area.clientHeight || r.height };
+    // Fractional sizes (clientWidth is rounded to whole pixels, the stage is not): the border is symmetric.
+    var r = area.getBoundingClientRect(), bx = area.clientLeft, by = area.clientTop;
+    return { left: r.left + bx, top: r.top + by, width: r.width - 2 * bx, height: r.height - 2 * by };
   }
 
   function Group(el) {
