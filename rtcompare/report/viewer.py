@@ -16,8 +16,8 @@ that effect's viewer:
 
 - GL / reference: the 8-bit comparison-space values exactly as in the page's
   PNG (display values, or the linear scalar for shadows and ao, × 255);
-- SSIM: the local SSIM quantised to 16 bits over [−1, 1] (R = high byte,
-  G = low byte; step 3·10⁻⁵) and the effect's mask in B (255 = scored).
+- SSIM: the local SSIM quantised to 16 bits over [−1, 1] (step 3·10⁻⁵) and the
+  effect's mask, as three grey planes stacked (high byte, low byte, mask).
 """
 
 from __future__ import annotations
@@ -50,22 +50,24 @@ def write_assets(out: Path) -> list[Path]:
     return written
 
 
-def ssim_rgb(ssim: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Local SSIM ``(H, W)`` and mask → ``(H, W, 3)`` uint8: 16-bit SSIM in R (high) and G (low), mask in B.
+def ssim_planes(ssim: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Local SSIM ``(H, W)`` and mask → ``(3H, W)`` uint8 planes: SSIM high byte, low byte, mask (255 = scored).
 
-    ``q = round((clip(s, −1, 1) + 1) / 2 · 65535)``; :func:`decode_ssim` inverts it.
+    ``q = round((clip(s, −1, 1) + 1) / 2 · 65535)``; :func:`decode_ssim` inverts it. Three grey planes
+    stacked compress a quarter smaller, and faster, than the same bytes as RGB (the low byte is noise).
     """
     q = np.rint((np.clip(np.asarray(ssim, dtype=np.float64), -1.0, 1.0) + 1.0) * 0.5 * 65535.0).astype(np.uint32)
     m = np.asarray(mask)
     if m.ndim == 3:
         m = m[:, :, 0]
-    return np.stack([(q >> 8).astype(np.uint8), (q & 255).astype(np.uint8), np.where(m > 0.5, 255, 0).astype(np.uint8)], axis=2)
+    return np.concatenate([(q >> 8).astype(np.uint8), (q & 255).astype(np.uint8), np.where(m > 0.5, 255, 0).astype(np.uint8)], axis=0)
 
 
-def decode_ssim(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse of :func:`ssim_rgb`: ``(H, W)`` float SSIM and bool mask (what viewer.js computes)."""
-    rgb = np.asarray(rgb, dtype=np.float64)
-    return (rgb[..., 0] * 256 + rgb[..., 1]) / 65535.0 * 2.0 - 1.0, rgb[..., 2] > 127
+def decode_ssim(planes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of :func:`ssim_planes`: ``(H, W)`` float SSIM and bool mask (what viewer.js computes)."""
+    p = np.asarray(planes, dtype=np.float64)
+    h = p.shape[0] // 3
+    return (p[:h] * 256 + p[h: 2 * h]) / 65535.0 * 2.0 - 1.0, p[2 * h:] > 127
 
 
 def _png_data_url(u8: np.ndarray) -> str:
@@ -79,6 +81,8 @@ def _png_data_url(u8: np.ndarray) -> str:
 def write_data_js(out: Path, rel: str, kind: str, u8: np.ndarray) -> None:
     """Write one data script ``out/rel`` registering ``u8`` (``(H, W)`` or ``(H, W, 3)`` uint8) under ``rel``."""
     h, w = u8.shape[:2]
+    if kind == "ssim":
+        h //= 3  # three planes of the image's height
     channels = 1 if u8.ndim == 2 else int(u8.shape[2])
     payload = {"kind": kind, "w": int(w), "h": int(h), "channels": channels, "png": _png_data_url(u8)}
     write_text(out / rel, f"RTC.register({json.dumps(rel)}, {json.dumps(payload)});\n")
@@ -90,7 +94,7 @@ def write_value_js(out: Path, rel: str, image: np.ndarray) -> None:
 
 
 def write_ssim_js(out: Path, rel: str, ssim: np.ndarray, mask: np.ndarray) -> None:
-    write_data_js(out, rel, "ssim", ssim_rgb(ssim, mask))
+    write_data_js(out, rel, "ssim", ssim_planes(ssim, mask))
 
 
 def js_path(png: str) -> str:

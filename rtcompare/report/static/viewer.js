@@ -38,10 +38,10 @@
           var im = new Image();
           im.onload = function () {
             var c = document.createElement("canvas");
-            c.width = d.w; c.height = d.h;
+            c.width = im.naturalWidth; c.height = im.naturalHeight;  // ssim: three planes of height d.h
             var g = c.getContext("2d", { willReadFrequently: true });
             g.drawImage(im, 0, 0);
-            resolve({ w: d.w, h: d.h, channels: d.channels, kind: d.kind, px: g.getImageData(0, 0, d.w, d.h).data });
+            resolve({ w: d.w, h: d.h, channels: d.channels, kind: d.kind, px: g.getImageData(0, 0, c.width, c.height).data });
           };
           im.onerror = function () { reject(new Error("viewer data could not be decoded: " + path)); };
           im.src = d.png;
@@ -184,7 +184,10 @@
     var i = 4 * (y * gl.w + x), n = gl.channels, a = [], b = [], err = 0;
     for (var c = 0; c < n; c++) { a.push(gl.px[i + c] / 255); b.push(ref.px[i + c] / 255); err += Math.abs(gl.px[i + c] - ref.px[i + c]) / 255; }
     var out = { x: x, y: y, gl: a, ref: b, err: err / n, ssim: null, inMask: null };
-    if (ss) { out.ssim = (ss.px[i] * 256 + ss.px[i + 1]) / 65535 * 2 - 1; out.inMask = ss.px[i + 2] > 127; }
+    if (ss) {  // planes: high byte, low byte, mask (viewer.py: ssim_planes)
+      var plane = 4 * ss.w * ss.h;
+      out.ssim = (ss.px[i] * 256 + ss.px[i + plane]) / 65535 * 2 - 1; out.inMask = ss.px[i + 2 * plane] > 127;
+    }
     return out;
   };
   Viewer.prototype.readout = function (x, y) {
