@@ -285,7 +285,7 @@ def history_svg(effect: str, runs: Sequence[dict[str, Any]], width: int = 520, h
         return ""
     lo, hi = min(vals), max(vals)
     pad = max((hi - lo) * 0.1, 1e-3)
-    lo, hi = lo - pad, hi + pad
+    lo, hi = lo - pad, (min(1.0, hi + pad) if hi < 1.0 else hi + pad)  # SSIM tops out at 1: no axis above it
     left, right, top, bottom = 48, 130, 10, 22
     pw, ph = width - left - right, height - top - bottom
 

@@ -20,8 +20,11 @@ def register(sub: argparse._SubParsersAction) -> None:
             "DIR/index.html (a self-contained folder that opens offline), DIR/report.json and DIR/summary.md. "
             "What cannot be scored (a missing, stale or corrupt reference, an effect with no pixel to score, "
             "a scene file that does not load) is skipped and listed with the reason and the rebuild command, "
-            "on the page, in report.json and on stderr. Exit status 0 when everything was scored, 1 when "
-            "something was skipped (or --check-browser failed), 2 for bad input."
+            "on the page, in report.json and on stderr. Every cell is compared with a baseline report (--baseline, "
+            "else the report this run replaces): ΔSSIM per cell, grey within the reference's noise, and a 'changes' list; "
+            "each run is appended to a short history (reports/history.jsonl) that the index plots. Exit status 0 when "
+            "everything was scored, 1 when something was skipped (or --check-browser failed, or --fail-on-regression "
+            "found a drop), 2 for bad input."
         ),
     )
     p.add_argument("scenes", nargs="*", metavar="SCENE", help="built-in scene names or USD files (default: all)")
