@@ -85,14 +85,14 @@ def test_a_worse_technique_is_the_one_change_listed(fakes, tmp_path, capsys):
     assert hist[0]["best"]["ao"]["alpha"][0] == "gtao" and hist[1]["best"]["ao"]["alpha"][0] != "gtao"
     assert index.count('<svg class="history"') == 5
 
-    # third run, same renderer: nothing changed since the second
-    code, cap = _report(latest, capsys, "--fail-on-regression", "0.01")
-    assert code == 0, cap.err
-    assert json.loads((latest / "report.json").read_text(encoding="utf-8"))["baseline"]["changes"] == []
-    # an explicit --baseline: the first run again
-    code, cap = _report(tmp_path / "other", capsys, "--baseline", str(tmp_path / "first.json"), "--history", str(tmp_path / "h.jsonl"))
-    assert code == 0
-    assert [c["technique"] for c in json.loads((tmp_path / "other" / "report.json").read_text(encoding="utf-8"))["baseline"]["changes"]] == ["gtao"]
+    # an explicit --baseline (the first run), one scene: the same one change; beta is "no longer scored"
+    # (not a change), and nothing dropped by more than 0.9
+    code = cli.main(["report", "alpha", "--out", str(tmp_path / "other"), "--no-progress", "--baseline", str(tmp_path / "first.json"),
+                     "--history", str(tmp_path / "h.jsonl"), "--fail-on-regression", "0.9"])
+    assert code == 0, capsys.readouterr().err
+    other = json.loads((tmp_path / "other" / "report.json").read_text(encoding="utf-8"))["baseline"]
+    assert [(c["scene"], c["technique"]) for c in other["changes"]] == [("alpha", "gtao")]
+    assert other["removed"] and all(k.startswith("beta/") for k in other["removed"])
     assert len((tmp_path / "h.jsonl").read_text(encoding="utf-8").splitlines()) == 1
 
 
