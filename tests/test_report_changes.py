@@ -100,6 +100,20 @@ def _score(scene, tech, ssim, ceiling=0.999, floor=0.99):
     return Score(scene, "shadows", tech, ssim, 30.0, floor_ssim=floor, ceiling_ssim=ceiling)
 
 
+def test_default_history_and_baseline_stay_inside_reports_or_the_folder(tmp_path):
+    latest = tmp_path / "reports" / "latest"
+    assert ch.default_history(latest) == tmp_path / "reports" / "history.jsonl"
+    assert ch.default_history(tmp_path / "x") == tmp_path / "x" / "history.jsonl"  # never tmp_path/history.jsonl
+    older = tmp_path / "reports" / "2026-12-14" / "report.json"
+    older.parent.mkdir(parents=True)
+    older.write_text("{}", encoding="utf-8")
+    assert ch.default_baseline(latest) == older
+    (tmp_path / "y").mkdir()
+    (tmp_path / "y" / "report.json").write_text("{}", encoding="utf-8")
+    assert ch.default_baseline(tmp_path / "x") is None  # a sibling outside reports/ is not a baseline
+    assert ch.default_baseline(tmp_path / "y") == tmp_path / "y" / "report.json"
+
+
 def test_within_noise_rule_uses_the_references_ceiling_then_floor():
     base = ch.Baseline("b.json", "then", "", {
         ("s", "shadows", "a"): ch.BaselineCell(0.95, 0.999, 0.99),

@@ -2,8 +2,9 @@
 
 ``rtcompare report --baseline OLD/report.json`` compares every (scene, effect,
 technique) SSIM of this run with the baseline's. Without ``--baseline`` the
-baseline is the report the run is about to replace (``OUT/report.json``), else
-the newest ``*/report.json`` beside ``OUT`` (``reports/`` holds ``latest/``).
+baseline is the report the run is about to replace (``OUT/report.json``), else, when
+``OUT`` is in a folder named ``reports`` (``reports/latest`` by default), the
+newest other ``*/report.json`` there.
 
 "Within noise" rule: a cell's noise band is the larger, over the two reports,
 of its reference's ``1 − SSIM ceiling`` (:func:`rtcompare.metrics.ssim_ceiling`:
@@ -16,7 +17,8 @@ and down is red. Δ = 0 exactly is "same" and not listed.
 ``--fail-on-regression DELTA`` fails (exit status 1) on every cell whose SSIM
 dropped by more than DELTA, noise or not: DELTA is the caller's own tolerance.
 
-The history (``history.jsonl`` beside the report folder) keeps one line per run,
+The history (``reports/history.jsonl`` for a folder in ``reports/``, else
+``OUT/history.jsonl``) keeps one line per run,
 the newest :data:`HISTORY_CAP`: per effect and scene the best SSIM and its
 technique; the index plots it (:func:`history_svg`).
 """
@@ -36,6 +38,7 @@ from ..fsutil import write_text
 #: Lines kept in history.jsonl (the oldest are dropped).
 HISTORY_CAP = 30
 HISTORY_NAME = "history.jsonl"
+REPORTS_FOLDER = "reports"
 
 Key = tuple[str, str, str]
 
@@ -108,11 +111,26 @@ def load_baseline(path: str | Path) -> Baseline:
     return Baseline(str(p), str(doc.get("created", "")), str(profile.get("digest", "")), cells)
 
 
+def _in_reports_folder(out: Path) -> bool:
+    """``out`` sits in a folder named ``reports`` (``reports/latest``, ``reports/2026-12-15``): its siblings are reports too."""
+    return out.resolve().parent.name == REPORTS_FOLDER
+
+
+def default_history(out: Path) -> Path:
+    """``reports/history.jsonl`` for a report folder inside ``reports/``, else ``DIR/history.jsonl``.
+
+    A report written to, say, ``/tmp/x`` must not drop a history file into ``/tmp``.
+    """
+    return out.parent / HISTORY_NAME if _in_reports_folder(out) else out / HISTORY_NAME
+
+
 def default_baseline(out: Path) -> Path | None:
-    """The report ``out`` is about to replace, else the newest other ``*/report.json`` beside it."""
+    """The report ``out`` is about to replace, else (inside ``reports/``) the newest other ``*/report.json`` beside it."""
     own = out / "report.json"
     if own.is_file():
         return own
+    if not _in_reports_folder(out):
+        return None
     try:
         others = [p for p in out.parent.glob("*/report.json") if p.parent.resolve() != out.resolve() and p.is_file()]
     except OSError:

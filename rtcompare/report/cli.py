@@ -7,7 +7,7 @@ import sys
 import time
 
 from ..cli_options import add_rig_argument, add_subdiv_level_argument, parse_rig
-from .changes import HISTORY_CAP, HISTORY_NAME, parse_delta
+from .changes import HISTORY_CAP, HISTORY_NAME, default_history, parse_delta
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,10 +36,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_rig_argument(p)
     add_subdiv_level_argument(p)
     p.add_argument("--check-browser", action="store_true", help="afterwards, open every page in headless Chromium and fail if an image or script did not load, and drive the compare viewer of each scene page (keys, zoom, pixel readout)")
-    p.add_argument("--baseline", metavar="FILE", help="an earlier report.json to compare with: Δ SSIM per cell and a 'changes' list (default: the report in DIR that this run replaces, else the newest */report.json beside DIR)")
+    p.add_argument("--baseline", metavar="FILE", help="an earlier report.json to compare with: Δ SSIM per cell and a 'changes' list (default: the report in DIR that this run replaces, else, for DIR in reports/, the newest reports/*/report.json)")
     p.add_argument("--no-baseline", action="store_true", help="compare with no earlier report")
     p.add_argument("--fail-on-regression", metavar="DELTA", type=parse_delta, help="exit status 1, naming each cell, when a cell's SSIM dropped by more than DELTA against the baseline")
-    p.add_argument("--history", metavar="FILE", help=f"run history the index plots, one JSON line per run, the last {HISTORY_CAP} kept (default: {HISTORY_NAME} beside DIR, i.e. reports/{HISTORY_NAME})")
+    p.add_argument("--history", metavar="FILE", help=f"run history the index plots, one JSON line per run, the last {HISTORY_CAP} kept (default: reports/{HISTORY_NAME} when DIR is in reports/, as reports/latest is; else DIR/{HISTORY_NAME})")
     p.set_defaults(func=run)
 
 
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     loader = scoring.with_rig(scoring.default_scene_loader(), parse_rig(args.rig))
     loader = scoring.with_subdiv_level(loader, args.subdiv_level)
     baseline = _baseline(args, out)
-    history = Path(args.history) if args.history else out.parent / HISTORY_NAME
+    history = Path(args.history) if args.history else default_history(out)
     data = build_report(args.scenes or None, out, profile, profile_source=args.profile or "defaults", store=store, progress=not args.no_progress,
                         load_scene=loader, compare_profile=compare, compare_source=args.compare_profile or "",
                         baseline=baseline, history=history)
