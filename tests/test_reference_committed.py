@@ -41,7 +41,8 @@ def _check_scene(store: ReferenceStore, scene) -> None:
         m = ref.manifest
         # The manifest tells the truth about the floor and the target.
         assert m["target_met"] == (ref.floor_psnr >= m["target_db"])
-        assert m["target_db"] == TARGETS_DB[aov]
+        # The default target, or a higher one: `build --keep-floor` aims at the floor it replaced.
+        assert m["target_db"] >= TARGETS_DB[aov]
         assert m["history"][-1]["spp"] == m["spp"]
         assert math.isclose(m["history"][-1]["floor_psnr"], ref.floor_psnr, abs_tol=1e-3)
         if aov != "color":

@@ -10,6 +10,13 @@
     committed as soon as it is rendered, so a build that is interrupted (Ctrl-C, a kill)
     keeps the previous images of the AOV it was on and every AOV it finished; running the
     same command again resumes with what is still stale.
+    ``--keep-floor`` aims each adaptive AOV at least at the floor of the reference it
+    replaces, so that a rebuild (a new estimator, say) never makes a reference noisier
+    than the one the thresholds were derived against.
+    ``--scheduler tcp://HOST:8786`` renders every batch half on that Dask scheduler's
+    workers, ``--workers N`` on a local cluster of N processes (see
+    :mod:`rtcompare.reference.distributed`); the client merges the batches exactly as a
+    local build does, and builds the scenes concurrently.
 ``check [SCENE...]``
     Lists every reference as ok / stale / corrupt / missing with its floor, and warns when
     the running Mitsuba or usd-core differs from the one that built it; exits with status 1
@@ -23,6 +30,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -50,7 +58,12 @@ def register(subparsers) -> None:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--sampler", default=None, help="multijitter (default), ldsampler, stratified or independent")
     b.add_argument("--time-budget", type=float, default=None, help="seconds per AOV after which the adaptive spp stops growing")
+    b.add_argument("--keep-floor", action="store_true",
+                   help="aim each adaptive AOV at least at the floor of the reference it replaces (a rebuild never gets noisier)")
     b.add_argument("--wait", action="store_true", help="when another process is building a scene, wait for it instead of exiting 2")
+    b.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="render on the workers of this Dask scheduler (tcp://HOST:8786); workers need the scene files at the same path")
+    b.add_argument("--workers", type=int, default=None, metavar="N", help="render on a local Dask cluster of N worker processes")
     b.set_defaults(func=_build)
 
     c = sub.add_parser("check", parents=[common], help="list references as ok / stale / corrupt / missing")
@@ -87,9 +100,13 @@ def _resolve(args) -> tuple[list, object, object]:
     # Real scenes from ../shared are named by their stem (McUsd) as well as by path.
     rig = parse_rig(args.rig)
     scenes = [load_scene(shared.get(n, n), rig=rig, subdiv_level=args.subdiv_level) for n in names]
-    for scene in scenes:
+    for scene, n in zip(scenes, names):
         check_folder_name(scene, store.root)
+        _SOURCES[id(scene)] = shared.get(n, n)  # what a Dask worker loads it from
     return scenes, settings, store
+
+
+_SOURCES: dict[int, str] = {}
 
 
 def check_folder_name(scene, root) -> None:
@@ -136,9 +153,12 @@ def _build(args) -> int:
         init_mitsuba()
     short = []
     try:
-        for scene in scenes:
-            with store.lock(scene.name, wait=args.wait):
-                _build_scene(args, scene, aovs, settings, store, short)
+        if args.scheduler is None and args.workers is None:
+            for scene in scenes:
+                with store.lock(scene.name, wait=args.wait):
+                    _build_scene(args, scene, aovs, settings, store, short)
+        else:
+            _build_distributed(args, scenes, aovs, settings, store, short)
     except KeyboardInterrupt:
         print("rtcompare: interrupted; the AOVs finished so far are kept, the one in progress keeps its previous images; "
               "run the same command again to resume", file=sys.stderr)
@@ -174,9 +194,41 @@ def check_build_options(args) -> None:
         raise SettingsError(f"--seed {args.seed}: must be in [0, 2^31)")
     if args.time_budget is not None and not args.time_budget > 0:
         raise SettingsError(f"--time-budget {args.time_budget:g}: must be > 0 seconds")
+    scheduler, workers = getattr(args, "scheduler", None), getattr(args, "workers", None)
+    if scheduler is not None and workers is not None:
+        raise SettingsError("--scheduler/--workers: give one (a remote scheduler's workers, or a local cluster of N)")
+    if workers is not None and not 1 <= workers <= 256:
+        raise SettingsError(f"--workers {workers}: must be in [1, 256] processes")
+    if scheduler is not None and "://" not in scheduler:
+        raise SettingsError(f"--scheduler {scheduler!r}: expected a Dask scheduler address such as tcp://HOST:8786")
 
 
-def _build_scene(args, scene, aovs, settings, store, short) -> None:
+def _build_distributed(args, scenes, aovs, settings, store, short) -> None:
+    """Build every scene at once, one client thread each, rendering on Dask workers."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .distributed import cluster, dask_runner, scene_spec
+
+    from .render import CLIENT_RENDER_LOCK
+
+    # The client's own Mitsuba work (scene conversion, the colour estimator's choice pilot)
+    # is not run from two threads at once.
+    mitsuba_lock = CLIENT_RENDER_LOCK
+    with cluster(args.scheduler, args.workers) as client:
+
+        def one(scene):
+            spec = scene_spec(_SOURCES.get(id(scene), scene.source), scene, args.width, args.height,
+                              rig=args.rig, subdiv_level=args.subdiv_level)
+            with store.lock(scene.name, wait=args.wait):
+                _build_scene(args, scene, aovs, settings, store, short,
+                             runner=dask_runner(client, spec, settings), mitsuba_lock=mitsuba_lock)
+
+        with ThreadPoolExecutor(max_workers=max(1, len(scenes))) as pool:
+            for f in [pool.submit(one, scene) for scene in scenes]:
+                f.result()  # the first failure (one line) ends the build
+
+
+def _build_scene(args, scene, aovs, settings, store, short, *, runner=None, mitsuba_lock=None) -> None:
     from tqdm import tqdm
 
     from .convert import to_mitsuba
@@ -194,10 +246,13 @@ def _build_scene(args, scene, aovs, settings, store, short) -> None:
             print(f"{scene.name}/{aov}: ok, kept ({reason}; --force replaces it)")
             continue
         if ms is None:
-            ms = to_mitsuba(scene, args.width, args.height)
+            with mitsuba_lock or contextlib.nullcontext():
+                ms = to_mitsuba(scene, args.width, args.height)
             for w in ms.warnings:
                 print(f"{scene.name}: warning: {w}", file=sys.stderr)
-        with tqdm(desc=f"{scene.name}/{aov}", unit="spp", file=sys.stderr, leave=False, dynamic_ncols=True) as bar:
+        target = _kept_floor(store, scene.name, aov) if getattr(args, "keep_floor", False) else None
+        # Concurrent distributed builds print one line per AOV instead of progress bars.
+        with tqdm(desc=f"{scene.name}/{aov}", unit="spp", file=sys.stderr, leave=False, dynamic_ncols=True, disable=runner is not None) as bar:
 
             def progress(label, n, bar=bar):
                 bar.set_postfix_str(label, refresh=False)
@@ -206,13 +261,28 @@ def _build_scene(args, scene, aovs, settings, store, short) -> None:
             res = render_reference(
                 scene, aov, args.width, args.height, settings, spp=args.spp, seed=args.seed,
                 sampler=args.sampler or DEFAULT_SAMPLER, time_budget=args.time_budget,
-                mitsuba_scenes=ms, progress=progress,
+                mitsuba_scenes=ms, progress=progress, runner=runner, target_db=target,
             )
         what = store.save(scene, res, settings, force=True)
         met = "" if res.target_met else f"  BELOW TARGET {res.target_db:.0f} dB"
         print(f"{scene.name}/{aov}: {what}: {res.spp} spp, {res.seconds:.1f} s, floor {res.floor_psnr:.1f} dB, SSIM {res.floor_ssim:.5f}{met}")
         if not res.target_met:
             short.append(f"{scene.name}/{aov}")
+
+
+def _kept_floor(store, scene_name: str, aov: str) -> float | None:
+    """``--keep-floor``: the stored AOV's floor when it is above the AOV's default target."""
+    import math
+
+    from ..errors import ReferenceStoreError
+    from .render import TARGETS_DB
+
+    try:
+        floor = store.manifest(scene_name).get("aovs", {}).get(aov, {}).get("floor_psnr")
+        floor = float(floor)
+    except (ReferenceStoreError, TypeError, ValueError, AttributeError):
+        return None
+    return floor if math.isfinite(floor) and floor > TARGETS_DB[aov] else None
 
 
 def _check(args) -> int:

@@ -155,6 +155,9 @@ class MitsubaScenes:
         Some material is alpha-tested: rays must step through ``mask`` holes.
     warnings : list of str
         What the conversion approximated (one line each).
+    glossy_spheres : tuple of (centre (3,), radius) in metres
+        Bounding spheres of the glossy meshes (see :func:`glossy_bounding_spheres`),
+        towards which the guided path tracer also samples.
     """
 
     source: Scene
@@ -165,6 +168,7 @@ class MitsubaScenes:
     sensor: Any
     has_cutouts: bool
     warnings: list[str]
+    glossy_spheres: tuple = ()
     _direct: Any = None
     _full: Any = None
 
@@ -192,7 +196,63 @@ def to_mitsuba(scene: Scene, width: int, height: int) -> MitsubaScenes:
     if not any(not isinstance(l, DomeLight) for l in scene.lights):
         b.warnings.append(f"{scene.name}: no light other than the dome: visibility, shading and direct are black")
     warnings = list(dict.fromkeys(b.warnings))  # one line per texture, not per use
-    return MitsubaScenes(scene, width, height, geometry, lights, geometry.sensors()[0], b.has_cutouts, warnings)
+    return MitsubaScenes(scene, width, height, geometry, lights, geometry.sensors()[0], b.has_cutouts, warnings,
+                         glossy_bounding_spheres(scene))
+
+
+# A mesh is a guide target of the colour path tracer when its (untextured) material
+# reflects like a glossy metal: the paths diffuse -> glossy -> light through it are the
+# caustics that unidirectional BSDF sampling finds only by chance.
+GLOSSY_MAX_ROUGHNESS = 0.2
+GLOSSY_MIN_METALLIC = 0.5
+MAX_GLOSSY_SPHERES = 16
+
+
+def glossy_bounding_spheres(scene: Scene) -> tuple:
+    """Guide targets of the colour path tracer: (glossy mesh's sphere) × (light).
+
+    Returns
+    -------
+    tuple of (centre (3,) m, radius m, GGX α, light centre (3,) m, light radius m)
+        One bounding sphere (centred on its bounding box) per mesh (per instance) with a
+        scalar ``metallic`` ≥ :data:`GLOSSY_MIN_METALLIC` and scalar ``roughness`` ≤
+        :data:`GLOSSY_MAX_ROUGHNESS` (α = roughness², as principled), paired with each
+        sphere, disk, rect or distant light (a distant one as a far sphere of its angle);
+        at most :data:`MAX_GLOSSY_SPHERES`, the largest spheres first. Only a sampling
+        proposal: any set leaves the estimate unbiased.
+    """
+    spheres = []
+    for mesh in scene.meshes:
+        mat = scene.materials[mesh.material] if 0 <= mesh.material < len(scene.materials) else None
+        if mat is None or not isinstance(mat.metallic, (int, float)) or not isinstance(mat.roughness, (int, float)):
+            continue
+        if float(mat.metallic) < GLOSSY_MIN_METALLIC or float(mat.roughness) > GLOSSY_MAX_ROUGHNESS:
+            continue
+        pos = np.asarray(mesh.positions, dtype=np.float64)
+        if pos.size == 0:
+            continue
+        transforms = [None] if mesh.instances is None else list(np.asarray(mesh.instances, dtype=np.float64))
+        for m in transforms:
+            p = pos if m is None else pos @ m[:3, :3].T + m[:3, 3]
+            c = (p.min(axis=0) + p.max(axis=0)) / 2
+            r = float(np.sqrt(((p - c) ** 2).sum(axis=1).max()))
+            if r > 0:
+                spheres.append((c, r * 1.001, float(mat.roughness) ** 2))
+    spheres.sort(key=lambda s: -s[1])
+    lights = []
+    for light in scene.lights:
+        if isinstance(light, SphereLight):
+            lights.append((np.asarray(light.position, dtype=np.float64), 0.0 if light.treat_as_point else float(light.radius)))
+        elif isinstance(light, DiskLight):
+            lights.append((np.asarray(light.position, dtype=np.float64), float(light.radius)))
+        elif isinstance(light, RectLight):
+            half = (np.linalg.norm(light.u_axis) + np.linalg.norm(light.v_axis)) / 2.0
+            lights.append((np.asarray(light.position, dtype=np.float64), float(half)))
+        elif isinstance(light, DistantLight):
+            far = 1.0e4
+            lights.append((-far * np.asarray(light.direction, dtype=np.float64), far * math.sin(light.half_angle)))
+    out = [(tuple(map(float, c)), r, a, tuple(map(float, lc)), float(lr)) for c, r, a in spheres for lc, lr in lights]
+    return tuple(out[:MAX_GLOSSY_SPHERES])
 
 
 class _Builder:

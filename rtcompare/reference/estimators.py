@@ -229,7 +229,70 @@ def direct_custom(ms, si, ray, sampler, active):
     return {"radiance": _mis_direct(ms, si, ray, sampler, active, shadows=True)}
 
 
-def path_custom(ms, si_geo, ray, sampler, active, max_depth: int, rr_depth: int = 5):
+# Share of the continuation samples drawn from the BSDF where glossy spheres are in view
+# (the rest go towards them, see path_custom).
+GUIDE_BSDF_FRACTION = 0.5
+
+
+# Guide cones around a highlight (see _guide_cones): half-angle = GUIDE_CONE_SCALE × the
+# estimated angular radius of the light's image, widened by the lobe (2·α per α of GGX).
+GUIDE_CONE_SCALE = 2.0
+GUIDE_MIN_ANGLE = 0.002  # radians: a point light's image still gets a cone
+
+
+def _guide_cones(x, targets):
+    """Per (glossy sphere, light) target: (valid, unit axis, cos of the half-angle, solid angle) from ``x``.
+
+    The axis points at the light's mirror image on the sphere: the point p whose normal
+    bisects the directions to ``x`` and to the light's centre, found by a few fixed-point
+    steps. The image's angular radius seen from ``x`` is the light's, seen from p
+    (widened by the GGX lobe), divided by the convex mirror's magnification
+    1 + 2·|x − p|·cos i / R. Any cone gives an unbiased estimate (the mixture pdf
+    weighs it); a good one finds the caustic. Valid: ``x`` outside the sphere and p
+    visible from ``x``. The solid angle is written 4π sin²(θ/2) for precision.
+    """
+    mi, dr = _mi()
+    out = []
+    for centre, radius, alpha, light_centre, light_radius in targets:
+        c = mi.Point3f(*centre)
+        lc = mi.Point3f(*light_centre)
+        R = float(radius)
+        to_c = c - x
+        dist2 = dr.squared_norm(to_c)
+        vx = dr.normalize(x - c)
+        vl = dr.normalize(lc - c)
+        valid = (dist2 > R * R) & (dr.dot(vx, vl) > -0.98)
+        n = dr.normalize(vx + vl)
+        for _ in range(4):
+            p = c + R * n
+            n = dr.normalize(dr.normalize(x - p) + dr.normalize(lc - p))
+        p = c + R * n
+        to = p - x
+        dx = dr.norm(to)
+        axis = to / dr.maximum(dx, 1e-12)
+        cos_i = -dr.dot(n, axis)
+        valid &= cos_i > 0
+        alpha_l = dr.asin(dr.minimum(float(light_radius) / dr.maximum(dr.norm(lc - p), 1e-12), 1.0))
+        spread = (alpha_l + 2.0 * float(alpha)) / (1.0 + 2.0 * dx * dr.maximum(cos_i, 0.0) / R)
+        sphere_half = dr.asin(dr.minimum(R * dr.rsqrt(dr.maximum(dist2, 1e-20)), 1.0))
+        theta = dr.minimum(dr.maximum(GUIDE_CONE_SCALE * spread, GUIDE_MIN_ANGLE), sphere_half)
+        s_half = dr.sin(0.5 * theta)
+        out.append((valid, axis, dr.cos(theta), 4.0 * dr.pi * s_half * s_half))
+    return out
+
+
+def _guide_pdf(cones, d):
+    """Solid-angle pdf of the guide technique (a valid sphere chosen uniformly, then a uniform direction in its cone)."""
+    mi, dr = _mi()
+    count = mi.Float(0.0)
+    acc = mi.Float(0.0)
+    for valid, axis, cos_max, omega in cones:
+        count += dr.select(valid, 1.0, 0.0)
+        acc += dr.select(valid & (dr.dot(d, axis) >= cos_max), 1.0 / omega, 0.0)
+    return dr.select(count > 0, acc / dr.maximum(count, 1.0), 0.0), count
+
+
+def path_custom(ms, si_geo, ray, sampler, active, max_depth: int, rr_depth: int = 5, spheres: tuple = ()):
     """Returns {'radiance': Color3f}: a unidirectional path tracer like Mitsuba's ``path``.
 
     Next-event estimation and BSDF sampling with the power heuristic, Russian roulette
@@ -238,11 +301,22 @@ def path_custom(ms, si_geo, ray, sampler, active, max_depth: int, rr_depth: int 
     Mitsuba's ``path`` does not do for shadow rays; scenes with cut-outs use it (tested
     to agree with the native ``path`` on scenes without cut-outs). Runs in ``ms.full``,
     as one symbolic loop over the bounces (compiled once, whatever ``max_depth``).
+
+    ``spheres`` (glossy sphere × light targets, :attr:`MitsubaScenes.glossy_spheres`)
+    adds a second continuation technique at vertices outside all of them: with
+    probability 1 − :data:`GUIDE_BSDF_FRACTION` the direction is drawn uniformly in a
+    cone around the light's mirror image on one of the spheres (a valid target chosen
+    uniformly; :func:`_guide_cones`). The path weight divides by the
+    mixture pdf c·p_bsdf + (1 − c)·p_guide, which is what the MIS weights of next-event
+    estimation and emitter hits use too, so the estimate stays unbiased; it finds the
+    caustics diffuse → glossy metal → light (box_on_plane's floor lit by the light
+    reflected in its metal sphere) far more often than cosine-weighted BSDF samples.
     """
     mi, dr = _mi()
     scene = ms.full
     cut = ms.has_cutouts
     ctx = mi.BSDFContext()
+    spheres = tuple(spheres)
     r = native_ray(si_geo, ray)
     alive = mi.Bool(active)
     si = first_hit(scene, r, cut, alive)
@@ -270,27 +344,66 @@ def path_custom(ms, si_geo, ray, sampler, active, max_depth: int, rr_depth: int 
         alive &= si.is_valid() & (depth + 1 < max_depth)
         bsdf = si.bsdf(r)
 
+        if spheres:
+            cones = _guide_cones(si.p, spheres)
+            inside_any = mi.Bool(False)
+            for valid, _, _, _ in cones:
+                inside_any |= ~valid
+            _, n_valid = _guide_pdf(cones, si.sh_frame.n)
+            # No guiding on (or in) a glossy mesh itself: its own lobe is the better proposal.
+            c_bsdf = dr.select((n_valid > 0) & ~inside_any, GUIDE_BSDF_FRACTION, 1.0)
+        else:
+            c_bsdf = mi.Float(1.0)
+
+        def mixture_pdf(pdf_b, d):
+            if not spheres:
+                return pdf_b
+            p_g, _ = _guide_pdf(cones, d)
+            return c_bsdf * pdf_b + (1.0 - c_bsdf) * p_g
+
         # Next-event estimation.
         ds, w_em = scene.sample_emitter_direction(si, sampler.next_2d(alive), False, alive)
         act_e = alive & (ds.pdf > 0)
         f, pdf_b = bsdf.eval_pdf(ctx, si, si.to_local(ds.d), act_e)
         occ = occluded(scene, _shadow_ray(si, ds), cut, act_e)
-        mis = dr.select(ds.delta, 1.0, _power(ds.pdf, pdf_b))
+        mis = dr.select(ds.delta, 1.0, _power(ds.pdf, mixture_pdf(pdf_b, ds.d)))
         result += dr.select(act_e & ~occ, beta * f * w_em * mis, 0.0)
 
         # Continue the path.
         bs, w_b = bsdf.sample(ctx, si, sampler.next_1d(alive), sampler.next_2d(alive), alive)
-        beta = dr.select(alive, beta * w_b, beta)
-        alive &= (bs.pdf > 0) & dr.any(w_b != 0)
+        delta = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
+        if spheres:
+            u_tech = sampler.next_1d(alive)
+            u_cone = sampler.next_2d(alive)
+            guide = alive & (u_tech >= c_bsdf)
+            # The j-th valid sphere, j uniform in [0, n_valid).
+            j = mi.Float(dr.floor(sampler.next_1d(alive) * n_valid))
+            seen = mi.Float(0.0)
+            d_g = mi.Vector3f(0.0, 0.0, 1.0)
+            for valid, axis, cos_max, _ in cones:
+                pick = valid & (seen == j)
+                local = mi.warp.square_to_uniform_cone(u_cone, cos_max)
+                d_g = dr.select(pick, mi.Frame3f(axis).to_world(local), d_g)
+                seen += dr.select(valid, 1.0, 0.0)
+            delta &= ~guide
+            wo = dr.select(guide, si.to_local(d_g), bs.wo)
+            f_c, pdf_c = bsdf.eval_pdf(ctx, si, wo, alive & ~delta)
+            p_mix = mixture_pdf(pdf_c, si.to_world(wo))
+            weight = dr.select(delta, w_b / c_bsdf, dr.select(p_mix > 0, f_c / dr.maximum(p_mix, 1e-30), 0.0))
+            pdf_next = dr.select(delta, bs.pdf, p_mix)
+        else:
+            wo, weight, pdf_next = bs.wo, w_b, bs.pdf
+        beta = dr.select(alive, beta * weight, beta)
+        alive &= (pdf_next > 0) & dr.any(weight != 0)
         prev_si = si
-        prev_pdf = bs.pdf
-        prev_delta = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
+        prev_pdf = pdf_next
+        prev_delta = delta
         rr = alive & (depth + 1 >= rr_depth)
         q = dr.minimum(dr.max(beta), 0.95)
         survive = sampler.next_1d(rr) < q
         beta = dr.select(rr, dr.select(survive, beta / dr.maximum(q, 1e-8), 0.0), beta)
         alive &= ~rr | survive
-        r = si.spawn_ray(si.to_world(bs.wo))
+        r = si.spawn_ray(si.to_world(wo))
         si = first_hit(scene, r, cut, alive)
         return sampler, r, si, result, beta, alive, prev_si, prev_pdf, prev_delta, depth + 1
 

@@ -19,6 +19,12 @@ measured convergence rate, until the floor reaches :data:`TARGETS_DB` (and the s
 kept: each half is the spp-weighted mean of its batches. Every batch is recorded in
 :attr:`ReferenceResult.history`.
 
+``color`` (estimator 2) on a scene with glossy metal first picks its estimator from a
+small independent pilot: Mitsuba's ``path`` (or ours, with cut-outs), or our path tracer
+guided towards the lights' images in the metal (:func:`_choose_guiding`). Batches are
+:class:`HalfTask` s handed to a runner: rendered here one after the other, or on Dask
+workers (:mod:`rtcompare.reference.distributed`) with the same seeds and the same merge.
+
 Metric space for the floor: ``visibility`` and ``ao`` as they are (data range 1);
 ``shading``, ``direct`` and ``color`` on display values
 (``rtcompare.color.DisplayParams``: the camera's exposure plus
@@ -29,6 +35,7 @@ i.e. coverage (``mask``), coverage ∧ ``lit`` for visibility, every pixel for c
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -48,7 +55,20 @@ AOVS = ("visibility", "ao", "shading", "direct", "color")
 # Version of each AOV's estimator, part of the reference key: bump one in the same commit as
 # a change to that estimator (or to the Scene -> Mitsuba conversion it uses) that alters its
 # images, and its references read as stale ("estimator 1 -> 2").
-ESTIMATOR_VERSIONS = {"visibility": 1, "ao": 1, "shading": 1, "direct": 1, "color": 1}
+ESTIMATOR_VERSIONS = {"visibility": 1, "ao": 1, "shading": 1, "direct": 1, "color": 2}
+# color 2 chooses between plain and guided path tracing (see _choose_guiding) on scenes
+# with glossy-metal guide targets; on the others it runs estimator 1's code path and
+# gives its images for the same seeds, so they keep version 1 (estimator_version).
+UNGUIDED_COLOR_VERSION = 1
+
+
+def estimator_version(aov: str, scene: Scene) -> int:
+    """The estimator version in ``aov``'s reference key for ``scene`` (see ESTIMATOR_VERSIONS)."""
+    from .convert import glossy_bounding_spheres
+
+    if aov == "color" and not glossy_bounding_spheres(scene):
+        return UNGUIDED_COLOR_VERSION
+    return int(ESTIMATOR_VERSIONS[aov])
 CHANNELS = {"visibility": 1, "ao": 1, "shading": 3, "direct": 3, "color": 3}
 DISPLAY_AOVS = frozenset({"shading", "direct", "color"})
 TARGETS_DB = {"visibility": 60.0, "ao": 60.0, "shading": 55.0, "direct": 55.0, "color": 42.0}
@@ -66,12 +86,28 @@ MAX_BATCHES = 16
 # step of a 512² AO gained 4.4 dB per doubling with multijitter).
 FIRST_RATE_DB = {"multijitter": 4.0, "stratified": 4.0, "ldsampler": 4.0, "independent": 3.01}
 TARGET_MARGIN_DB = 0.5
+MIN_BATCH_GROWTH = 1.25
 MAX_LANES = 1 << 22
 PATH_MAX_DEPTH = 8
 DEFAULT_SAMPLER = "multijitter"
 SAMPLERS = ("multijitter", "ldsampler", "stratified", "independent")
 # lit = unshadowed irradiance > LIT_EPSILON × its 99th percentile over the covered pixels.
 LIT_EPSILON = 1.0e-3
+# Per-pixel adaptive sampling (AOVs in ADAPTIVE_AOVS, adaptive builds only): a pilot of
+# ADAPTIVE_PILOT_SPP samples (total, both halves; independent seeds, then discarded, so
+# that the sample counts never depend on the samples they weigh) measures where the
+# variance is, and every later batch spends its samples in proportion to the pixels' σ.
+# Off by default (render_reference(adaptive=True) turns it on): with the guided colour
+# estimator, box_on_plane at 512² met 44.1 dB at 140 mean spp against 42.2 dB at 130
+# uniform, but its samples land on the expensive pixels and each count level is its own
+# kernel, so it did not reach the floor sooner on this (loaded) 2-core machine.
+ADAPTIVE_AOVS: frozenset = frozenset()
+ADAPTIVE_PILOT_SPP = 32
+# Density bounds relative to the mean, and the pilot's variance smoothing window in
+# pixels per 512 pixels of image width.
+DENSITY_RANGE = (0.125, 16.0)
+DENSITY_SIGMA_PX_512 = 4.0
+COUNT_LEVELS_PER_OCTAVE = 1
 
 
 @dataclass
@@ -162,11 +198,18 @@ def _spp_per_pass(spp_half: int, pixels: int) -> int:
     return best
 
 
-def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: RenderSettings, *, sampler: str = DEFAULT_SAMPLER, max_depth: int = PATH_MAX_DEPTH, on_pass: Callable[[int], None] | None = None, custom: bool | None = None) -> dict[str, np.ndarray]:
-    """One independent estimate with ``spp`` samples per pixel.
+def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: RenderSettings, *, sampler: str = DEFAULT_SAMPLER, max_depth: int = PATH_MAX_DEPTH, on_pass: Callable[[float], None] | None = None, custom: bool | None = None, counts: np.ndarray | None = None, guide: bool = True) -> dict[str, np.ndarray]:
+    """One independent estimate with ``spp`` samples per pixel (or ``counts[y, x]`` each).
 
     ``custom`` selects our own ``direct`` / ``path`` estimators instead of Mitsuba's
-    (default: when the scene has cut-outs, whose shadows Mitsuba's shadow rays miss).
+    (default: when the scene has cut-outs, whose shadows Mitsuba's shadow rays miss, and
+    for ``color`` when ``guide`` and the scene has glossy-metal guide targets,
+    ``ms.glossy_spheres``: our path tracer then also samples towards the lights' images
+    in them, see :func:`rtcompare.reference.estimators.path_custom`).
+    ``counts`` (H, W) int, each a count ``sampler`` accepts as it is (see
+    :func:`pixel_counts`), replaces ``spp`` by a per-pixel number of samples: the pixels
+    sharing a count are rendered together, as one stratified set per pixel, with a
+    sampler seeded by :func:`level_seed` (``seed``, the level's index).
 
     Returns
     -------
@@ -179,16 +222,18 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
     _check_aov(aov)
     w, h = ms.width, ms.height
     pixels = w * h
-    smp = mi.load_dict({"type": sampler, "sample_count": half_spp(sampler, spp)})
-    spp = int(smp.sample_count())
-    per_pass = _spp_per_pass(spp, pixels)
-    passes = spp // per_pass
-    lanes = pixels * per_pass
-    smp.set_samples_per_wavefront(per_pass)
-    smp.seed(seed, lanes)
+    if counts is None:
+        groups = [(half_spp(sampler, spp), None, seed)]
+    else:
+        flat = np.asarray(counts).reshape(-1)
+        if flat.shape[0] != pixels or flat.min() < 1:
+            raise ValueError("counts: one positive count per pixel expected")
+        levels = np.unique(flat)
+        groups = [(int(k), np.flatnonzero(flat == k).astype(np.uint32), level_seed(seed, j)) for j, k in enumerate(levels)]
 
+    spheres = ms.glossy_spheres if guide else ()
     if custom is None:
-        custom = ms.has_cutouts
+        custom = ms.has_cutouts or (aov == "color" and bool(spheres))
     # A scene lit by its dome alone has nothing for the light-sampling estimators to sample.
     no_lights = len(ms.lights.emitters()) == 0
     integrator = environment = native_scene = None
@@ -211,46 +256,126 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
     si_pix = est.first_hit(ms.geometry, ray_pix, ms.has_cutouts)
     start_pix = est.native_ray(si_pix, ray_pix, native_scene) if native_scene is not None else ray_pix
     dr.eval(ray_pix, si_pix, start_pix)
-    idx = dr.arange(mi.UInt32, lanes)
-    pixel = idx // per_pass
-    for p in range(passes):
-        ray = dr.gather(mi.Ray3f, ray_pix, pixel)
-        si = dr.gather(mi.SurfaceInteraction3f, si_pix, pixel)
-        start = dr.gather(mi.Ray3f, start_pix, pixel) if native_scene is not None else None
-        active = si.is_valid()
-        outs: dict = {"mask": dr.select(active, 1.0, 0.0)}
-        if no_lights and aov in ("visibility", "shading", "direct"):
-            zero = dr.zeros(mi.Float, lanes)
-            outs.update({"shadowed": zero, "unshadowed": zero} if aov == "visibility" else {"shading" if aov == "shading" else "radiance": mi.Color3f(zero)})
-        elif aov == "visibility":
-            outs.update(est.visibility(ms, si, ray, smp, active))
-        elif aov == "ao":
-            outs.update(est.ao(ms, si, ray, smp, active, settings.ao.radius))
-        elif aov == "shading":
-            outs.update(est.shading(ms, si, ray, smp, active))
-        elif aov == "direct" and custom:
-            outs.update(est.direct_custom(ms, si, ray, smp, active))
-        elif aov == "color" and custom:
-            outs.update(est.path_custom(ms, si, ray, smp, dr.full(mi.Bool, True, lanes), max_depth))
-        else:
-            outs.update(est.native(integrator, native_scene, si, ray, smp, dr.full(mi.Bool, True, lanes), environment, start))
-        for name, value in outs.items():
-            comps = [value] if isinstance(value, mi.Float) else [value[c] for c in range(3)]
-            if name not in acc:
-                acc[name] = (dr.zeros(mi.Float, pixels * len(comps)), len(comps))
-            target, nc = acc[name]
-            for c, comp in enumerate(comps):
-                dr.scatter_add(target, comp, pixel * nc + c, mode=dr.ReduceMode.Local)
-        smp.schedule_state()
-        dr.eval([a for a, _ in acc.values()])
-        # The LLVM backend runs kernels asynchronously: without waiting here the loop queues
-        # every pass at once, the progress bar runs ahead, and Ctrl-C (delivered between
-        # Python bytecodes) waits for the whole render (18 s at 512², 4096 spp). Same images.
-        dr.sync_thread()
-        smp.advance()
-        if on_pass is not None:
-            on_pass(per_pass)
-    return {name: (np.array(a, dtype=np.float32).reshape(h, w, nc) / spp) for name, (a, nc) in acc.items()}
+    for n, sel, group_seed in groups:
+        smp = mi.load_dict({"type": sampler, "sample_count": n})
+        n = int(smp.sample_count())
+        npx = pixels if sel is None else len(sel)
+        per_pass = _spp_per_pass(n, npx)
+        passes = n // per_pass
+        lanes = npx * per_pass
+        smp.set_samples_per_wavefront(per_pass)
+        smp.seed(group_seed, lanes)
+        idx = dr.arange(mi.UInt32, lanes)
+        pixel = idx // per_pass if sel is None else dr.gather(mi.UInt32, mi.UInt32(sel), idx // per_pass)
+        for p in range(passes):
+            ray = dr.gather(mi.Ray3f, ray_pix, pixel)
+            si = dr.gather(mi.SurfaceInteraction3f, si_pix, pixel)
+            start = dr.gather(mi.Ray3f, start_pix, pixel) if native_scene is not None else None
+            active = si.is_valid()
+            outs: dict = {"mask": dr.select(active, 1.0, 0.0)}
+            if no_lights and aov in ("visibility", "shading", "direct"):
+                zero = dr.zeros(mi.Float, lanes)
+                outs.update({"shadowed": zero, "unshadowed": zero} if aov == "visibility" else {"shading" if aov == "shading" else "radiance": mi.Color3f(zero)})
+            elif aov == "visibility":
+                outs.update(est.visibility(ms, si, ray, smp, active))
+            elif aov == "ao":
+                outs.update(est.ao(ms, si, ray, smp, active, settings.ao.radius))
+            elif aov == "shading":
+                outs.update(est.shading(ms, si, ray, smp, active))
+            elif aov == "direct" and custom:
+                outs.update(est.direct_custom(ms, si, ray, smp, active))
+            elif aov == "color" and custom:
+                outs.update(est.path_custom(ms, si, ray, smp, dr.full(mi.Bool, True, lanes), max_depth, spheres=spheres))
+            else:
+                outs.update(est.native(integrator, native_scene, si, ray, smp, dr.full(mi.Bool, True, lanes), environment, start))
+            for name, value in outs.items():
+                comps = [value] if isinstance(value, mi.Float) else [value[c] for c in range(3)]
+                if name not in acc:
+                    acc[name] = (dr.zeros(mi.Float, pixels * len(comps)), len(comps))
+                target, nc = acc[name]
+                for c, comp in enumerate(comps):
+                    dr.scatter_add(target, comp, pixel * nc + c, mode=dr.ReduceMode.Local)
+            smp.schedule_state()
+            dr.eval([a for a, _ in acc.values()])
+            # The LLVM backend runs kernels asynchronously: without waiting here the loop queues
+            # every pass at once, the progress bar runs ahead, and Ctrl-C (delivered between
+            # Python bytecodes) waits for the whole render (18 s at 512², 4096 spp). Same images.
+            dr.sync_thread()
+            smp.advance()
+            if on_pass is not None:
+                on_pass(per_pass * npx / pixels)
+    if counts is None:
+        div = np.float32(groups[0][0])
+    else:
+        div = np.asarray(counts, dtype=np.float32).reshape(h, w, 1)
+    return {name: (np.array(a, dtype=np.float32).reshape(h, w, nc) / div) for name, (a, nc) in acc.items()}
+
+
+def level_seed(seed: int, level: int) -> int:
+    """32-bit sampler seed of one sample-count level of a half seeded ``seed``.
+
+    A bijective 32-bit mix (splitmix-style) of ``seed`` and the level: distinct levels of
+    one half, and the levels of distinct halves, draw distinct streams unless two
+    (seed, level) pairs hash alike (probability 2⁻³² per pair).
+    """
+    x = (int(seed) * 0x9E3779B1 + int(level) * 0x85EBCA77 + 0x165667B1) & 0xFFFFFFFF
+    x ^= x >> 16
+    x = (x * 0x7FEB352D) & 0xFFFFFFFF
+    x ^= x >> 15
+    x = (x * 0x846CA68B) & 0xFFFFFFFF
+    x ^= x >> 16
+    return x
+
+
+def sample_density(pilot1: np.ndarray, pilot2: np.ndarray, *, sigma_px: float, lo: float = DENSITY_RANGE[0], hi: float = DENSITY_RANGE[1]) -> np.ndarray:
+    """Relative samples per pixel that minimise the image's MSE, from an independent pilot.
+
+    For a fixed total, the MSE Σᵢ σᵢ²/nᵢ is smallest with nᵢ ∝ σᵢ (Lagrange); σᵢ² is
+    estimated from the two pilot halves as (p₁ − p₂)²/2 averaged over the channels and
+    over a gaussian window of ``sigma_px`` pixels (one pilot pair is one degree of
+    freedom, and fireflies are sparse: a window spreads their evidence to the pixels
+    that would see the next ones).
+
+    Parameters
+    ----------
+    pilot1, pilot2 : (H, W, C) float
+        Two independent estimates in metric space (display values for colour).
+    sigma_px : float, pixels
+    lo, hi : float
+        Bounds of the density relative to its mean: every pixel keeps at least ``lo``
+        of the mean (a pilot that saw no firefly there is no proof there are none).
+
+    Returns
+    -------
+    (H, W) float64, mean 1 (before clipping to [lo, hi]·mean; renormalised after).
+    """
+    from scipy.ndimage import gaussian_filter
+
+    d = np.asarray(pilot1, dtype=np.float64) - np.asarray(pilot2, dtype=np.float64)
+    var = (d * d).mean(axis=-1) / 2.0 if d.ndim == 3 else d * d / 2.0
+    var = gaussian_filter(var, sigma=float(sigma_px), mode="nearest")
+    sigma = np.sqrt(np.maximum(var, 0.0))
+    mean = sigma.mean()
+    if not np.isfinite(mean) or mean <= 0:
+        return np.ones(sigma.shape)
+    r = np.clip(sigma / mean, lo, hi)
+    for _ in range(8):  # clipping moves the mean; a few rounds bring it back to 1
+        r = np.clip(r / r.mean(), lo, hi)
+    return r
+
+
+def pixel_counts(density: np.ndarray, mean_spp: float, sampler: str) -> np.ndarray:
+    """(H, W) int samples per pixel ≈ ``density · mean_spp``, each a count ``sampler`` accepts.
+
+    Counts are rounded (in log space) to :data:`COUNT_LEVELS_PER_OCTAVE` levels per
+    doubling, so that an image renders as a handful of groups of pixels, one stratified
+    set per pixel and group. Every count is at least 1.
+    """
+    want = np.maximum(np.asarray(density, dtype=np.float64) * float(mean_spp), 1.0)
+    step = 1.0 / COUNT_LEVELS_PER_OCTAVE
+    q = np.exp2(np.round(np.log2(want) / step) * step)
+    levels = {v: half_spp(sampler, int(round(v))) for v in np.unique(q)}
+    return np.vectorize(levels.__getitem__, otypes=[np.int64])(q)
 
 
 def display(image: np.ndarray, scene: Scene, settings: RenderSettings) -> np.ndarray:
@@ -301,8 +426,11 @@ def combine_halves(aov: str, a: dict, b: dict, scene: Scene, settings: RenderSet
     }
 
 
-def integrator_info(aov: str, max_depth: int, custom: bool = False) -> dict:
+def integrator_info(aov: str, max_depth: int, custom: bool = False, guided: bool = False) -> dict:
     """What produced an AOV, for the manifest."""
+    if aov == "color" and guided:
+        why = "cut-outs, and glossy metal" if custom else "glossy metal"
+        return {"estimator": f"rtcompare path, guided towards the lights' images in glossy metal ({why})", "max_depth": int(max_depth), "rr_depth": 5}
     if aov == "direct":
         if custom:
             return {"estimator": "rtcompare direct (cut-outs: Mitsuba shadow rays ignore masks)", "emitter_samples": 1, "bsdf_samples": 1}
@@ -333,7 +461,9 @@ def render_reference(
     max_spp: int | None = None,
     time_budget: float | None = None,
     mitsuba_scenes: MitsubaScenes | None = None,
-    progress: Callable[[str, int], None] | None = None,
+    progress: Callable[[str, float], None] | None = None,
+    runner: Callable[[list["HalfTask"]], list[dict]] | None = None,
+    adaptive: bool | None = None,
 ) -> ReferenceResult:
     """Render one reference AOV of ``scene`` with its noise floor.
 
@@ -356,7 +486,16 @@ def render_reference(
     mitsuba_scenes : MitsubaScenes, optional
         A conversion of ``scene`` at this resolution to reuse across AOVs.
     progress : callable(stage, samples), optional
-        Called after each pass with a label and the samples per pixel it added.
+        Called after each pass with a label and the samples per pixel it added (local
+        runs only).
+    runner : callable(list of HalfTask) -> list of dict, optional
+        Renders independent half-estimates (:func:`render_half` results, in order): the
+        default renders them here, one after the other;
+        :mod:`rtcompare.reference.distributed` renders them on Dask workers. The same
+        tasks give the same image either way (within float summation order).
+    adaptive : bool, optional
+        Per-pixel sample counts from an independent pilot (see :data:`ADAPTIVE_AOVS`);
+        default: for those AOVs when ``spp`` is None.
     """
     _check_aov(aov)
     if sampler not in SAMPLERS:
@@ -372,43 +511,94 @@ def render_reference(
     cap = max_spp or MAX_SPP[aov]
     min_total = spp if spp is not None else min(MIN_SPP.get(aov, PILOT_SPP), cap)
     want_total = spp if spp is not None else min(PILOT_SPP, cap)
+    if adaptive is None:
+        adaptive = spp is None and aov in ADAPTIVE_AOVS
+    if runner is None:
+        runner = local_runner(ms, settings, progress)
     history: list[dict] = []
     seconds = 0.0
-    acc: list[dict] = [{}, {}]
-    done = 0  # samples per pixel per half so far
-    for batch in range(MAX_BATCHES):
-        n = half_spp(sampler, max(1, (want_total + 1) // 2 - done))
-        if spp is None and 2 * (done + n) > cap and done:
-            n = _largest_half_within(sampler, cap // 2 - done)
-            if n < 1 or 2 * (done + n) > cap:
-                break
+    guide = True
+    if aov == "color" and ms.glossy_spheres and spp is None:
+        guide = _choose_guiding(scene, ms, settings, seed, sampler, max_depth, history)
+        seconds += sum(h["seconds"] for h in history)
+    density = None
+    if adaptive:
         t0 = time.perf_counter()
-
-        def cb(k, label=f"{aov} {2 * (done + n)} spp"):
-            if progress is not None:
-                progress(label, k)
-
-        for parity in (0, 1):
-            part = render_half(ms, aov, n, batch_seed(seed, batch, parity), settings, sampler=sampler, max_depth=max_depth, on_pass=cb)
-            acc[parity] = _merge(acc[parity], done, part, n)
-        done += n
+        pilot_n = half_spp(sampler, max(1, ADAPTIVE_PILOT_SPP // 2))
+        pilot = _run(runner, [HalfTask(aov, pilot_n, batch_seed(seed, PILOT_BATCH, parity), sampler, max_depth, None, f"{aov} pilot", guide) for parity in (0, 1)])
+        p = combine_halves(aov, pilot[0], pilot[1], scene, settings)
+        m1, m2 = (display(x, scene, settings) for x in (p["half1"], p["half2"])) if aov in DISPLAY_AOVS else (p["half1"], p["half2"])
+        density = sample_density(m1, m2, sigma_px=DENSITY_SIGMA_PX_512 * width / 512.0)
+        dt = time.perf_counter() - t0
+        seconds += dt
+        # The pilot is not part of the estimate: its floor is recorded, its samples are not kept.
+        history.append({"pilot": True, "spp": 2 * pilot_n, "batch_spp": 2 * pilot_n, "floor_psnr": _num(p["floor_psnr"]), "floor_ssim": _num(p["floor_ssim"]), "seconds": round(dt, 3)})
+        # The first batch is sized from the pilot's (uniform) floor, at the optimistic
+        # stratified rate: it falls short rather than past the target.
+        if math.isfinite(p["floor_psnr"]):
+            want_total = max(min_total, spp_for_target(2 * pilot_n, p["floor_psnr"], target + TARGET_MARGIN_DB, cap=cap, db_per_doubling=FIRST_RATE_DB.get(sampler, 3.01)))
+    acc: list[dict] = [{}, {}]
+    done = 0.0  # mean samples per pixel per half so far
+    done_px = None  # (H, W, 1) samples per pixel per half so far (adaptive)
+    for batch in range(MAX_BATCHES):
+        counts = None
+        if density is None:
+            n = half_spp(sampler, max(1, (want_total + 1) // 2 - int(done)))
+            if spp is None and 2 * (done + n) > cap and done:
+                n = _largest_half_within(sampler, cap // 2 - int(done))
+                if n < 1 or 2 * (done + n) > cap:
+                    break
+            n_mean = float(n)
+        else:
+            n_mean = max(1.0, want_total / 2.0 - done)
+            if 2 * (done + n_mean) > cap:
+                n_mean = cap / 2.0 - done
+                if n_mean < 1:
+                    break
+            counts = pixel_counts(density, n_mean, sampler)
+            n = int(counts.max())
+            n_mean = float(counts.mean())
+        t0 = time.perf_counter()
+        label = f"{aov} {2 * (done + n_mean):.0f} spp"
+        parts = _run(runner, [HalfTask(aov, n, batch_seed(seed, batch, parity), sampler, max_depth, counts, label, guide) for parity in (0, 1)])
+        if counts is None:
+            for parity in (0, 1):
+                acc[parity] = _merge(acc[parity], done, parts[parity], n)
+        else:
+            w_new = counts.reshape(height, width, 1).astype(np.float64)
+            w_old = np.zeros_like(w_new) if done_px is None else done_px
+            for parity in (0, 1):
+                acc[parity] = _merge(acc[parity], w_old, parts[parity], w_new)
+            done_px = w_old + w_new
+        done += n_mean
         out = combine_halves(aov, acc[0], acc[1], scene, settings)
         dt = time.perf_counter() - t0
         seconds += dt
-        history.append({"spp": 2 * done, "batch_spp": 2 * n, "floor_psnr": _num(out["floor_psnr"]), "floor_ssim": _num(out["floor_ssim"]), "seconds": round(dt, 3)})
-        if spp is not None or math.isnan(out["floor_psnr"]) or 2 * done >= cap:
+        entry = {"spp": _spp_record(2 * done), "batch_spp": _spp_record(2 * n_mean), "floor_psnr": _num(out["floor_psnr"]), "floor_ssim": _num(out["floor_ssim"]), "seconds": round(dt, 3)}
+        if counts is not None:
+            entry["batch_spp_range"] = [2 * int(counts.min()), 2 * int(counts.max())]
+        history.append(entry)
+        if spp is not None or math.isnan(out["floor_psnr"]) or 2 * done >= cap - 1e-9:
             break
         if out["floor_psnr"] >= target and 2 * done >= min_total:
             break
-        rate = convergence_rate(history, default=FIRST_RATE_DB.get(sampler, 3.01))
+        rate = convergence_rate([h for h in history if not h.get("pilot")], default=FIRST_RATE_DB.get(sampler, 3.01))
         # Aim a little past the target so that noise in the floor estimate does not cost a round.
-        want_total = max(min_total, spp_for_target(2 * done, out["floor_psnr"], target + TARGET_MARGIN_DB, cap=cap, db_per_doubling=rate))
+        # Every earlier sample is kept, so a short last batch costs only its samples: grow by
+        # as little as MIN_BATCH_GROWTH instead of doubling past the target (material_grid's
+        # colour went 468 -> 980 spp for a floor needed at ~660, 43.8 dB for a 42 dB target).
+        want_total = max(min_total, spp_for_target(max(1, round(2 * done)), out["floor_psnr"], target + TARGET_MARGIN_DB, cap=cap, db_per_doubling=rate, minimum_step=MIN_BATCH_GROWTH))
         if time_budget is not None:
-            per_spp = dt / (2 * n)
+            per_spp = dt / (2 * n_mean)
             affordable = 2 * done + int((time_budget - seconds) / per_spp)
             if affordable < 2 * done * 1.25:  # not worth another batch
                 break
             want_total = min(want_total, affordable)
+    info = integrator_info(aov, max_depth, ms.has_cutouts, guided=guide and bool(ms.glossy_spheres))
+    if density is not None:
+        info["adaptive"] = (f"per-pixel spp ∝ σ from an independent {2 * pilot_n}-spp pilot (discarded), "
+                            f"density in [{DENSITY_RANGE[0]:g}, {DENSITY_RANGE[1]:g}]× the mean; spp is the mean")
+        info["spp_range"] = [int(2 * done_px.min()), int(2 * done_px.max())]
     return ReferenceResult(
         aov=aov,
         image=out["image"],
@@ -420,7 +610,7 @@ def render_reference(
         floor_psnr=out["floor_psnr"],
         floor_ssim=out["floor_ssim"],
         target_db=target,
-        spp=2 * done,
+        spp=int(round(2 * done)),
         seed=seed,
         sampler=sampler,
         seconds=seconds,
@@ -429,24 +619,148 @@ def render_reference(
         variant=variant,
         mitsuba_version=mitsuba_version(),
         history=history,
-        integrator=integrator_info(aov, max_depth, ms.has_cutouts),
+        integrator=info,
         warnings=tuple(ms.warnings),
     )
+
+
+def _run(runner, tasks: list[HalfTask]) -> list[dict]:
+    """The runner's results without their ``seconds`` (kept apart from the images)."""
+    out = runner(tasks)
+    for o in out:
+        o.pop("seconds", None)
+    return out
+
+
+# The estimator-choice pilot: CHOICE_PILOT_SPP samples (total) per candidate at
+# 1/CHOICE_PILOT_DOWNSCALE of the resolution (at least CHOICE_PILOT_MIN_SIDE pixels a side).
+# Rare, bright caustic paths make an unguided estimate look less noisy than it is until it
+# has drawn enough of them: at 512², 32 spp, box_on_plane's plain path tracer looked as good
+# as the guided one; at 128², 128 spp (the same cost) it shows 35.0 dB against 43.1 dB.
+CHOICE_PILOT_SPP = 128
+CHOICE_PILOT_DOWNSCALE = 4
+CHOICE_PILOT_MIN_SIDE = 32
+
+
+def choice_seed(seed: int, guided: bool, parity: int) -> int:
+    """Seed of one half of one candidate's choice pilot: a 32-bit hash (:func:`level_seed`)
+    of the build seed, the candidate and the half, off the batches' plain seeds (equal to
+    one of them with probability 2⁻³² per pair)."""
+    return level_seed(level_seed(seed, 7 + int(guided)), 11 + int(parity))
+
+
+def _choose_guiding(scene, ms, settings, seed, sampler, max_depth, history) -> bool:
+    """Guided or plain path tracing for ``color``: whichever reaches a floor sooner in a pilot.
+
+    Both are unbiased; guiding removes box_on_plane's caustic fireflies (+8 dB at equal
+    spp) but costs ~1.5× per sample and buys nothing on material_grid, whose variance is
+    ordinary indirect light. Each candidate renders a pilot pair here, at reduced
+    resolution and more spp (see :data:`CHOICE_PILOT_SPP`), with its own seeds; the pilot
+    is then discarded, so the choice never depends on the samples it weighs, and it is
+    the same whichever runner renders the batches. The cost of a floor is MSE × seconds,
+    10^(−floor/10) · t, with t the second half's time (the first one compiles the
+    kernels). Appends both pilots to ``history``.
+    """
+    with CLIENT_RENDER_LOCK:  # distributed builds run one client thread per scene
+        return _choose_guiding_locked(scene, ms, settings, seed, sampler, max_depth, history)
+
+
+# Held while this process renders on behalf of a (possibly threaded) distributed client.
+CLIENT_RENDER_LOCK = threading.RLock()
+
+
+def _choose_guiding_locked(scene, ms, settings, seed, sampler, max_depth, history) -> bool:
+    w = max(CHOICE_PILOT_MIN_SIDE, ms.width // CHOICE_PILOT_DOWNSCALE)
+    h = max(CHOICE_PILOT_MIN_SIDE, ms.height // CHOICE_PILOT_DOWNSCALE)
+    small = to_mitsuba(scene, w, h)
+    n = half_spp(sampler, CHOICE_PILOT_SPP // 2)
+    cost = {}
+    for guided in (True, False):
+        out, times = [], []
+        for parity in (0, 1):
+            t0 = time.perf_counter()
+            out.append(render_half(small, "color", n, choice_seed(seed, guided, parity), settings, sampler=sampler, max_depth=max_depth, guide=guided))
+            times.append(time.perf_counter() - t0)
+        p = combine_halves("color", out[0], out[1], scene, settings)
+        floor = p["floor_psnr"]
+        cost[guided] = (10.0 ** (-floor / 10.0) * times[1]) if math.isfinite(floor) else 0.0
+        history.append({"pilot": "guided" if guided else "unguided", "resolution": [w, h], "spp": 2 * n, "batch_spp": 2 * n, "floor_psnr": _num(floor), "floor_ssim": _num(p["floor_ssim"]), "seconds": round(sum(times), 3), "half_seconds": round(times[1], 3)})
+    return bool(cost[True] <= cost[False])
+
+
+def _spp_record(x: float):
+    return int(x) if float(x).is_integer() else round(float(x), 2)
+
+
+@dataclass(frozen=True, eq=False)
+class HalfTask:
+    """One independent half-estimate of a batch: the unit a runner renders.
+
+    Attributes
+    ----------
+    aov, spp, seed, sampler, max_depth
+        As :func:`render_half`.
+    counts : (H, W) int or None
+        Per-pixel sample counts (adaptive batches), replacing ``spp``.
+    label : str
+        For progress display.
+    guide : bool
+        ``color``: sample towards the glossy guide targets (see :func:`render_half`).
+    """
+
+    aov: str
+    spp: int
+    seed: int
+    sampler: str
+    max_depth: int
+    counts: np.ndarray | None = None
+    label: str = ""
+    guide: bool = True
+
+    def render(self, ms: MitsubaScenes, settings: RenderSettings, on_pass: Callable[[float], None] | None = None) -> dict[str, np.ndarray]:
+        """:func:`render_half` of this task; adds ``seconds`` (float, wall time of the render)."""
+        t0 = time.perf_counter()
+        out = render_half(ms, self.aov, self.spp, self.seed, settings, sampler=self.sampler, max_depth=self.max_depth, on_pass=on_pass, counts=self.counts, guide=self.guide)
+        out["seconds"] = time.perf_counter() - t0
+        return out
+
+
+def local_runner(ms: MitsubaScenes, settings: RenderSettings, progress: Callable[[str, float], None] | None = None) -> Callable[[list[HalfTask]], list[dict]]:
+    """A runner that renders the tasks here, one after the other."""
+
+    def run(tasks: list[HalfTask]) -> list[dict]:
+        out = []
+        for t in tasks:
+            cb = None if progress is None else (lambda k, label=t.label: progress(label, k))
+            out.append(t.render(ms, settings, cb))
+        return out
+
+    return run
+
+
+# Batch index of the adaptive pilot's seeds: past the last batch, so that its seeds are
+# none of the batches' (see batch_seed).
+PILOT_BATCH = MAX_BATCHES
 
 
 def batch_seed(seed: int, batch: int, parity: int) -> int:
     """Seed of one half of one batch, distinct for every (seed, batch, half).
 
     Batch 0 uses (2·seed, 2·seed + 1); later batches live above 2²⁰ so that they never
-    repeat another seed's first batch.
+    repeat another seed's first batch. ``batch`` = :data:`PILOT_BATCH` lands on the
+    slots of batch 0 of seed + 1 above 2²⁰, which batch 0 never uses.
     """
     if batch == 0:
         return 2 * seed + parity
     return (1 << 20) + 2 * (seed * MAX_BATCHES + batch) + parity
 
 
-def _merge(acc: dict, n_acc: int, part: dict, n_part: int) -> dict:
-    """Sample-count-weighted mean of two independent estimates (per-pixel means)."""
+def _merge(acc: dict, n_acc, part: dict, n_part) -> dict:
+    """Sample-count-weighted mean of two independent estimates (per-pixel means).
+
+    ``n_acc``, ``n_part``: samples per pixel, scalars or (H, W, 1) arrays. The weights
+    are fixed before either estimate is drawn, so the mean stays unbiased.
+    """
     if not acc:
         return part
     out = {}

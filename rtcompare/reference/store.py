@@ -61,7 +61,7 @@ from ..scene.fingerprint import diff_fingerprints, fingerprint
 from ..scene.model import Scene
 from ..scene.provenance import diff_provenance, file_sha256
 from ..settings import RenderSettings
-from .render import AOVS, ESTIMATOR_VERSIONS, PATH_MAX_DEPTH, ReferenceResult
+from .render import AOVS, PATH_MAX_DEPTH, ReferenceResult, estimator_version
 
 MANIFEST = "manifest.json"
 VARIANCE_MANTISSA_BITS = 7
@@ -119,14 +119,15 @@ def reference_key(scene: Scene, settings: RenderSettings, aov: str, width: int, 
     """What a stored ``aov`` must have been rendered for to be up to date.
 
     ``scene_hash`` is :meth:`Scene.content_hash` (the authored inputs, portable across
-    machines), ``estimator`` the AOV's :data:`ESTIMATOR_VERSIONS` entry; then the
+    machines), ``estimator`` the AOV's :data:`ESTIMATOR_VERSIONS` entry (for this scene:
+    :func:`~rtcompare.reference.render.estimator_version`); then the
     resolution and the settings that matter to this AOV.
     """
     rk = settings.reference_key()
     key: dict[str, Any] = {
         "scene_hash": scene.content_hash(),
         "resolution": [int(width), int(height)],
-        "estimator": int(ESTIMATOR_VERSIONS[aov]),
+        "estimator": estimator_version(aov, scene),
     }
     if aov == "ao":
         key["settings"] = {"ao.radius": float(rk["ao.radius"])}
