@@ -357,3 +357,46 @@ def test_textures_inside_a_usdz_package(tmp_path, rgba_png):
     d = _mat(scene, "/Mat").diffuse_color
     assert "[" in d.source and np.allclose(d.data, img[:, :, :3], atol=1e-6)
     assert scene.warnings == ()
+
+
+def test_materialx_preview_surface_in_usdshade_reads_like_usd_preview_surface(tmp_path):
+    """usdMtlx's encoding (flattened stages): outputs:mtlx:surface -> ND_UsdPreviewSurface_surfaceshader,
+    its inputs connected to the Material's interface inputs."""
+    body = """
+def Material "Plastic"
+{
+    color3f inputs:diffuseColor = (0.1, 0.25, 0.8)
+    float inputs:roughness = 0.325
+    float inputs:metallic
+    token outputs:mtlx:surface.connect = </Plastic/ND_UsdPreviewSurface_surfaceshader.outputs:surface>
+    def Shader "ND_UsdPreviewSurface_surfaceshader"
+    {
+        uniform token info:id = "ND_UsdPreviewSurface_surfaceshader"
+        color3f inputs:diffuseColor.connect = </Plastic.inputs:diffuseColor>
+        float inputs:roughness.connect = </Plastic.inputs:roughness>
+        float inputs:metallic.connect = </Plastic.inputs:metallic>
+        token outputs:surface
+    }
+}
+""" + quad("Q", "/Plastic")
+    scene = load_scene(write_stage(tmp_path, body))
+    m = _mat(scene, "/Plastic")
+    assert m.diffuse_color == pytest.approx((0.1, 0.25, 0.8)) and m.roughness == pytest.approx(0.325) and m.metallic == 0.0
+    assert not [w for w in scene.warnings if "/Plastic" in w]
+
+
+def test_material_without_any_surface_says_so(tmp_path):
+    scene = load_scene(write_stage(tmp_path, 'def Material "Empty"\n{\n}\n' + quad("Q", "/Empty")))
+    assert "material /Empty: has no surface shader; using default inputs" in scene.warnings
+
+
+def test_flattened_materialx_test_asset_loads_the_same_look_as_its_mtlx(shared_scenes):
+    """usd-wg-test-assets MaterialXTest: basic.usda references a .mtlx; basic_flatten.usda holds usdMtlx's UsdShade encoding of it."""
+    folder = shared_scenes / "usd-wg-test-assets" / "MaterialXTest"
+    looks = {}
+    for name in ("basic", "basic_flatten"):
+        scene = _load_scene(folder / f"{name}.usda")
+        looks[name] = next(m for m in scene.materials if m.name.endswith("USD_Plastic"))
+        assert not [w for w in scene.warnings if "USD_Plastic" in w], scene.warnings
+    a, b = looks["basic"], looks["basic_flatten"]
+    assert b.diffuse_color == pytest.approx(a.diffuse_color) and b.roughness == pytest.approx(a.roughness) and b.metallic == a.metallic

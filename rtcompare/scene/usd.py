@@ -1041,13 +1041,26 @@ def _mtlx_material(ctx: _Context, key: str, src: "_MtlxSource", double_sided: bo
     return Material(key, double_sided=double_sided, **kw)
 
 
+#: Surface shaders read as UsdPreviewSurface: USD's own, and MaterialX's node definition of
+#: it as usdMtlx writes it into UsdShade (same input names and meanings).
+_PREVIEW_SURFACE_IDS = ("UsdPreviewSurface", "ND_UsdPreviewSurface_surfaceshader")
+
+
 def _material(ctx: _Context, pxr, key: str, prim, double_sided: bool) -> Material:
     UsdShade = pxr.UsdShade
     mat = UsdShade.Material(prim)
     shader = mat.ComputeSurfaceSource()[0] if mat else None
-    if not shader or (shader.GetIdAttr().Get() or "") != "UsdPreviewSurface":
-        kind = shader.GetIdAttr().Get() if shader else "no surface shader"
-        ctx.warn(f"material {key}: {kind} is not UsdPreviewSurface; using default inputs")
+    if mat and not shader:
+        # MaterialX composed (or flattened) into UsdShade: the surface is the "mtlx" render
+        # context's output, and a UsdPreviewSurface node there has the same inputs.
+        shader = mat.ComputeSurfaceSource("mtlx")[0]
+    shader_id = (shader.GetIdAttr().Get() or "") if shader else ""
+    if shader_id not in _PREVIEW_SURFACE_IDS:
+        if not shader:
+            ctx.warn(f"material {key}: has no surface shader; using default inputs")
+        else:
+            ctx.warn(f"material {key}: surface shader {shader.GetPath()} is {shader_id or 'a shader without info:id'}, "
+                     f"not UsdPreviewSurface; using default inputs")
         return Material(key, double_sided=double_sided)
     kw: dict = {"double_sided": double_sided}
     for usd_name, (field_name, kind, default) in _SURFACE_INPUTS.items():
