@@ -400,3 +400,61 @@ def test_flattened_materialx_test_asset_loads_the_same_look_as_its_mtlx(shared_s
         assert not [w for w in scene.warnings if "USD_Plastic" in w], scene.warnings
     a, b = looks["basic"], looks["basic_flatten"]
     assert b.diffuse_color == pytest.approx(a.diffuse_color) and b.roughness == pytest.approx(a.roughness) and b.metallic == a.metallic
+
+
+def test_materialx_standard_surface_in_usdshade_maps_like_a_mtlx_document(tmp_path):
+    """ND_standard_surface_surfaceshader with a tiledimage base colour (through a NodeGraph) and interface inputs."""
+    img = np.zeros((4, 4, 3), np.uint8)
+    img[..., 0] = 200
+    _png(tmp_path / "base.png", img)
+    body = """
+def Material "Brass"
+{
+    float inputs:metalness = 1
+    float inputs:specular_roughness = 0.25
+    float inputs:sheen = 0.5
+    token outputs:mtlx:surface.connect = </Brass/ND_standard_surface_surfaceshader.outputs:surface>
+    def Shader "ND_standard_surface_surfaceshader"
+    {
+        uniform token info:id = "ND_standard_surface_surfaceshader"
+        float inputs:base = 0.5
+        color3f inputs:base_color.connect = </Brass/NG.outputs:out_color>
+        float inputs:metalness.connect = </Brass.inputs:metalness>
+        float inputs:specular_roughness.connect = </Brass.inputs:specular_roughness>
+        float inputs:sheen.connect = </Brass.inputs:sheen>
+        float inputs:coat_rotation.connect = </Brass.inputs:coat_rotation>
+        token outputs:surface
+    }
+    float inputs:coat_rotation
+    def NodeGraph "NG"
+    {
+        color3f outputs:out_color.connect = </Brass/NG/tiled.outputs:out>
+        def Shader "tiled"
+        {
+            uniform token info:id = "ND_tiledimage_color3"
+            asset inputs:file = @base.png@ (colorSpace = "srgb_texture")
+            float2 inputs:uvtiling = (4, 2)
+            color3f outputs:out
+        }
+    }
+}
+""" + quad("Q", "/Brass")
+    scene = load_scene(write_stage(tmp_path, body))
+    m = _mat(scene, "/Brass")
+    assert isinstance(m.diffuse_color, Texture)
+    # base 0.5 x the sRGB-decoded texel, as standard_surface in a .mtlx document maps it
+    assert m.diffuse_color.data[0, 0, 0] == pytest.approx(0.5 * srgb_decode(np.float64(200 / 255)), rel=1e-4)
+    assert np.allclose(m.diffuse_color.st_transform, [[4, 0, 0], [0, 2, 0]])
+    assert m.metallic == 1.0 and m.roughness == pytest.approx(0.25)
+    warned = [w for w in scene.warnings if "/Brass" in w]
+    assert warned == ["material /Brass: MaterialX input standard_surface.sheen is not supported; ignored"]  # coat_rotation has no value
+
+
+def test_flattened_textured_materialx_asset_maps_like_its_mtlx(shared_scenes):
+    """MaterialXTest/basicTextured(_flatten).usda: the standard_surface brass reads the same either way."""
+    folder = shared_scenes / "usd-wg-test-assets" / "MaterialXTest"
+    looks = {n: next(m for m in _load_scene(folder / f"{n}.usda").materials if m.name.endswith("Tiled_Brass"))
+             for n in ("basicTextured", "basicTextured_flatten")}
+    a, b = looks["basicTextured"], looks["basicTextured_flatten"]
+    assert (a.metallic, a.roughness) == (b.metallic, b.roughness) == (1.0, pytest.approx(0.2))
+    assert np.allclose(a.diffuse_color, b.diffuse_color)

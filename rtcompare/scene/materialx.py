@@ -170,27 +170,35 @@ class _Reader:
         if not path.is_file():
             self.warn(f"material {self.key}: input {name}: texture file {rel} not found (relative to {self.folder}); using the default")
             return None
-        from .textures import canonical_color_space
-
         cs = file_inp.getActiveColorSpace() if hasattr(file_inp, "getActiveColorSpace") else ""
         cs = cs or file_inp.getColorSpace() or self.doc.getColorSpace() or ""
-        color_space = canonical_color_space(cs)
-        if color_space is None:
-            self.warn(f"material {self.key}: texture {rel}: colour space {cs!r} is not supported "
-                      f"(sRGB, raw, ACEScg and their MaterialX/OCIO names are); decoded as auto")
-            color_space = "auto"
-        channels = "rgb" if kind in ("color", "normal") else "r"
-        tex = self.texture(str(path), channels=channels, color_space=color_space, scale=scale, bias=bias)
-        tiling = node.getInputValue("uvtiling") if node.getCategory() == "tiledimage" else None
-        offset = node.getInputValue("uvoffset") if node.getCategory() == "tiledimage" else None
-        if node.getCategory() == "tiledimage" and (node.getInput("realworldimagesize") or node.getInput("realworldtilesize")):
+        tiled = node.getCategory() == "tiledimage"
+        if tiled and (node.getInput("realworldimagesize") or node.getInput("realworldtilesize")):
             self.warn(f"material {self.key}: input {name}: realworldimagesize / realworldtilesize are ignored")
-        if tiling is not None or offset is not None:
-            sx, sy = (float(tiling[0]), float(tiling[1])) if tiling is not None else (1.0, 1.0)
-            ox, oy = (float(offset[0]), float(offset[1])) if offset is not None else (0.0, 0.0)
-            if (sx, sy, ox, oy) != (1.0, 1.0, 0.0, 0.0):
-                tex = dataclasses.replace(tex, st_transform=np.array([[sx, 0.0, ox], [0.0, sy, oy]]))
-        return tex
+        return image_texture(self.texture, self.warn, self.key, name, kind, path, rel, cs,
+                             node.getInputValue("uvtiling") if tiled else None,
+                             node.getInputValue("uvoffset") if tiled else None, scale, bias)
+
+
+def image_texture(texture: Callable[..., Any], warn: Callable[[str], None], key: str, name: str, kind: str,
+                  path: Path, shown: str, color_space: str, tiling, offset,
+                  scale=(1.0, 1.0, 1.0, 1.0), bias=(0.0, 0.0, 0.0, 0.0)):
+    """The Texture of an ``image`` / ``tiledimage`` node (``tiling``/``offset``: its uvtiling and uvoffset, or None)."""
+    from .textures import canonical_color_space
+
+    space = canonical_color_space(color_space)
+    if space is None:
+        warn(f"material {key}: texture {shown}: colour space {color_space!r} is not supported "
+             f"(sRGB, raw, ACEScg and their MaterialX/OCIO names are); decoded as auto")
+        space = "auto"
+    channels = "rgb" if kind in ("color", "normal") else "r"
+    tex = texture(str(path), channels=channels, color_space=space, scale=scale, bias=bias)
+    if tiling is not None or offset is not None:
+        sx, sy = (float(tiling[0]), float(tiling[1])) if tiling is not None else (1.0, 1.0)
+        ox, oy = (float(offset[0]), float(offset[1])) if offset is not None else (0.0, 0.0)
+        if (sx, sy, ox, oy) != (1.0, 1.0, 0.0, 0.0):
+            tex = dataclasses.replace(tex, st_transform=np.array([[sx, 0.0, ox], [0.0, sy, oy]]))
+    return tex
 
 
 def _as(v, kind: str):
@@ -251,13 +259,23 @@ def material_inputs(documents, name: str, key: str, warn: Callable[[str], None],
     for inp in shader.getInputs():
         if inp.getName() not in _HANDLED[cat]:
             warn(f"material {key}: MaterialX input {cat}.{inp.getName()} is not supported; ignored")
+    return surface_inputs(cat, lambda name, default, kind: r.value(shader, name, default, kind), key, warn)
+
+
+def surface_inputs(cat: str, value: Callable[[str, Any, str], Any], key: str, warn: Callable[[str], None]) -> dict:
+    """Keyword arguments of :class:`Material` for a ``cat`` surface shader (a key of ``_HANDLED``).
+
+    ``value(name, default, kind)`` reads one input as a constant, a Texture or ``default``;
+    it is the one thing that differs between a ``.mtlx`` document and MaterialX nodes
+    encoded as UsdShade prims, so both share this mapping.
+    """
     kw: dict = {}
     if cat == "standard_surface":
         d = _STANDARD_SURFACE
-        base = r.value(shader, "base", d["base"], "float")
-        color = r.value(shader, "base_color", d["base_color"], "color")
-        coat = r.value(shader, "coat", d["coat"], "float")
-        coat_color = r.value(shader, "coat_color", d["coat_color"], "color")
+        base = value("base", d["base"], "float")
+        color = value("base_color", d["base_color"], "color")
+        coat = value("coat", d["coat"], "float")
+        coat_color = value("coat_color", d["coat_color"], "color")
         if not isinstance(base, float):
             warn(f"material {key}: a textured standard_surface.base is not supported; using 1")
             base = 1.0
@@ -273,43 +291,43 @@ def material_inputs(documents, name: str, key: str, warn: Callable[[str], None],
             else:
                 warn(f"material {key}: a textured coat_color over a coloured base is not supported; the coat tint is ignored")
         kw["diffuse_color"] = _scaled(color, base)
-        kw["metallic"] = r.value(shader, "metalness", d["metalness"], "float")
-        kw["roughness"] = r.value(shader, "specular_roughness", d["specular_roughness"], "float")
-        ior = r.value(shader, "specular_IOR", d["specular_IOR"], "float")
+        kw["metallic"] = value("metalness", d["metalness"], "float")
+        kw["roughness"] = value("specular_roughness", d["specular_roughness"], "float")
+        ior = value("specular_IOR", d["specular_IOR"], "float")
         kw["ior"] = ior if isinstance(ior, float) else 1.5
-        opacity = r.value(shader, "opacity", d["opacity"], "float")
+        opacity = value("opacity", d["opacity"], "float")
         kw["opacity"] = opacity
-        emission = r.value(shader, "emission", d["emission"], "float")
-        ecol = r.value(shader, "emission_color", d["emission_color"], "color")
+        emission = value("emission", d["emission"], "float")
+        ecol = value("emission_color", d["emission_color"], "color")
         if isinstance(emission, float) and emission > 0:
             kw["emissive_color"] = _scaled(ecol, emission)
-        normal = r.value(shader, "normal", None, "normal")
+        normal = value("normal", None, "normal")
     elif cat == "open_pbr_surface":
         d = _OPEN_PBR
-        weight = r.value(shader, "base_weight", d["base_weight"], "float")
-        color = r.value(shader, "base_color", d["base_color"], "color")
+        weight = value("base_weight", d["base_weight"], "float")
+        color = value("base_color", d["base_color"], "color")
         kw["diffuse_color"] = _scaled(color, weight if isinstance(weight, float) else 1.0)
-        kw["metallic"] = r.value(shader, "base_metalness", d["base_metalness"], "float")
-        kw["roughness"] = r.value(shader, "specular_roughness", d["specular_roughness"], "float")
-        ior = r.value(shader, "specular_ior", d["specular_ior"], "float")
+        kw["metallic"] = value("base_metalness", d["base_metalness"], "float")
+        kw["roughness"] = value("specular_roughness", d["specular_roughness"], "float")
+        ior = value("specular_ior", d["specular_ior"], "float")
         kw["ior"] = ior if isinstance(ior, float) else 1.5
-        kw["opacity"] = r.value(shader, "geometry_opacity", d["geometry_opacity"], "float")
-        lum = r.value(shader, "emission_luminance", d["emission_luminance"], "float")
-        ecol = r.value(shader, "emission_color", d["emission_color"], "color")
+        kw["opacity"] = value("geometry_opacity", d["geometry_opacity"], "float")
+        lum = value("emission_luminance", d["emission_luminance"], "float")
+        ecol = value("emission_color", d["emission_color"], "color")
         if isinstance(lum, float) and lum > 0:
             kw["emissive_color"] = _scaled(ecol, lum)
-        normal = r.value(shader, "geometry_normal", None, "normal")
+        normal = value("geometry_normal", None, "normal")
     else:
         d = _PREVIEW
-        kw["diffuse_color"] = r.value(shader, "diffuseColor", d["diffuseColor"], "color")
-        kw["metallic"] = r.value(shader, "metallic", d["metallic"], "float")
-        kw["roughness"] = r.value(shader, "roughness", d["roughness"], "float")
-        kw["opacity"] = r.value(shader, "opacity", d["opacity"], "float")
-        kw["emissive_color"] = r.value(shader, "emissiveColor", d["emissiveColor"], "color")
+        kw["diffuse_color"] = value("diffuseColor", d["diffuseColor"], "color")
+        kw["metallic"] = value("metallic", d["metallic"], "float")
+        kw["roughness"] = value("roughness", d["roughness"], "float")
+        kw["opacity"] = value("opacity", d["opacity"], "float")
+        kw["emissive_color"] = value("emissiveColor", d["emissiveColor"], "color")
         for field, inp_name in (("ior", "ior"), ("opacity_threshold", "opacityThreshold")):
-            v = r.value(shader, inp_name, d[inp_name], "float")
+            v = value(inp_name, d[inp_name], "float")
             kw[field] = v if isinstance(v, float) else d[inp_name]
-        normal = r.value(shader, "normal", None, "normal")
+        normal = value("normal", None, "normal")
     if normal is not None and not isinstance(normal, tuple):
         kw["normal"] = normal
     return {k: v for k, v in kw.items() if v is not None}

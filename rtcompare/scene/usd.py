@@ -1046,6 +1046,86 @@ def _mtlx_material(ctx: _Context, key: str, src: "_MtlxSource", double_sided: bo
 _PREVIEW_SURFACE_IDS = ("UsdPreviewSurface", "ND_UsdPreviewSurface_surfaceshader")
 
 
+#: MaterialX node categories read from UsdShade prims whose info:id is ``ND_<category>[_<type>]``.
+_MTLX_CATEGORIES = ("standard_surface", "open_pbr_surface", "UsdPreviewSurface", "tiledimage", "image", "normalmap", "geompropvalue")
+
+
+def _mtlx_category(shader_id: str) -> str | None:
+    """``ND_tiledimage_color3`` -> ``tiledimage``; None for an id that is not one of ours."""
+    if not shader_id.startswith("ND_"):
+        return None
+    rest = shader_id[3:]
+    return next((c for c in _MTLX_CATEGORIES if rest == c or rest.startswith(c + "_")), None)
+
+
+def _usdshade_mtlx_material(ctx: _Context, pxr, key: str, shader, cat: str, double_sided: bool) -> Material:
+    """A MaterialX surface encoded as UsdShade prims (usdMtlx's layout, e.g. a flattened stage).
+
+    The mapping is :func:`rtcompare.scene.materialx.surface_inputs`, the one a ``.mtlx``
+    document goes through; only reading an input differs (USD connections, interface inputs
+    of the Material, nodes whose ``info:id`` is ``ND_<category>_<type>``).
+    """
+    from . import materialx
+
+    def texture(path, **kw):
+        ctx.assets.add(path)
+        return ctx.textures.texture(path, **kw)
+
+    def value(name: str, default, kind: str):
+        inp = shader.GetInput(name)
+        fallback = default if default is None else materialx._as(default, kind)
+        if not inp:
+            return fallback
+        conn = _connected_output(pxr, inp)
+        if conn is None:
+            v = _input_value(ctx, inp)
+            return fallback if v is None else materialx._as(v, kind)
+        node = conn[0]
+        node_cat = _mtlx_category(node.GetIdAttr().Get() or "")
+        scale, bias = (1.0, 1.0, 1.0, 1.0), (0.0, 0.0, 0.0, 0.0)
+        if kind == "normal" and node_cat == "normalmap":
+            s = _input_value(ctx, node.GetInput("scale"))
+            s = float(s) if isinstance(s, (int, float)) else 1.0
+            src = node.GetInput("in")
+            up = _connected_output(pxr, src) if src else None
+            node, node_cat = (up[0], _mtlx_category(up[0].GetIdAttr().Get() or "")) if up else (None, None)
+            if node_cat not in ("image", "tiledimage"):
+                ctx.warn(f"material {key}: input {name}: normalmap without an image; ignored")
+                return None
+            scale, bias = (2 * s, 2 * s, 2.0, 1.0), (-s, -s, -1.0, 0.0)  # as for a .mtlx normalmap
+        elif kind == "normal":
+            ctx.warn(f"material {key}: input {name} reads {node.GetPath()}, not a normalmap; ignored")
+            return None
+        if node_cat in ("image", "tiledimage"):
+            file_inp = node.GetInput("file")
+            asset = _input_value(ctx, file_inp) if file_inp else None
+            resolved = getattr(asset, "resolvedPath", "") if asset is not None else ""
+            shown = getattr(asset, "path", "") if asset is not None else ""
+            if not resolved or not Path(resolved).is_file():
+                ctx.warn(f"material {key}: input {name}: texture file {shown or '(none)'} of {node.GetPath()} not found; using the default")
+                return fallback
+            space = file_inp.GetAttr().GetColorSpace() or ""
+            tiled = node_cat == "tiledimage"
+            return materialx.image_texture(texture, ctx.warn, key, name, kind, Path(resolved), shown, space,
+                                           _input_value(ctx, node.GetInput("uvtiling")) if tiled else None,
+                                           _input_value(ctx, node.GetInput("uvoffset")) if tiled else None, scale, bias)
+        if node_cat == "geompropvalue" and name in materialx._COLOR_INPUTS:
+            ctx.warn(f"material {key}: input {name} reads a geompropvalue node in UsdShade, which is not supported; using the default")
+            return fallback
+        ctx.warn(f"material {key}: input {name} reads {node.GetPath()} ({node.GetIdAttr().Get() or 'no info:id'}), which is not supported; using the default")
+        return fallback
+
+    handled = materialx._HANDLED[cat]
+    for inp in shader.GetInputs():
+        if inp.GetBaseName() not in handled and (_connected_output(pxr, inp) is not None or _input_value(ctx, inp) is not None):
+            ctx.warn(f"material {key}: MaterialX input {cat}.{inp.GetBaseName()} is not supported; ignored")
+    kw = materialx.surface_inputs(cat, value, key, ctx.warn)
+    for name, v in kw.items():
+        if not isinstance(v, Texture) and not np.isfinite(np.asarray(v, dtype=np.float64)).all():
+            raise SceneError(f"{ctx.path}: material {key}: MaterialX input for {name} is not finite")
+    return Material(key, double_sided=double_sided, **kw)
+
+
 def _material(ctx: _Context, pxr, key: str, prim, double_sided: bool) -> Material:
     UsdShade = pxr.UsdShade
     mat = UsdShade.Material(prim)
@@ -1055,6 +1135,9 @@ def _material(ctx: _Context, pxr, key: str, prim, double_sided: bool) -> Materia
         # context's output, and a UsdPreviewSurface node there has the same inputs.
         shader = mat.ComputeSurfaceSource("mtlx")[0]
     shader_id = (shader.GetIdAttr().Get() or "") if shader else ""
+    mtlx_cat = _mtlx_category(shader_id)
+    if mtlx_cat in ("standard_surface", "open_pbr_surface"):
+        return _usdshade_mtlx_material(ctx, pxr, key, shader, mtlx_cat, double_sided)
     if shader_id not in _PREVIEW_SURFACE_IDS:
         if not shader:
             ctx.warn(f"material {key}: has no surface shader; using default inputs")
