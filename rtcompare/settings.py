@@ -208,6 +208,14 @@ class AOSettings:
         GTAO: screen-space slice directions per pixel (each searched both ways).
     gtao_steps : int
         GTAO: depth-buffer samples per side of a slice, out to ``radius``.
+        16 at ``gtao_downsample`` 2 (half the samples per pixel of 8 at full
+        size) scored at least full-size GTAO's SSIM and PSNR on
+        material_grid, the scene that needs the most (12: SSIM 0.943 < 0.945).
+    gtao_downsample : {1, 2}
+        GTAO: pixels per AO texel along each axis. 2 computes GTAO once per
+        2x2 block (a quarter of the cost), blurs it at that size and brings it
+        back with a depth-aware upsample; ``blur_radius`` stays in full-size
+        pixels (half as many texels there).
     """
 
     technique: str = "ssao_blur"
@@ -220,7 +228,8 @@ class AOSettings:
     blur_depth_sigma: float = 0.05
     noise_size: int = 4
     gtao_slices: int = 4
-    gtao_steps: int = 8
+    gtao_steps: int = 16
+    gtao_downsample: int = 2
 
     @property
     def effective_thickness(self) -> float:
@@ -239,6 +248,7 @@ class AOSettings:
         _check(1 <= self.noise_size <= 64, f"{prefix}.noise_size", f"must be in [1, 64] (got {self.noise_size})")
         _check(1 <= self.gtao_slices <= 64, f"{prefix}.gtao_slices", f"must be in [1, 64] (got {self.gtao_slices})")
         _check(1 <= self.gtao_steps <= 128, f"{prefix}.gtao_steps", f"must be in [1, 128] (got {self.gtao_steps})")
+        _check(self.gtao_downsample in (1, 2), f"{prefix}.gtao_downsample", f"must be 1 or 2 (got {self.gtao_downsample})")
 
 
 @dataclass(frozen=True)

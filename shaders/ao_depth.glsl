@@ -6,6 +6,9 @@
 #include "common.glsl"
 #include "fullscreen.glsl"
 
+// 2: one texel per 2x2 block, its (0, 0) pixel (gtao.glsl's GTAO_SCALE).
+#default GTAO_SCALE 1
+
 #if defined(FRAGMENT_SHADER)
 uniform sampler2D g_depth;
 uniform sampler2D g_vnormal;
@@ -16,7 +19,7 @@ uniform float u_bias;
 out vec2 o_depth_thickness;
 
 void main() {
-    ivec2 px = ivec2(gl_FragCoord.xy);
+    ivec2 px = ivec2(gl_FragCoord.xy) * GTAO_SCALE;
     float z = texelFetch(g_depth, px, 0).r;
     float zb = texelFetch(g_back_depth, px, 0).r;
     float sheet = texelFetch(g_vnormal, px, 0).w;

@@ -21,12 +21,18 @@
 // The slice average is divided by the same average with nothing occluded
 // (|n_p| (a(g - pi/2) + a(g + pi/2)) per slice): a ratio estimator, 1
 // exactly on an open plane whatever the slice count.
+// At GTAO_SCALE 2 every quantity stays in full-resolution pixels; only the
+// receiver and the depth samples are the source pixels of the half-size
+// (depth, thickness) target's texels.
 // Output: (AO, view depth) for the depth-aware blur (ao_blur.glsl).
 #include "common.glsl"
 #include "fullscreen.glsl"
 
 #default GTAO_SLICES 4
 #default GTAO_STEPS 8
+// 1: one GTAO texel per pixel; 2: one per 2x2 block (the block's (0, 0)
+// pixel), written to a half-size target that ao_upsample.glsl brings back.
+#default GTAO_SCALE 1
 
 #if defined(FRAGMENT_SHADER)
 // acos to ~1e-3 rad without a transcendental call (XeGTAO's XeGTAO_FastACos).
@@ -64,20 +70,21 @@ float arc_c(float c, float sgn, vec2 cs) {
 // `edge_c` is the cosine of the hemisphere's edge on this side, `inv_edge`
 // 1 / arc(edge).
 // `ks`, `ko`: a pixel centre's view ray (x, y per unit depth) = frag * ks + ko.
-uint side_mask(vec3 p, vec3 n, vec3 v, vec2 dir, float sgn, vec2 cs, float edge_c, float inv_edge, float r_px, float jitter, vec2 ks, vec2 ko) {
+uint side_mask(vec2 fc, vec3 p, vec3 n, vec3 v, vec2 dir, float sgn, vec2 cs, float edge_c, float inv_edge, float r_px, float jitter, vec2 ks, vec2 ko) {
     uint bits = 0u;
     float r2 = u_radius * u_radius;
     float u_prev = -1.0;  // front of the previous sample, when it was an occluder
     float t_prev = 0.0;   // its thickness
     float z_prev = 0.0;
     for (int j = 0; j < GTAO_STEPS; ++j) {
-        // Offsets from 1 pixel to r_px, squared spacing: occluders near the
+        // Offsets from 1 texel to r_px, squared spacing: occluders near the
         // receiver (creases) matter most for the cosine-weighted integral.
         float t = (float(j) + jitter) * (1.0 / float(GTAO_STEPS));
-        vec2 frag = gl_FragCoord.xy + dir * mix(1.0, r_px, t * t);
+        vec2 frag = fc + dir * mix(float(GTAO_SCALE), r_px, t * t);
         if (any(lessThan(frag, vec2(0.0))) || any(greaterThanEqual(frag, u_frame_size))) break;
-        ivec2 tp = ivec2(frag);
-        vec2 zt = texelFetch(u_depth_thickness, tp, 0).rg;
+        ivec2 ta = ivec2(frag) / GTAO_SCALE;
+        ivec2 tp = ta * GTAO_SCALE;  // the texel's source pixel
+        vec2 zt = texelFetch(u_depth_thickness, ta, 0).rg;
         float zq = zt.r;
         if (zq <= 0.0) { u_prev = -1.0; continue; }  // background: nothing there
         vec3 ray = vec3((vec2(tp) + 0.5) * ks + ko, -1.0);  // view_position() per unit depth
@@ -114,13 +121,15 @@ uint side_mask(vec3 p, vec3 n, vec3 v, vec2 dir, float sgn, vec2 cs, float edge_
 }
 
 void main() {
-    ivec2 px = ivec2(gl_FragCoord.xy);
+    ivec2 a = ivec2(gl_FragCoord.xy);
+    ivec2 px = a * GTAO_SCALE;
+    vec2 fc = vec2(px) + 0.5;
     float depth = texelFetch(g_depth, px, 0).r;
     if (depth <= 0.0) { o_ao = vec2(1.0, 0.0); return; }
-    vec3 p = view_position(gl_FragCoord.xy, depth);
+    vec3 p = view_position(fc, depth);
     vec3 n = normalize(u_view_rotation * texelFetch(g_vnormal, px, 0).xyz);
     vec3 v = normalize(-p);
-    vec2 noise = texelFetch(u_noise, px % textureSize(u_noise, 0), 0).rg;
+    vec2 noise = texelFetch(u_noise, a % textureSize(u_noise, 0), 0).rg;
     // R in pixels at the receiver's depth (square pixels: either axis).
     float r_px = u_radius * u_proj_scale.y * 0.5 * u_frame_size.y / depth;
     vec2 ks = 2.0 / (u_frame_size * u_proj_scale);
@@ -144,8 +153,8 @@ void main() {
         vec2 cs = vec2(cos_g, sin(g));
         float w1 = 0.25 * (cos_g + 2.0 * (g + 0.5 * PI) * cs.y + cos_g);
         float w0 = 0.25 * (cos_g + 2.0 * (g - 0.5 * PI) * cs.y + cos_g);
-        uint m1 = side_mask(p, n, v, dir, 1.0, cs, -cs.y, 1.0 / max(w1, 1e-9), r_px, noise.g, ks, ko);
-        uint m0 = side_mask(p, n, v, -dir, -1.0, cs, cs.y, 1.0 / max(w0, 1e-9), r_px, noise.g, ks, ko);
+        uint m1 = side_mask(fc, p, n, v, dir, 1.0, cs, -cs.y, 1.0 / max(w1, 1e-9), r_px, noise.g, ks, ko);
+        uint m0 = side_mask(fc, p, n, v, -dir, -1.0, cs, cs.y, 1.0 / max(w0, 1e-9), r_px, noise.g, ks, ko);
         vis += np_len * (w1 * (1.0 - float(bitCount(m1)) / 32.0) + w0 * (1.0 - float(bitCount(m0)) / 32.0));
         open += np_len * (w1 + w0);
     }

@@ -34,21 +34,22 @@ def _render(ctx, sc, size=128, **changes):
         return r.render(settings, size, size)
 
 
+@pytest.mark.parametrize("downsample", [1, 2])
 @pytest.mark.parametrize("eye", [(0.0, 3.0, 0.01), (0.0, 1.0, 3.0), (2.0, 0.4, 1.5)])
-def test_open_plane_is_exactly_unoccluded(ctx, eye):
-    """Seen from above, obliquely or at a grazing angle, an open plane's GTAO is 1 in every pixel."""
+def test_open_plane_is_exactly_unoccluded(ctx, eye, downsample):
+    """Seen from above, obliquely or at a grazing angle, an open plane's GTAO is 1 in every pixel (full or half size)."""
     up = (0.0, 0.0, -1.0) if eye[1] > 2.0 else (0.0, 1.0, 0.0)
     sc = scene([ground(40.0)], [lambert()], [SphereLight("/l", (0, 2, 0), 0.1, (10, 10, 10))], camera(eye, (0.0, 0.0, 0.0), fov=60.0, up=up))
     for raw in (False, True):
-        res = _render(ctx, sc, **({"ao.blur_radius": 0} if raw else {}))
+        res = _render(ctx, sc, **{"ao.gtao_downsample": downsample, **({"ao.blur_radius": 0} if raw else {})})
         mask = res.aovs["mask"][:, :, 0] > 0.5
         assert mask.mean() > 0.3
         ao = res.aovs["ao"][:, :, 0][mask]
         assert ao.min() == 1.0, f"eye {eye}, {'raw' if raw else 'blurred'}: open plane AO min {ao.min():.6f}"
 
 
-@pytest.mark.parametrize("thick", [False, True])
-def test_crease_matches_the_closed_form(ctx, thick):
+@pytest.mark.parametrize("thick,downsample", [(False, 1), (True, 1), (True, 2)])
+def test_crease_matches_the_closed_form(ctx, thick, downsample):
     """A floor meeting a wall at 90°: AO(x) = 1 − (acos c − c√(1 − c²))/π, c = x / R, on both faces.
 
     The wall is a bare plane (no back surface: ``ao.thickness`` applies) or a thick box.
@@ -59,7 +60,7 @@ def test_crease_matches_the_closed_form(ctx, thick):
         wall = shapes.make_mesh("/wall", shapes.tessellate_plane(8.0, 8.0, "X"), shapes.translate(0.0, 0.0, 0.0))
     cam = camera((1.5, 1.5, 0.0), (0.3, 0.3, 0.0), fov=60.0)
     sc = scene([ground(8.0), wall], [lambert()], [SphereLight("/l", (2, 2, 0), 0.1, (10, 10, 10))], cam)
-    res = _render(ctx, sc, size=192)
+    res = _render(ctx, sc, size=192, **{"ao.gtao_downsample": downsample})
     p = world_positions(cam, res.aovs["depth"])
     ao = res.aovs["ao"][:, :, 0]
     central = np.abs(p[:, :, 2]) < 0.4
@@ -93,3 +94,23 @@ def test_thin_pole_occludes_less_than_a_thick_block_of_the_same_silhouette(ctx):
     # beside the pole's far side the floor sees past it; beside the block it does not
     assert aos[0] > aos[1] + 0.05, f"floor behind a pole {aos[0]:.3f} vs behind a block {aos[1]:.3f}"
     assert aos[0] > 0.85
+
+
+def test_half_size_targets_follow_a_resize(ctx):
+    """Half-size GTAO targets are per frame size: a renderer that changes size (odd sizes too) still gives 1 on an open plane."""
+    sc = scene([ground(40.0)], [lambert()], [SphereLight("/l", (0, 2, 0), 0.1, (10, 10, 10))], camera((0.0, 1.0, 3.0), (0.0, 0.0, 0.0), fov=60.0))
+    settings = RenderSettings().replace(**{"ao.technique": "gtao", "ao.gtao_downsample": 2, "shadows.technique": "none"})
+    with Renderer(sc, ctx=ctx) as r:
+        for w, h in ((64, 64), (97, 81)):
+            res = r.render(settings, w, h)
+            mask = res.aovs["mask"][:, :, 0] > 0.5
+            assert res.aovs["ao"].shape[:2] == (h, w)
+            assert mask.mean() > 0.3 and res.aovs["ao"][:, :, 0][mask].min() == 1.0, (w, h)
+
+
+def test_gtao_downsample_is_validated():
+    from rtcompare.errors import SettingsError
+    from rtcompare.settings import AOSettings
+
+    with pytest.raises(SettingsError, match="ao.gtao_downsample"):
+        AOSettings(gtao_downsample=3).validate()

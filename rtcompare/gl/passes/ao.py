@@ -9,6 +9,13 @@ visibility within ``ao.radius``, as range-checked SSAO rays or GTAO's horizon
 slices. ``ao_blur`` (``ssao_blur`` and ``gtao``) blurs ``ao_raw`` through
 ``ao_tmp`` into ``ao_blur`` with the separable depth-aware blur, which the
 shadow denoiser (:mod:`.lighting`) uses too.
+
+GTAO at ``ao.gtao_downsample = 2`` runs on a half-size grid (one texel per
+2x2 block): ``ao_depth``, ``ssao`` and ``ao_blur`` work on the half-size
+targets ``ao_depth_h``, ``ao_raw_h``, ``ao_tmp_h``, ``ao_blur_h``, made here on
+first use (they live in the renderer's per-size frame, so a resize releases
+them), and ``ao_upsample.glsl`` brings the result back to ``ao_raw`` (no blur)
+or ``ao_blur`` at full size.
 """
 
 from __future__ import annotations
@@ -33,6 +40,45 @@ def separable_blur(r, radius: int, depth_sigma: float, src: str, tmp: str, dst: 
         prog.bind_sampler("u_ao", f[a], 0)
         prog["u_step"] = step
         r._fullscreen(prog)
+
+
+def _scale(ao) -> int:
+    """Pixels per AO texel along each axis: 2 for half-size GTAO, else 1."""
+    return ao.gtao_downsample if ao.technique == "gtao" else 1
+
+
+def _half_size(w: int, h: int) -> tuple[int, int]:
+    """Size of the half-size AO grid: texel a covers full pixels 2a and 2a + 1."""
+    return (w + 1) // 2, (h + 1) // 2
+
+
+def _half_targets(r, w: int, h: int) -> None:
+    """Create the half-size GTAO targets in the renderer's frame on first use."""
+    import moderngl
+
+    f = r._frame
+    if "ao_depth_h" in f:
+        return
+    size = _half_size(w, h)
+    for n in ("ao_depth_h", "ao_raw_h", "ao_tmp_h", "ao_blur_h"):
+        tex = r.ctx.texture(size, 2, dtype="f4")
+        tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        tex.repeat_x = tex.repeat_y = False
+        f[n] = tex
+        f["fbo_" + n] = r.ctx.framebuffer([tex])
+
+
+def _upsample(r, ao, src: str, dst: str, w: int, h: int) -> None:
+    """Depth-aware upsample of half-size ``src`` into full-size ``dst`` (both (AO, view depth))."""
+    f = r._frame
+    fbo = f["fbo_" + dst]
+    fbo.use()
+    fbo.viewport = (0, 0, w, h)
+    prog = r.programs.get("ao_upsample.glsl")
+    prog.bind_sampler("u_ao", f[src], 0)
+    prog.bind_sampler("g_depth", f["g_depth"], 1)
+    prog["u_depth_sigma"] = ao.blur_depth_sigma
+    r._fullscreen(prog)
 
 
 def back_depth(r, ao, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tuple) -> None:
@@ -61,10 +107,15 @@ def back_depth(r, ao, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, e
         r._draw(r._vao(g, prog), g, view_proj)
     ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
     ctx.cull_face = "back"
-    fbo = f["fbo_ao_depth"]
+    scale = _scale(ao)
+    if scale == 2:
+        _half_targets(r, w, h)
+        fbo, size = f["fbo_ao_depth_h"], _half_size(w, h)
+    else:
+        fbo, size = f["fbo_ao_depth"], (w, h)
     fbo.use()
-    fbo.viewport = (0, 0, w, h)
-    prog = r.programs.get("ao_depth.glsl")
+    fbo.viewport = (0, 0, *size)
+    prog = r.programs.get("ao_depth.glsl", GTAO_SCALE=scale)
     for unit, (name, tex) in enumerate((("g_depth", f["g_depth"]), ("g_vnormal", f["g_vnormal"]), ("g_back_depth", f["back_depth"]))):
         prog.bind_sampler(name, tex, unit)
     prog["u_thickness"] = ao.effective_thickness
@@ -75,15 +126,19 @@ def back_depth(r, ao, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, e
 def occlusion(r, ao, w: int, h: int, view: np.ndarray) -> None:
     """Raw SSAO or GTAO into ``ao_raw``; ``ao`` is ``settings.ao`` (technique not ``none``)."""
     f = r._frame
+    scale = _scale(ao)
     if ao.technique == "gtao":
-        prog = r.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps)
-        prog.bind_sampler("u_depth_thickness", f["ao_depth"], 3)
+        prog = r.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps, GTAO_SCALE=scale)
+        prog.bind_sampler("u_depth_thickness", f["ao_depth_h" if scale == 2 else "ao_depth"], 3)
     else:
         prog = r.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps)
         prog.set_array("u_kernel", r._kernel("hemisphere", ao.samples))
-    fbo = f["fbo_ao_raw"]
+    if scale == 2:
+        fbo, size = f["fbo_ao_raw_h"], _half_size(w, h)
+    else:
+        fbo, size = f["fbo_ao_raw"], (w, h)
     fbo.use()
-    fbo.viewport = (0, 0, w, h)
+    fbo.viewport = (0, 0, *size)
     prog.bind_sampler("g_depth", f["g_depth"], 0)
     prog.bind_sampler("g_vnormal", f["g_vnormal"], 1)
     # Raw SSAO uses one kernel for every pixel: per-pixel rotation
@@ -98,6 +153,8 @@ def occlusion(r, ao, w: int, h: int, view: np.ndarray) -> None:
     if ao.technique != "gtao":
         prog["u_thickness"] = ao.effective_thickness
     r._fullscreen(prog)
+    if scale == 2 and not blurred(ao):
+        _upsample(r, ao, "ao_raw_h", "ao_raw", w, h)
 
 
 def blurred(ao) -> bool:
@@ -106,5 +163,10 @@ def blurred(ao) -> bool:
 
 
 def blur(r, ao, w: int, h: int) -> None:
-    """The ``ao_blur`` pass: ``ao_raw`` → ``ao_blur``."""
+    """The ``ao_blur`` pass: ``ao_raw`` → ``ao_blur`` (half-size GTAO: blurred there, then upsampled)."""
+    if _scale(ao) == 2:
+        # blur_radius is in full-size pixels: half as many texels here.
+        separable_blur(r, max(1, ao.blur_radius // 2), ao.blur_depth_sigma, "ao_raw_h", "ao_tmp_h", "ao_blur_h", *_half_size(w, h))
+        _upsample(r, ao, "ao_blur_h", "ao_blur", w, h)
+        return
     separable_blur(r, ao.blur_radius, ao.blur_depth_sigma, "ao_raw", "ao_tmp", "ao_blur", w, h)
