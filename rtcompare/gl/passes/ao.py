@@ -127,6 +127,8 @@ def occlusion(r, ao, w: int, h: int, view: np.ndarray) -> None:
     """Raw SSAO or GTAO into ``ao_raw``; ``ao`` is ``settings.ao`` (technique not ``none``)."""
     f = r._frame
     scale = _scale(ao)
+    if scale == 2:
+        _half_targets(r, w, h)
     if ao.technique == "gtao":
         prog = r.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps, GTAO_SCALE=scale)
         prog.bind_sampler("u_depth_thickness", f["ao_depth_h" if scale == 2 else "ao_depth"], 3)
