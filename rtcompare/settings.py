@@ -216,6 +216,14 @@ class AOSettings:
         2x2 block (a quarter of the cost), blurs it at that size and brings it
         back with a depth-aware upsample; ``blur_radius`` stays in full-size
         pixels (half as many texels there).
+    gtao_layers : {1, 2}
+        GTAO: depth layers an occluder sample knows. 1: the visible surface
+        and the nearest back surface behind it (its thickness). 2: also the
+        nearest camera-facing surface behind that back surface (one more
+        geometry pass), taken ``effective_thickness`` deep, so that what a
+        sphere or a panel hides (the ground under it) still occludes:
+        material_grid 0.945 → 0.963 SSIM, McUsd 0.963 → 0.968, crevices
+        0.970 → 0.975 (distant_sun 0.9906 → 0.9888).
     """
 
     technique: str = "ssao_blur"
@@ -230,6 +238,7 @@ class AOSettings:
     gtao_slices: int = 4
     gtao_steps: int = 16
     gtao_downsample: int = 2
+    gtao_layers: int = 2
 
     @property
     def effective_thickness(self) -> float:
@@ -248,6 +257,7 @@ class AOSettings:
         _check(1 <= self.noise_size <= 64, f"{prefix}.noise_size", f"must be in [1, 64] (got {self.noise_size})")
         _check(1 <= self.gtao_slices <= 64, f"{prefix}.gtao_slices", f"must be in [1, 64] (got {self.gtao_slices})")
         _check(1 <= self.gtao_steps <= 128, f"{prefix}.gtao_steps", f"must be in [1, 128] (got {self.gtao_steps})")
+        _check(self.gtao_layers in (1, 2), f"{prefix}.gtao_layers", f"must be 1 or 2 (got {self.gtao_layers})")
         _check(self.gtao_downsample in (1, 2), f"{prefix}.gtao_downsample", f"must be 1 or 2 (got {self.gtao_downsample})")
 
 

@@ -8,21 +8,31 @@
 
 // 2: one texel per 2x2 block, its (0, 0) pixel (gtao.glsl's GTAO_SCALE).
 #default GTAO_SCALE 1
+// 2: a third channel, the view depth of the second layer (back_depth.glsl,
+// LAYER 2; 0 = none).
+#default LAYERS 1
 
 #if defined(FRAGMENT_SHADER)
 uniform sampler2D g_depth;
 uniform sampler2D g_vnormal;
 uniform sampler2D g_back_depth;
+#if LAYERS == 2
+uniform sampler2D g_back2_depth;
+#endif
 uniform float u_thickness;
 uniform float u_bias;
 
-out vec2 o_depth_thickness;
+out vec3 o_depth_thickness;
 
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy) * GTAO_SCALE;
     float z = texelFetch(g_depth, px, 0).r;
     float zb = texelFetch(g_back_depth, px, 0).r;
     float sheet = texelFetch(g_vnormal, px, 0).w;
-    o_depth_thickness = vec2(z, sheet > 0.5 ? u_bias : (zb > z ? zb - z : u_thickness));
+    float z2 = 0.0;
+#if LAYERS == 2
+    z2 = zb > z ? texelFetch(g_back2_depth, px, 0).r : 0.0;
+#endif
+    o_depth_thickness = vec3(z, sheet > 0.5 ? u_bias : (zb > z ? zb - z : u_thickness), z2);
 }
 #endif

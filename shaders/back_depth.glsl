@@ -10,6 +10,9 @@
 
 // 1: a PointInstancer prototype drawn instanced (as in gbuffer.glsl).
 #default INSTANCED 0
+// 2: the second layer instead: the nearest camera-facing surface behind the
+// back surface of layer 1 (g_depth is then back_depth; 0 where it found none).
+#default LAYER 1
 
 uniform mat4 u_view_proj;
 uniform mat4 u_view;
@@ -34,7 +37,11 @@ in vec3 v_pos;
 in vec3 v_nrm;
 out float o_back;
 void main() {
+#if LAYER == 2
+    if (dot(v_nrm, u_eye - v_pos) <= 0.0) discard;  // faces away
+#else
     if (dot(v_nrm, u_eye - v_pos) > 0.0) discard;  // faces the camera
+#endif
     float z = -(u_view * vec4(v_pos, 1.0)).z;
     float front = texelFetch(g_depth, ivec2(gl_FragCoord.xy), 0).r;
     if (front <= 0.0 || z <= front * (1.0 + 1e-3)) discard;

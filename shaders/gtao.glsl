@@ -33,6 +33,9 @@
 // 1: one GTAO texel per pixel; 2: one per 2x2 block (the block's (0, 0)
 // pixel), written to a half-size target that ao_upsample.glsl brings back.
 #default GTAO_SCALE 1
+// 2: each depth sample also hides the sectors of the second layer behind it
+// (ao_depth.glsl's third channel), taken u_thickness deep.
+#default LAYERS 1
 
 #if defined(FRAGMENT_SHADER)
 // acos to ~1e-3 rad without a transcendental call (XeGTAO's XeGTAO_FastACos).
@@ -49,6 +52,9 @@ uniform sampler2D u_noise;     // (slice rotation, step jitter) in [0, 1), tiled
 uniform mat3 u_view_rotation;  // view-from-world rotation
 uniform float u_radius;
 uniform float u_bias;
+#if LAYERS == 2
+uniform float u_thickness;     // depth of a second-layer occluder (its back is unknown)
+#endif
 
 out vec2 o_ao;
 
@@ -84,13 +90,31 @@ uint side_mask(vec2 fc, vec3 p, vec3 n, vec3 v, vec2 dir, float sgn, vec2 cs, fl
         if (any(lessThan(frag, vec2(0.0))) || any(greaterThanEqual(frag, u_frame_size))) break;
         ivec2 ta = ivec2(frag) / GTAO_SCALE;
         ivec2 tp = ta * GTAO_SCALE;  // the texel's source pixel
-        vec2 zt = texelFetch(u_depth_thickness, ta, 0).rg;
+        vec3 zt = texelFetch(u_depth_thickness, ta, 0).rgb;
         float zq = zt.r;
         if (zq <= 0.0) { u_prev = -1.0; continue; }  // background: nothing there
         vec3 ray = vec3((vec2(tp) + 0.5) * ks + ko, -1.0);  // view_position() per unit depth
         vec3 q = ray * zq;
         vec3 d = q - p;
         float d2 = dot(d, d);
+#if LAYERS == 2
+        if (zt.b > 0.0) {
+            vec3 d2f = ray * zt.b - p;
+            float l2 = dot(d2f, d2f);
+            if (l2 < r2 && dot(d2f, n) > u_bias) {
+                vec3 d2b = ray * (zt.b + u_thickness) - p;
+                float c2f = max(clamp(dot(d2f, v) * inversesqrt(l2), -1.0, 1.0), edge_c);
+                float c2b = max(clamp(dot(d2b, v) * inversesqrt(dot(d2b, d2b)), -1.0, 1.0), edge_c);
+                float u2f = clamp(arc_c(c2f, sgn, cs) * inv_edge, 0.0, 1.0);
+                float u2b = clamp(arc_c(c2b, sgn, cs) * inv_edge, 0.0, 1.0);
+                float lo2 = min(u2f, u2b), hi2 = max(u2f, u2b);
+                uint first2 = uint(clamp(floor(lo2 * 32.0), 0.0, 32.0));
+                uint count2 = uint(clamp(ceil((hi2 - lo2) * 32.0), 0.0, 32.0 - float(first2)));
+                uint run2 = count2 >= 32u ? 0xFFFFFFFFu : (1u << count2) - 1u;
+                bits |= first2 >= 32u ? 0u : run2 << first2;
+            }
+        }
+#endif
         if (d2 >= r2 || dot(d, n) <= u_bias) { u_prev = -1.0; continue; }
         // The occluder spans the pixel's ray from its front to the nearest
         // back surface behind it (ao_depth.glsl).

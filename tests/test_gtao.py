@@ -34,22 +34,22 @@ def _render(ctx, sc, size=128, **changes):
         return r.render(settings, size, size)
 
 
-@pytest.mark.parametrize("downsample", [1, 2])
+@pytest.mark.parametrize("downsample,layers", [(1, 1), (2, 2)])
 @pytest.mark.parametrize("eye", [(0.0, 3.0, 0.01), (0.0, 1.0, 3.0), (2.0, 0.4, 1.5)])
-def test_open_plane_is_exactly_unoccluded(ctx, eye, downsample):
+def test_open_plane_is_exactly_unoccluded(ctx, eye, downsample, layers):
     """Seen from above, obliquely or at a grazing angle, an open plane's GTAO is 1 in every pixel (full or half size)."""
     up = (0.0, 0.0, -1.0) if eye[1] > 2.0 else (0.0, 1.0, 0.0)
     sc = scene([ground(40.0)], [lambert()], [SphereLight("/l", (0, 2, 0), 0.1, (10, 10, 10))], camera(eye, (0.0, 0.0, 0.0), fov=60.0, up=up))
     for raw in (False, True):
-        res = _render(ctx, sc, **{"ao.gtao_downsample": downsample, **({"ao.blur_radius": 0} if raw else {})})
+        res = _render(ctx, sc, **{"ao.gtao_downsample": downsample, "ao.gtao_layers": layers, **({"ao.blur_radius": 0} if raw else {})})
         mask = res.aovs["mask"][:, :, 0] > 0.5
         assert mask.mean() > 0.3
         ao = res.aovs["ao"][:, :, 0][mask]
         assert ao.min() == 1.0, f"eye {eye}, {'raw' if raw else 'blurred'}: open plane AO min {ao.min():.6f}"
 
 
-@pytest.mark.parametrize("thick,downsample", [(False, 1), (True, 1), (True, 2)])
-def test_crease_matches_the_closed_form(ctx, thick, downsample):
+@pytest.mark.parametrize("thick,downsample,layers", [(False, 1, 2), (True, 1, 2), (True, 2, 2), (True, 2, 1)])
+def test_crease_matches_the_closed_form(ctx, thick, downsample, layers):
     """A floor meeting a wall at 90°: AO(x) = 1 − (acos c − c√(1 − c²))/π, c = x / R, on both faces.
 
     The wall is a bare plane (no back surface: ``ao.thickness`` applies) or a thick box.
@@ -60,7 +60,7 @@ def test_crease_matches_the_closed_form(ctx, thick, downsample):
         wall = shapes.make_mesh("/wall", shapes.tessellate_plane(8.0, 8.0, "X"), shapes.translate(0.0, 0.0, 0.0))
     cam = camera((1.5, 1.5, 0.0), (0.3, 0.3, 0.0), fov=60.0)
     sc = scene([ground(8.0), wall], [lambert()], [SphereLight("/l", (2, 2, 0), 0.1, (10, 10, 10))], cam)
-    res = _render(ctx, sc, size=192, **{"ao.gtao_downsample": downsample})
+    res = _render(ctx, sc, size=192, **{"ao.gtao_downsample": downsample, "ao.gtao_layers": layers})
     p = world_positions(cam, res.aovs["depth"])
     ao = res.aovs["ao"][:, :, 0]
     central = np.abs(p[:, :, 2]) < 0.4
@@ -114,3 +114,23 @@ def test_gtao_downsample_is_validated():
 
     with pytest.raises(SettingsError, match="ao.gtao_downsample"):
         AOSettings(gtao_downsample=3).validate()
+    with pytest.raises(SettingsError, match="ao.gtao_layers"):
+        AOSettings(gtao_layers=0).validate()
+
+
+def test_second_layer_brings_material_grid_closer_to_its_reference(ctx):
+    """material_grid's rows of balls hide the floor under the balls behind: with the second layer GTAO's error against the committed reference falls, and no pixel gets lighter."""
+    from rtcompare.reference.store import ReferenceStore
+    from rtcompare.scene import load_scene
+
+    sc = load_scene("material_grid")
+    ref = ReferenceStore().load("material_grid", "ao").image
+    ref = ref[:, :, 0] if ref.ndim == 3 else ref
+    h, w = ref.shape
+    with Renderer(sc, ctx=ctx) as r:
+        one, two = (r.render(RenderSettings().replace(**{"ao.technique": "gtao", "ao.gtao_layers": n}), w, h) for n in (1, 2))
+    mask = one.aovs["mask"][:, :, 0] > 0.5
+    a1, a2 = one.aovs["ao"][:, :, 0], two.aovs["ao"][:, :, 0]
+    e1, e2 = np.abs(a1 - ref)[mask].mean(), np.abs(a2 - ref)[mask].mean()
+    assert e2 < 0.8 * e1, f"mean |GTAO - reference|: one layer {e1:.4f}, two {e2:.4f}"
+    assert (a2[mask] <= a1[mask] + 1e-6).all()

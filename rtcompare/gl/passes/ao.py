@@ -61,11 +61,28 @@ def _half_targets(r, w: int, h: int) -> None:
         return
     size = _half_size(w, h)
     for n in ("ao_depth_h", "ao_raw_h", "ao_tmp_h", "ao_blur_h"):
-        tex = r.ctx.texture(size, 2, dtype="f4")
+        tex = r.ctx.texture(size, 3 if n == "ao_depth_h" else 2, dtype="f4")
         tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         tex.repeat_x = tex.repeat_y = False
         f[n] = tex
         f["fbo_" + n] = r.ctx.framebuffer([tex])
+
+
+def _layer_targets(r, w: int, h: int) -> None:
+    """Create the full-size second-layer targets (``back2_depth``, ``ao_depth3``) in the renderer's frame on first use."""
+    import moderngl
+
+    f = r._frame
+    if "ao_depth3" in f:
+        return
+    for n, comps in (("back2_depth", 1), ("ao_depth3", 3)):
+        tex = r.ctx.texture((w, h), comps, dtype="f4")
+        tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        tex.repeat_x = tex.repeat_y = False
+        f[n] = tex
+    f["back2_zbuffer"] = r.ctx.depth_renderbuffer((w, h))
+    f["fbo_back2"] = r.ctx.framebuffer([f["back2_depth"]], f["back2_zbuffer"])
+    f["fbo_ao_depth3"] = r.ctx.framebuffer([f["ao_depth3"]])
 
 
 def _upsample(r, ao, src: str, dst: str, w: int, h: int) -> None:
@@ -105,6 +122,22 @@ def back_depth(r, ao, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, e
         prog["u_eye"] = eye
         prog.bind_sampler("g_depth", f["g_depth"], 0)
         r._draw(r._vao(g, prog), g, view_proj)
+    _layer_targets(r, w, h)
+    if ao.gtao_layers == 2:
+        # The second layer: the nearest camera-facing surface behind each
+        # pixel's back surface (what lies behind a sphere: the ground).
+        fbo = f["fbo_back2"]
+        fbo.use()
+        fbo.viewport = (0, 0, w, h)
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.cull_face = "back"
+        for g in r._groups:
+            prog = r.programs.get("back_depth.glsl", INSTANCED=int(g.inst is not None), LAYER=2)
+            prog.set("u_view_proj", view_proj)
+            prog.set("u_view", view)
+            prog["u_eye"] = eye
+            prog.bind_sampler("g_depth", f["back_depth"], 0)
+            r._draw(r._vao(g, prog), g, view_proj)
     ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
     ctx.cull_face = "back"
     scale = _scale(ao)
@@ -112,11 +145,14 @@ def back_depth(r, ao, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, e
         _half_targets(r, w, h)
         fbo, size = f["fbo_ao_depth_h"], _half_size(w, h)
     else:
-        fbo, size = f["fbo_ao_depth"], (w, h)
+        fbo, size = f["fbo_ao_depth3"], (w, h)
     fbo.use()
     fbo.viewport = (0, 0, *size)
-    prog = r.programs.get("ao_depth.glsl", GTAO_SCALE=scale)
-    for unit, (name, tex) in enumerate((("g_depth", f["g_depth"]), ("g_vnormal", f["g_vnormal"]), ("g_back_depth", f["back_depth"]))):
+    prog = r.programs.get("ao_depth.glsl", GTAO_SCALE=scale, LAYERS=ao.gtao_layers)
+    textures = [("g_depth", f["g_depth"]), ("g_vnormal", f["g_vnormal"]), ("g_back_depth", f["back_depth"])]
+    if ao.gtao_layers == 2:
+        textures.append(("g_back2_depth", f["back2_depth"]))
+    for unit, (name, tex) in enumerate(textures):
         prog.bind_sampler(name, tex, unit)
     prog["u_thickness"] = ao.effective_thickness
     prog["u_bias"] = ao.bias
@@ -130,8 +166,8 @@ def occlusion(r, ao, w: int, h: int, view: np.ndarray) -> None:
     if scale == 2:
         _half_targets(r, w, h)
     if ao.technique == "gtao":
-        prog = r.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps, GTAO_SCALE=scale)
-        prog.bind_sampler("u_depth_thickness", f["ao_depth_h" if scale == 2 else "ao_depth"], 3)
+        prog = r.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps, GTAO_SCALE=scale, LAYERS=ao.gtao_layers)
+        prog.bind_sampler("u_depth_thickness", f["ao_depth_h" if scale == 2 else "ao_depth3"], 3)
     else:
         prog = r.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps)
         prog.set_array("u_kernel", r._kernel("hemisphere", ao.samples))
@@ -152,7 +188,7 @@ def occlusion(r, ao, w: int, h: int, view: np.ndarray) -> None:
     r._set_camera(prog, r._cam_uniforms)
     prog["u_radius"] = ao.radius
     prog["u_bias"] = ao.bias
-    if ao.technique != "gtao":
+    if ao.technique != "gtao" or ao.gtao_layers == 2:
         prog["u_thickness"] = ao.effective_thickness
     r._fullscreen(prog)
     if scale == 2 and not blurred(ao):
