@@ -208,9 +208,9 @@ class AOSettings:
         GTAO: screen-space slice directions per pixel (each searched both ways).
     gtao_steps : int
         GTAO: depth-buffer samples per side of a slice, out to ``radius``.
-        16 at ``gtao_downsample`` 2 (half the samples per pixel of 8 at full
-        size) scored at least full-size GTAO's SSIM and PSNR on
-        material_grid, the scene that needs the most (12: SSIM 0.943 < 0.945).
+        12 at ``gtao_downsample`` 2 (3/8 of the samples per pixel of 8 at
+        full size): with two layers material_grid scored 0.9620 SSIM (16:
+        0.9632, 8: 0.9597) and distant_sun 37.5 dB PSNR (8: 37.1).
     gtao_downsample : {1, 2}
         GTAO: pixels per AO texel along each axis. 2 computes GTAO once per
         2x2 block (a quarter of the cost), blurs it at that size and brings it
@@ -236,7 +236,7 @@ class AOSettings:
     blur_depth_sigma: float = 0.05
     noise_size: int = 4
     gtao_slices: int = 4
-    gtao_steps: int = 16
+    gtao_steps: int = 12
     gtao_downsample: int = 2
     gtao_layers: int = 2
 
