@@ -1,8 +1,10 @@
 """The ambient-occlusion passes (``shaders/back_depth.glsl``, ``ao_depth.glsl``, ``ssao.glsl``, ``gtao.glsl``, ``ao_blur.glsl``).
 
 ``back_depth`` (GTAO only) reads the uploaded vertex groups and ``g_depth``, writes
-``back_depth`` (the nearest back-facing surface behind each pixel), then packs it
-with ``g_depth`` / ``g_vnormal`` into ``ao_depth`` = (view depth, occluder thickness).
+``back_depth`` (the nearest back-facing surface behind each pixel) and, at
+``ao.gtao_layers = 2``, ``back2_depth`` (the nearest camera-facing surface behind
+that), then packs them with ``g_depth`` / ``g_vnormal`` into ``ao_depth3`` =
+(view depth, occluder thickness, second-layer depth).
 ``ssao`` reads ``g_depth``, ``g_vnormal``, the noise tile (and ``ao_depth`` for
 GTAO) and writes ``ao_raw`` = (AO, view depth): cosine-weighted hemisphere
 visibility within ``ao.radius``, as range-checked SSAO rays or GTAO's horizon
