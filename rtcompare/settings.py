@@ -68,11 +68,17 @@ class ShadowSettings:
     perspective_fov : float, degrees
     depth_bias : float
         Constant bias, in shadow-map texels of depth (scaled to world units by
-        the texel footprint at the receiver).
+        the texel footprint at the receiver). Each tap compares the stored
+        distance with the receiver plane's depth along the *same* ray, the
+        one through the texel's centre (``shadow_lookup.glsl``), so a planar
+        receiver needs no bias for the texel's footprint: the bias covers
+        rounding, curvature and tessellation only, and stays a fraction of a
+        texel so that small occluders (relief's ridges) keep their shadows.
     slope_bias : float
         Extra bias × tan(angle between normal and light), in texels.
     normal_offset : float
-        Receiver offset along the normal, in texels.
+        Receiver offset along the normal, in texels (0 by default: with the
+        texel-centre plane depth it only moved shadow edges).
     denoise_radius : int, pixels
         PCF and PCSS only: half-width of a separable depth-aware box blur of
         each light's visibility before it is applied (0 = off). Per-pixel
@@ -80,6 +86,11 @@ class ShadowSettings:
         reference punishes that noise, most in faint wide penumbrae.
     denoise_depth_sigma : float
         Relative depth difference at which the denoiser's weight falls to e^-½.
+    denoise_min_radius : float, texels
+        A PCF/PCSS kernel of at most this radius whose taps all agree (0 or 1)
+        is exact and left out of the denoiser's blur, so that sharp shadows stay
+        sharp; over wider kernels a unanimous result may be the chance
+        agreement of a faint penumbra's taps, and is blurred with the rest.
     kernel : {"poisson", "rotated_disk"}
         Tap pattern of PCF and PCSS (rotated per pixel). ``rotated_disk`` (a
         golden-angle spiral, evenly stratified) is the default: in a PCSS
@@ -91,11 +102,12 @@ class ShadowSettings:
     resolution: int = 1024
     sphere_map: str = "cube"
     perspective_fov: float = 120.0
-    depth_bias: float = 1.0
-    slope_bias: float = 2.0
-    normal_offset: float = 1.0
+    depth_bias: float = 0.5
+    slope_bias: float = 0.5
+    normal_offset: float = 0.0
     denoise_radius: int = 2
     denoise_depth_sigma: float = 0.05
+    denoise_min_radius: float = 8.0
     kernel: str = "rotated_disk"
 
     def validate(self, prefix: str = "shadows") -> None:
@@ -108,6 +120,7 @@ class ShadowSettings:
         _check(self.kernel in KERNELS, f"{prefix}.kernel", f"must be one of {', '.join(KERNELS)}")
         _check(isinstance(self.denoise_radius, int) and 0 <= self.denoise_radius <= 32, f"{prefix}.denoise_radius", f"must be an integer in [0, 32] (got {self.denoise_radius})")
         _check(self.denoise_depth_sigma > 0.0, f"{prefix}.denoise_depth_sigma", f"must be > 0 (got {self.denoise_depth_sigma})")
+        _check(self.denoise_min_radius >= 0.0, f"{prefix}.denoise_min_radius", f"must be >= 0 texels (got {self.denoise_min_radius})")
 
 
 @dataclass(frozen=True)

@@ -18,8 +18,9 @@
 #default LIGHT_KIND LIGHT_SPHERE
 #default FRESNEL 1
 #default SHADING_MODEL SHADING_BLINN_PHONG
-// SPLIT 1: write (radiance, w) and (V, view depth) unblended, so that V can be
-// denoised (ao_blur.glsl) before light_accumulate.glsl adds the light in.
+// SPLIT 1: write (radiance, w) and (V, ±view depth) unblended, so that V can be
+// denoised (shadow_denoise.glsl; depth < 0: V is exact, leave it) before
+// light_accumulate.glsl adds the light in.
 #default SPLIT 0
 
 #if defined(FRAGMENT_SHADER)
@@ -143,10 +144,12 @@ void main() {
 #endif
     vec3 radiance = brdf * irr;
     float w = luminance(e) * cos_v;
-    float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy);
+    bool noisy;
+    float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy, noisy);
 #if SPLIT
     o_shading = vec4(radiance, w);
-    o_direct = vec4(vis, depth, 0.0, 0.0);
+    // The depth's sign tells the denoiser which values to leave alone.
+    o_direct = vec4(vis, noisy ? depth : -depth, 0.0, 0.0);
 #else
     o_shading = vec4(radiance, w);
     o_direct = vec4(radiance * vis, w * vis);

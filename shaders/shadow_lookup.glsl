@@ -18,9 +18,11 @@
 
 uniform sampler2D u_shadow_map;
 uniform int u_map_res;
+uniform vec3 u_face_fwd[6];
 uniform vec3 u_face_right[6];
 uniform vec3 u_face_up[6];
 uniform mat4 u_shadow_view_proj;
+uniform mat4 u_shadow_inv_view_proj; // perspective maps: texel centre -> world
 uniform vec3 u_map_origin;     // light centre (cube/perspective) or ortho eye
 uniform vec3 u_map_dir;        // ortho: light travel direction
 uniform vec3 u_map_right;      // ortho: map +x, metres
@@ -35,31 +37,42 @@ uniform float u_search_near;   // PCSS: nearest geometry to the light, metres
 uniform float u_radius_min;    // PCSS filter radius bounds, texels
 uniform float u_radius_max;
 uniform float u_pcf_radius;    // PCF radius, texels
+uniform float u_denoise_min_radius; // kernels up to this radius (texels) that agree are exact
 uniform vec2 u_blocker_taps[BLOCKER_TAPS];
 uniform vec2 u_filter_taps[FILTER_TAPS];
 
 const float NO_BLOCKER = 1e30;
 
-float fetch_texel(vec2 uv, ivec2 tile) {
-    ivec2 t = clamp(ivec2(floor(uv * float(u_map_res))), ivec2(0), ivec2(u_map_res - 1));
-    return texelFetch(u_shadow_map, t + tile * u_map_res, 0).r;
+ivec2 texel_of(vec2 uv) {
+    return clamp(ivec2(floor(uv * float(u_map_res))), ivec2(0), ivec2(u_map_res - 1));
 }
 
-// Stored distance in the texel a direction (from the light) falls in.
-float fetch_dir(vec3 d) {
+// Stored distance in the texel a direction (from the light) falls in, and
+// (out) the direction of that texel's centre: the stored distance is exact
+// along that ray, so comparing it with the receiver plane's depth along the
+// same ray needs no bias for the texel's footprint (see tap()).
+float fetch_dir(vec3 d, out vec3 centre) {
 #if MAP_KIND == MAP_CUBE
     vec3 a = abs(d);
     int axis = (a.x >= a.y && a.x >= a.z) ? 0 : (a.y >= a.z ? 1 : 2);
     float c = axis == 0 ? d.x : (axis == 1 ? d.y : d.z);
     int face = 2 * axis + (c < 0.0 ? 1 : 0);
     vec2 uv = vec2(dot(d, u_face_right[face]), dot(d, u_face_up[face])) / abs(c) * 0.5 + 0.5;
-    return fetch_texel(uv, ivec2(face % 3, face / 3));
+    ivec2 t = texel_of(uv);
+    vec2 uc = (vec2(t) + 0.5) / float(u_map_res) * 2.0 - 1.0;
+    centre = u_face_fwd[face] + uc.x * u_face_right[face] + uc.y * u_face_up[face];
+    return texelFetch(u_shadow_map, t + ivec2(face % 3, face / 3) * u_map_res, 0).r;
 #else
+    centre = d;
     vec4 clip = u_shadow_view_proj * vec4(u_map_origin + d, 1.0);
     if (clip.w <= 0.0) return NO_BLOCKER;
     vec2 uv = clip.xy / clip.w * 0.5 + 0.5;
     if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return NO_BLOCKER;
-    return fetch_texel(uv, ivec2(0));
+    ivec2 t = texel_of(uv);
+    vec2 ndc = (vec2(t) + 0.5) / float(u_map_res) * 2.0 - 1.0;
+    vec4 w = u_shadow_inv_view_proj * vec4(ndc, 0.0, 1.0);
+    centre = w.xyz / w.w - u_map_origin;
+    return texelFetch(u_shadow_map, t, 0).r;
 #endif
 }
 
@@ -103,31 +116,38 @@ Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
     return r;
 }
 
-// One tap: x = receiver-plane depth along the tap's ray minus the bias,
-// y = the stored blocker distance.
+// One tap: x = the receiver plane's depth along the ray through the centre
+// of the texel the tap falls in, minus the bias; y = the distance stored in
+// that texel. Both are depths along the same ray, so on a planar receiver
+// they agree to rounding at any incidence: the bias only covers rounding and
+// curvature, not the texel's footprint, and stays a small fraction of a
+// texel even at grazing light (a large slope bias would erase small
+// occluders such as relief's ridges).
 vec2 tap(Receiver r, vec2 o) {
 #if MAP_KIND == MAP_ORTHO
-    vec3 off = o.x * r.t + o.y * r.b;
-    float nd = dot(r.n, r.dir);
-    float dz = abs(nd) > 1e-2 ? -dot(r.n, off) / nd : 0.0;
     vec2 xy = r.xy + o;
     vec2 uv = xy / u_map_extent + 0.5;
-    float stored = (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) ? NO_BLOCKER : fetch_texel(uv, ivec2(0));
+    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return vec2(0.0, NO_BLOCKER);
+    ivec2 t = texel_of(uv);
+    vec2 oc = ((vec2(t) + 0.5) / float(u_map_res) - 0.5) * u_map_extent - r.xy;
+    vec3 off = oc.x * r.t + oc.y * r.b;
+    float nd = dot(r.n, r.dir);
+    float dz = abs(nd) > 1e-2 ? -dot(r.n, off) / nd : 0.0;
+    float stored = texelFetch(u_shadow_map, t, 0).r;
     return vec2(r.dist + dz - r.bias, stored);
 #else
-    vec3 d = normalize(r.dir + o.x * r.t + o.y * r.b);
-    float nd = dot(r.n, d);
+    vec3 dc;
+    float stored = fetch_dir(r.dir + o.x * r.t + o.y * r.b, dc);
+    dc = normalize(dc);
+    float nd = dot(r.n, dc);
     float t = r.dist;
-    // The stored distance is the one along the texel centre's ray, up to ~0.7
-    // texel off this tap's ray: on a plane seen at angle theta from its normal
-    // that moves the depth by ~texel * t * tan(theta), so the slope bias is
-    // evaluated per tap, with this tap's own incidence (grazing taps of wide
-    // kernels would otherwise shadow their own receiver).
+    // A ray that never meets the receiver's plane compares with the
+    // receiver's own distance; one that meets it far away is capped.
+    if (nd < -0.02) t = min(dot(r.n, r.p - u_map_origin) / nd, 4.0 * r.dist);
     float c = max(-nd, 0.02);
     float tan_theta = min(sqrt(max(1.0 - c * c, 0.0)) / c, MAX_SLOPE);
-    if (nd < -0.02) t = min(dot(r.n, r.p - u_map_origin) / nd, 4.0 * r.dist);
     float bias = u_texel * t * (u_depth_bias + u_slope_bias * tan_theta);
-    return vec2(t - bias, fetch_dir(d));
+    return vec2(t - bias, stored);
 #endif
 }
 
@@ -144,8 +164,13 @@ float pcf(Receiver r, float radius, float angle) {
 
 // Visibility of the light from a receiver at p with face normal n; sin_a is the
 // sine of the light's angular radius. Technique none shadows nothing, not even
-// the receiver's own triangle.
-float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px) {
+// the receiver's own triangle. noisy: whether the value carries the per-pixel
+// rotated kernel's noise, for the denoiser (shadow_denoise.glsl): false where
+// the answer was decided (no blocker, umbra, every tap agreeing over a kernel
+// narrower than u_denoise_min_radius texels, where a chance agreement of the
+// taps cannot stand for a wide penumbra's faint fringe).
+float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out bool noisy) {
+    noisy = false;
 #if TECHNIQUE == SHADOW_NONE
     return 1.0;
 #else
@@ -158,7 +183,9 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px) {
 #else
     float angle = 6.28318530718 * ign(px);
 #if TECHNIQUE == SHADOW_PCF
-    return pcf(r, u_pcf_radius * u_texel, angle);
+    float v = pcf(r, u_pcf_radius * u_texel, angle);
+    noisy = (v > 0.0 && v < 1.0) || u_pcf_radius > u_denoise_min_radius;
+    return v;
 #else
     // PCSS 1: blocker search over the part of the map that can hold a blocker
     // between the receiver and the light's disk (nearest geometry bounds it).
@@ -188,9 +215,13 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px) {
 #endif
         if (z.y < z.x && length(o) <= max(cone, u_radius_min * u_texel)) { sum += z.y; count += 1.0; }
     }
-    if (count == 0.0) return 1.0;
+    // A search wider than u_denoise_min_radius that found nothing may have
+    // missed the few blockers of a wide penumbra's fringe (or found only
+    // blockers in its umbra's rim): there the answer is noisy like the filter's.
+    bool narrow = search <= u_denoise_min_radius * u_texel;
+    if (count == 0.0) { noisy = !narrow; return 1.0; }
     // Every tap blocked: the receiver is in the umbra (the filter would agree).
-    if (count == float(BLOCKER_TAPS + 1)) return 0.0;
+    if (count == float(BLOCKER_TAPS + 1)) { noisy = !narrow; return 0.0; }
     float d_blocker = sum / count;
     // PCSS 2: penumbra w = (d_r - d_b) W_light / d_b at the receiver, as a radius in the map.
 #if MAP_KIND == MAP_ORTHO
@@ -201,7 +232,9 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px) {
 #endif
     radius = clamp(radius, u_radius_min * u_texel, u_radius_max * u_texel);
     // PCSS 3: filter over the penumbra (other rotation than the search).
-    return pcf(r, radius, angle + 2.39996323);
+    float v = pcf(r, radius, angle + 2.39996323);
+    noisy = (v > 0.0 && v < 1.0) || radius > u_denoise_min_radius * u_texel;
+    return v;
 #endif
 #endif
 #endif

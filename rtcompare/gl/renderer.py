@@ -593,8 +593,7 @@ class Renderer:
                     lighting.begin_split(self, w, h)
                     lighting.light_pass(self, i, light, settings, maps[i], eye, split=True)
                 with timed("shadow_denoise"):
-                    ao_passes.separable_blur(self, settings.shadows.denoise_radius, settings.shadows.denoise_depth_sigma,
-                                             "ls_vis", "ls_vis_tmp", "ls_vis_blur", w, h)
+                    lighting.denoise(self, settings, w, h)
                 with timed("lighting"):
                     lighting.accumulate(self, w, h)
 

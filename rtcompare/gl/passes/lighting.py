@@ -6,8 +6,9 @@ normalised Blinn-Phong or GGX in the units of DESIGN.md × the shadow technique
 (hard, PCF, PCSS), blended additively into ``fbo_l`` = ``l_shading`` (unshadowed
 radiance, light weight) and ``l_direct`` (shadowed radiance, weighted visibility).
 With the shadow denoiser a light is rendered split into ``fbo_ls`` (``ls_light``,
-``ls_vis``), its visibility blurred (:func:`.ao.separable_blur`, the
-``shadow_denoise`` pass) and added back by :func:`accumulate`.
+``ls_vis``), the penumbra of its visibility blurred (:func:`denoise`, the
+``shadow_denoise`` pass, ``shaders/shadow_denoise.glsl``) and added back by
+:func:`accumulate`.
 """
 
 from __future__ import annotations
@@ -56,6 +57,26 @@ def begin_split(r, w: int, h: int) -> None:
     fbo.use()
     fbo.viewport = (0, 0, w, h)
     fbo.clear(0.0, 0.0, 0.0, 0.0)
+
+
+def denoise(r, settings: RenderSettings, w: int, h: int) -> None:
+    """Blur the penumbra of ``ls_vis`` into ``ls_vis_blur`` (horizontal, then vertical, via ``ls_vis_tmp``).
+
+    A separable depth-aware box of ``shadows.denoise_radius`` pixels that
+    leaves the pixels the lighting pass marked exact (negative depth in
+    ``ls_vis``) as they are (``shadow_denoise.glsl``).
+    """
+    f = r._frame
+    sh = settings.shadows
+    prog = r.programs.get("shadow_denoise.glsl", BLUR_RADIUS=sh.denoise_radius)
+    prog["u_depth_sigma"] = sh.denoise_depth_sigma
+    for a, b, step in (("ls_vis", "ls_vis_tmp", (1, 0)), ("ls_vis_tmp", "ls_vis_blur", (0, 1))):
+        fbo = f["fbo_" + b]
+        fbo.use()
+        fbo.viewport = (0, 0, w, h)
+        prog.bind_sampler("u_vis", f[a], 0)
+        prog["u_step"] = step
+        r._fullscreen(prog)
 
 
 def accumulate(r, w: int, h: int) -> None:
@@ -149,10 +170,12 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
     if technique != "none":
         prog.bind_sampler("u_shadow_map", smap["texture"], 6)
         prog["u_map_res"] = smap["res"]
-        _, right, up = maths.cube_face_bases()
+        fwd, right, up = maths.cube_face_bases()
+        prog.set_array("u_face_fwd", fwd)
         prog.set_array("u_face_right", right)
         prog.set_array("u_face_up", up)
         prog.set("u_shadow_view_proj", smap["view_proj"])
+        prog.set("u_shadow_inv_view_proj", np.linalg.inv(np.asarray(smap["view_proj"], dtype=np.float64)))
         prog.set("u_map_origin", np.asarray(smap["origin"], dtype=np.float64))
         if kind == "ortho":
             prog.set("u_map_dir", np.asarray(smap["direction"], dtype=np.float64))
@@ -171,6 +194,7 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         prog["u_radius_min"] = settings.pcss.min_radius
         prog["u_radius_max"] = settings.pcss.max_radius
         prog["u_pcf_radius"] = settings.pcf.radius
+        prog["u_denoise_min_radius"] = sh.denoise_min_radius
         if technique in ("pcf", "pcss"):
             prog.set_array("u_filter_taps", r._kernel(sh.kernel, filter_taps))
         if technique == "pcss":
