@@ -72,13 +72,15 @@ class ShadowSettings:
         distance with the receiver plane's depth along the *same* ray, the
         one through the texel's centre (``shadow_lookup.glsl``), so a planar
         receiver needs no bias for the texel's footprint: the bias covers
-        rounding, curvature and tessellation only, and stays a fraction of a
-        texel so that small occluders (relief's ridges) keep their shadows.
+        rounding, curvature and creases (where the plane, carried to a
+        neighbouring texel's centre, meets the adjoining face).
     slope_bias : float
         Extra bias × tan(angle between normal and light), in texels.
     normal_offset : float
-        Receiver offset along the normal, in texels (0 by default: with the
-        texel-centre plane depth it only moved shadow edges).
+        Receiver offset along the normal, in texels. It still keeps the
+        tessellated curved surfaces of relief from shadowing themselves (hard
+        shadows' ``direct`` score there needs it), but each texel of it also
+        erases small occluders' shadows under grazing light: 0.75, not 1.
     denoise_radius : int, pixels
         PCF and PCSS only: half-width of a separable depth-aware box blur of
         each light's visibility before it is applied (0 = off). Per-pixel
@@ -102,9 +104,9 @@ class ShadowSettings:
     resolution: int = 1024
     sphere_map: str = "cube"
     perspective_fov: float = 120.0
-    depth_bias: float = 0.5
-    slope_bias: float = 0.5
-    normal_offset: float = 0.0
+    depth_bias: float = 1.0
+    slope_bias: float = 2.0
+    normal_offset: float = 0.75
     denoise_radius: int = 2
     denoise_depth_sigma: float = 0.05
     denoise_min_radius: float = 8.0
@@ -161,13 +163,16 @@ class PCSSSettings:
         Cap on the filter radius (keeps far receivers from sampling the whole map).
     min_radius : float, texels
         Smallest filter radius (hides shadow-map aliasing at contact points).
+        Half a texel: the 1° sun of distant_sun and McUsd casts penumbrae
+        narrower than a texel, which a whole-texel floor blurred (hard shadows
+        then beat PCSS there).
     """
 
     blocker_taps: int = 16
     filter_taps: int = 32
     light_size_scale: float = 1.0
     max_radius: float = 64.0
-    min_radius: float = 1.0
+    min_radius: float = 0.5
 
     def validate(self, prefix: str = "pcss") -> None:
         _check(1 <= self.blocker_taps <= 256, f"{prefix}.blocker_taps", f"must be in [1, 256] (got {self.blocker_taps})")

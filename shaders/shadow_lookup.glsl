@@ -84,7 +84,7 @@ struct Receiver {
     vec3 b;
     float dist;   // cube/persp: distance from the light; ortho: depth along dir
     vec2 xy;      // ortho: map coordinates, metres
-    float bias;   // metres
+    float tan_theta; // of the light's incidence on the receiver
     float texel;  // metres per texel at the receiver
 };
 
@@ -112,17 +112,18 @@ Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
     r.xy = vec2(0.0);
 #endif
     r.n = n;
-    r.bias = r.texel * (u_depth_bias + u_slope_bias * tan_theta);
+    r.tan_theta = tan_theta;
     return r;
 }
 
 // One tap: x = the receiver plane's depth along the ray through the centre
 // of the texel the tap falls in, minus the bias; y = the distance stored in
 // that texel. Both are depths along the same ray, so on a planar receiver
-// they agree to rounding at any incidence: the bias only covers rounding and
-// curvature, not the texel's footprint, and stays a small fraction of a
-// texel even at grazing light (a large slope bias would erase small
-// occluders such as relief's ridges).
+// they agree to rounding at any incidence: the bias covers rounding, curved
+// receivers and concave creases (where the plane, carried to a neighbouring
+// texel's centre, passes behind the adjoining face), not the texel's
+// footprint, which is what the old comparison along the tap's own ray needed
+// it for.
 vec2 tap(Receiver r, vec2 o) {
 #if MAP_KIND == MAP_ORTHO
     vec2 xy = r.xy + o;
@@ -134,7 +135,8 @@ vec2 tap(Receiver r, vec2 o) {
     float nd = dot(r.n, r.dir);
     float dz = abs(nd) > 1e-2 ? -dot(r.n, off) / nd : 0.0;
     float stored = texelFetch(u_shadow_map, t, 0).r;
-    return vec2(r.dist + dz - r.bias, stored);
+    float bias = r.texel * (u_depth_bias + u_slope_bias * r.tan_theta);
+    return vec2(r.dist + dz - bias, stored);
 #else
     vec3 dc;
     float stored = fetch_dir(r.dir + o.x * r.t + o.y * r.b, dc);
@@ -184,7 +186,8 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out
     float angle = 6.28318530718 * ign(px);
 #if TECHNIQUE == SHADOW_PCF
     float v = pcf(r, u_pcf_radius * u_texel, angle);
-    noisy = (v > 0.0 && v < 1.0) || u_pcf_radius > u_denoise_min_radius;
+    // PCF's fixed kernel is blurred everywhere, as it always was.
+    noisy = true;
     return v;
 #else
     // PCSS 1: blocker search over the part of the map that can hold a blocker
