@@ -218,9 +218,10 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out
 #endif
         if (z.y < z.x && length(o) <= max(cone, u_radius_min * u_texel)) { sum += z.y; count += 1.0; }
     }
-    // A search wider than u_denoise_min_radius that found nothing may have
-    // missed the few blockers of a wide penumbra's fringe (or found only
-    // blockers in its umbra's rim): there the answer is noisy like the filter's.
+    // A search wider than u_denoise_min_radius texels that found nothing may
+    // have missed the few blockers of a wide penumbra's fringe (and one that
+    // found only blockers may sit in its inner rim): there the early-outs are
+    // as noisy as the filter, and the denoiser must blur them with it.
     bool narrow = search <= u_denoise_min_radius * u_texel;
     if (count == 0.0) { noisy = !narrow; return 1.0; }
     // Every tap blocked: the receiver is in the umbra (the filter would agree).
