@@ -68,11 +68,19 @@ class ShadowSettings:
     perspective_fov : float, degrees
     depth_bias : float
         Constant bias, in shadow-map texels of depth (scaled to world units by
-        the texel footprint at the receiver).
+        the texel footprint at the receiver). Each tap compares the stored
+        distance with the receiver plane's depth along the *same* ray, the
+        one through the texel's centre (``shadow_lookup.glsl``), so a planar
+        receiver needs no bias for the texel's footprint: the bias covers
+        rounding, curvature and creases (where the plane, carried to a
+        neighbouring texel's centre, meets the adjoining face).
     slope_bias : float
         Extra bias × tan(angle between normal and light), in texels.
     normal_offset : float
-        Receiver offset along the normal, in texels.
+        Receiver offset along the normal, in texels. It still keeps the
+        tessellated curved surfaces of relief from shadowing themselves (hard
+        shadows' ``direct`` score there needs it), but each texel of it also
+        erases small occluders' shadows under grazing light: 0.75, not 1.
     denoise_radius : int, pixels
         PCF and PCSS only: half-width of a separable depth-aware box blur of
         each light's visibility before it is applied (0 = off). Per-pixel
@@ -80,6 +88,11 @@ class ShadowSettings:
         reference punishes that noise, most in faint wide penumbrae.
     denoise_depth_sigma : float
         Relative depth difference at which the denoiser's weight falls to e^-½.
+    denoise_min_radius : float, texels
+        A PCF/PCSS kernel of at most this radius whose taps all agree (0 or 1)
+        is exact and left out of the denoiser's blur, so that sharp shadows stay
+        sharp; over wider kernels a unanimous result may be the chance
+        agreement of a faint penumbra's taps, and is blurred with the rest.
     kernel : {"poisson", "rotated_disk"}
         Tap pattern of PCF and PCSS (rotated per pixel). ``rotated_disk`` (a
         golden-angle spiral, evenly stratified) is the default: in a PCSS
@@ -93,9 +106,10 @@ class ShadowSettings:
     perspective_fov: float = 120.0
     depth_bias: float = 1.0
     slope_bias: float = 2.0
-    normal_offset: float = 1.0
+    normal_offset: float = 0.75
     denoise_radius: int = 2
     denoise_depth_sigma: float = 0.05
+    denoise_min_radius: float = 8.0
     kernel: str = "rotated_disk"
 
     def validate(self, prefix: str = "shadows") -> None:
@@ -108,6 +122,7 @@ class ShadowSettings:
         _check(self.kernel in KERNELS, f"{prefix}.kernel", f"must be one of {', '.join(KERNELS)}")
         _check(isinstance(self.denoise_radius, int) and 0 <= self.denoise_radius <= 32, f"{prefix}.denoise_radius", f"must be an integer in [0, 32] (got {self.denoise_radius})")
         _check(self.denoise_depth_sigma > 0.0, f"{prefix}.denoise_depth_sigma", f"must be > 0 (got {self.denoise_depth_sigma})")
+        _check(self.denoise_min_radius >= 0.0, f"{prefix}.denoise_min_radius", f"must be >= 0 texels (got {self.denoise_min_radius})")
 
 
 @dataclass(frozen=True)
@@ -148,13 +163,16 @@ class PCSSSettings:
         Cap on the filter radius (keeps far receivers from sampling the whole map).
     min_radius : float, texels
         Smallest filter radius (hides shadow-map aliasing at contact points).
+        Half a texel: the 1° sun of distant_sun and McUsd casts penumbrae
+        narrower than a texel, which a whole-texel floor blurred (hard shadows
+        then beat PCSS there).
     """
 
     blocker_taps: int = 16
     filter_taps: int = 32
     light_size_scale: float = 1.0
     max_radius: float = 64.0
-    min_radius: float = 1.0
+    min_radius: float = 0.5
 
     def validate(self, prefix: str = "pcss") -> None:
         _check(1 <= self.blocker_taps <= 256, f"{prefix}.blocker_taps", f"must be in [1, 256] (got {self.blocker_taps})")
@@ -208,6 +226,22 @@ class AOSettings:
         GTAO: screen-space slice directions per pixel (each searched both ways).
     gtao_steps : int
         GTAO: depth-buffer samples per side of a slice, out to ``radius``.
+        12 at ``gtao_downsample`` 2 (3/8 of the samples per pixel of 8 at
+        full size): with two layers material_grid scored 0.9620 SSIM (16:
+        0.9632, 8: 0.9597) and distant_sun 37.5 dB PSNR (8: 37.1).
+    gtao_downsample : {1, 2}
+        GTAO: pixels per AO texel along each axis. 2 computes GTAO once per
+        2x2 block (a quarter of the cost), blurs it at that size and brings it
+        back with a depth-aware upsample; ``blur_radius`` stays in full-size
+        pixels (half as many texels there).
+    gtao_layers : {1, 2}
+        GTAO: depth layers an occluder sample knows. 1: the visible surface
+        and the nearest back surface behind it (its thickness). 2: also the
+        nearest camera-facing surface behind that back surface (one more
+        geometry pass), taken ``effective_thickness`` deep, so that what a
+        sphere or a panel hides (the ground under it) still occludes:
+        material_grid 0.945 → 0.963 SSIM, McUsd 0.963 → 0.968, crevices
+        0.970 → 0.975 (distant_sun 0.9906 → 0.9888).
     """
 
     technique: str = "ssao_blur"
@@ -220,7 +254,9 @@ class AOSettings:
     blur_depth_sigma: float = 0.05
     noise_size: int = 4
     gtao_slices: int = 4
-    gtao_steps: int = 8
+    gtao_steps: int = 12
+    gtao_downsample: int = 2
+    gtao_layers: int = 2
 
     @property
     def effective_thickness(self) -> float:
@@ -239,6 +275,8 @@ class AOSettings:
         _check(1 <= self.noise_size <= 64, f"{prefix}.noise_size", f"must be in [1, 64] (got {self.noise_size})")
         _check(1 <= self.gtao_slices <= 64, f"{prefix}.gtao_slices", f"must be in [1, 64] (got {self.gtao_slices})")
         _check(1 <= self.gtao_steps <= 128, f"{prefix}.gtao_steps", f"must be in [1, 128] (got {self.gtao_steps})")
+        _check(self.gtao_layers in (1, 2), f"{prefix}.gtao_layers", f"must be 1 or 2 (got {self.gtao_layers})")
+        _check(self.gtao_downsample in (1, 2), f"{prefix}.gtao_downsample", f"must be 1 or 2 (got {self.gtao_downsample})")
 
 
 @dataclass(frozen=True)
