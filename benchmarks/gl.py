@@ -74,6 +74,12 @@ def pass_medians(timings: list[dict]) -> dict[str, float]:
     return {p: median([t.get(p, 0.0) for t in timings]) for p in names}
 
 
+#: What the budgeted frame reads back. Every pass still runs (the display needs the shadow
+#: maps, lighting, AO and composite); reading all 13 AOVs back to numpy is what scoring
+#: does, not what a real-time frame does, so it is shown beside the budget row, not in it.
+FRAME_AOVS = ("display",)
+
+
 def run(opts, rec: Recorder) -> None:
     """Frame figure for ``opts.scenes`` × ``opts.sizes`` (``opts.frames`` frames each)."""
     from rtcompare.gl import Renderer
@@ -101,9 +107,11 @@ def run(opts, rec: Recorder) -> None:
         first = next(iter(renderers.values()))
         rec.say(f"  ({first.renderer_name}; {opts.frames} frames each, interleaved over scenes and sizes)")
         samples = {(n, s): [] for n in renderers for s in opts.sizes}
+        every_aov = {(n, s): [] for n in renderers for s in opts.sizes}
         for _ in range(opts.frames):
             for (n, s), acc in samples.items():
-                acc.append(dict(renderers[n].render(settings, s, s).timings))
+                acc.append(dict(renderers[n].render(settings, s, s, aovs=FRAME_AOVS).timings))
+                every_aov[(n, s)].append(renderers[n].render(settings, s, s).timings["total"])
         whole = {k: median([t["total"] for t in v]) for k, v in samples.items()}
         for (n, s), ts in samples.items():
             ratios = {}
@@ -116,6 +124,8 @@ def run(opts, rec: Recorder) -> None:
             rec.add(Row("gl", f"{n} {s}² frame ({renderers[n].scene.triangle_count:,} tris)", whole[(n, s)], "ms", BUDGET_FOR_SIZE.get(s), len(ts), ratios,
                         {"scene": n, "size": s, "triangles": renderers[n].scene.triangle_count, "passes_ms": passes, "renderer": renderers[n].renderer_name, "settings_digest": settings.digest()}))
             rec.say("      " + "  ".join(f"{p} {v:.1f}" for p, v in passes.items()) + "  (GPU ms per pass)")
+            rec.add(Row("gl", f"{n} {s}² frame, every AOV read back", median(every_aov[(n, s)]), "ms", None, len(every_aov[(n, s)]),
+                        {"frame": median(every_aov[(n, s)]) / whole[(n, s)]}, {"scene": n, "size": s, "aovs": "all"}))
     finally:
         for r in renderers.values():
             r.release()

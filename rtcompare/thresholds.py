@@ -202,10 +202,12 @@ def check(thresholds: Mapping[Key, Threshold], scores: Iterable[Measured]) -> li
 
 def plan_update(current: Mapping[Key, Threshold], scores: Iterable[Measured], *,
                 margin_ssim: float = MARGIN_SSIM, margin_psnr: float = MARGIN_PSNR,
-                date: str = "", commit: str = "") -> UpdatePlan:
+                date: str = "", commit: str = "", raise_only: bool = False) -> UpdatePlan:
     """The thresholds after re-deriving the given scores; entries not scored are kept.
 
     An entry's ``max_flip`` is carried over unchanged (it is not derived).
+    ``raise_only``: a metric whose re-derived threshold is lower keeps its old value (and
+    is not a move), so an update can ratchet up what improved without loosening the rest.
     """
     table = dict(current)
     moves: list[Move] = []
@@ -217,7 +219,7 @@ def plan_update(current: Mapping[Key, Threshold], scores: Iterable[Measured], *,
         for metric in ("ssim", "psnr"):
             o = None if old is None else getattr(old, f"min_{metric}")
             n = getattr(new, f"min_{metric}")
-            if o is not None and abs(n - o) < 1.5 * ROUNDING[metric]:  # 1.5: a step in float arithmetic
+            if o is not None and (abs(n - o) < 1.5 * ROUNDING[metric] or (raise_only and n < o)):  # 1.5: a step in float arithmetic
                 # one step of the stored rounding is not a move: a score re-measured
                 # as 0.9517915 against 0.9517916 must neither "lower" nor churn the entry
                 new = dataclasses.replace(new, **{f"min_{metric}": o, f"derived_{metric}": getattr(old, f"derived_{metric}")})

@@ -29,7 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="rewrite thresholds from the current scores and print every one that moved",
         description=(
             "Rewrite each threshold as current score minus margin and print every threshold that moved. "
-            "Lowering a threshold is refused (nothing is written) unless --allow-lower is given."
+            "Lowering a threshold is refused (nothing is written) unless --allow-lower is given; "
+            "--raise-only raises what improved and keeps the rest."
         ),
     )
     _common(u)
@@ -37,7 +38,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     u.add_argument("--margin-psnr", type=float, default=None, metavar="M", help="PSNR margin in dB (default 0.5)")
     u.add_argument("--only", action="append", default=[], metavar="SCENE/EFFECT/TECHNIQUE",
                    help="update only matching entries (parts may be *; repeatable)")
-    u.add_argument("--allow-lower", action="store_true", help="allow thresholds to go down (listed as lowered)")
+    lower = u.add_mutually_exclusive_group()
+    lower.add_argument("--allow-lower", action="store_true", help="allow thresholds to go down (listed as lowered)")
+    lower.add_argument("--raise-only", action="store_true",
+                       help="raise the thresholds whose scores improved and keep every other one as it is (nothing is lowered or refused)")
     u.set_defaults(func=run_update)
 
 
@@ -160,7 +164,7 @@ def run_update(args: argparse.Namespace) -> int:
         table, scores,
         margin_ssim=th.MARGIN_SSIM if args.margin_ssim is None else args.margin_ssim,
         margin_psnr=th.MARGIN_PSNR if args.margin_psnr is None else args.margin_psnr,
-        date=date, commit=commit,
+        date=date, commit=commit, raise_only=args.raise_only,
     )
     for mv in plan.moves:
         print(mv.describe())

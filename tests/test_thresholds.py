@@ -149,3 +149,15 @@ def test_a_rescore_one_rounding_step_below_is_neither_lowered_nor_rewritten():
     plan = th.plan_update({key: old}, [th.Measured(*key, ssim=0.9517912, psnr=35.0)])
     assert [m.metric for m in plan.moves] == ["psnr"]
     assert plan.thresholds[key].min_ssim == old.min_ssim and plan.thresholds[key].derived_ssim == old.derived_ssim
+
+
+def test_raise_only_ratchets_up_and_keeps_what_went_down():
+    key, other = ("s", "e", "t"), ("s", "e", "u")
+    table = {key: th.derive(th.Measured(*key, ssim=0.95, psnr=30.0)), other: th.derive(th.Measured(*other, ssim=0.90, psnr=25.0))}
+    scores = [th.Measured(*key, ssim=0.96, psnr=29.0), th.Measured(*other, ssim=0.89, psnr=24.0)]
+    assert len(th.plan_update(table, scores).lowered) == 3  # without it: refused
+    plan = th.plan_update(table, scores, raise_only=True)
+    assert plan.lowered == ()
+    assert [(m.key, m.metric) for m in plan.moves] == [(key, "ssim")]
+    assert plan.thresholds[key].min_ssim == pytest.approx(0.955) and plan.thresholds[key].min_psnr == table[key].min_psnr
+    assert plan.thresholds[other] == table[other]
