@@ -114,8 +114,12 @@ def test_tiny_gl_figure_through_the_command_line(tmp_path, gl_renderer):
     doc = _strict_json(out)
     assert doc["errors"] == [] and [(s["figure"], s["what"]) for s in doc["skipped"]] == [("gl", "McUsd")]
     assert "skipped McUsd" in proc.stdout
-    rows = [r for r in doc["rows"] if r["figure"] == "gl"]
+    every = [r for r in doc["rows"] if r["figure"] == "gl" and r["info"].get("aovs") == "all"]
+    rows = [r for r in doc["rows"] if r["figure"] == "gl" and r not in every]
     assert [r["info"]["size"] for r in rows] == [32, 16]
+    # beside each budgeted (display-only) frame: the same frame reading every AOV back, no budget
+    assert [r["info"]["size"] for r in every] == [32, 16] and all(r["status"] is None and r["value"] > 0 for r in every)
+    assert every[0]["ratios"]["frame"] == pytest.approx(every[0]["value"] / rows[0]["value"])
     for r in rows:
         assert r["samples"] == 2 and r["value"] > 0 and r["status"] is None  # no budget at these sizes
         assert set(PASS_NAMES) <= set(r["info"]["passes_ms"])
