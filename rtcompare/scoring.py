@@ -596,6 +596,9 @@ def rebuild_command(scene: Any, aov: str | None = None, *, force: bool = False, 
     cmd = store_command(_scene_arg(scene), aov, force=force)
     if root is not None and not _is_default_root(root):
         cmd += f" --root {shlex.quote(str(root))}"
+    # a non-default --rig / --subdiv-level is part of what the reference was keyed on
+    for arg in getattr(scene, "load_args", ()):
+        cmd += f" {shlex.quote(arg)}"
     return cmd
 
 

@@ -204,3 +204,20 @@ def test_a_stage_without_lights_or_camera_scores_every_effect_with_the_auto_rig(
     # Without the rig the same stage cannot be scored (its references are another scene's).
     bare = run("score", str(asset), "--references", str(refs), "--rig", "none")
     assert bare.returncode == 1 and "stale" in bare.stderr
+
+
+def test_the_rebuild_command_carries_a_non_default_rig_and_subdivision_level(tmp_path):
+    """A reference keyed on --rig none / a rig layer / --subdiv-level 2 is rebuilt by a command that says so."""
+    import shlex
+
+    from rtcompare.scoring import rebuild_command
+
+    asset = _write(tmp_path / "asset.usda", ASSET)
+    layer = _write(tmp_path / "my rig.usda", RIG_LAYER)
+    assert rebuild_command(load_scene(asset), "ao") == f"rtcompare references build {shlex.quote(str(asset))} --aov ao"
+    assert rebuild_command(load_scene(asset, rig="none"), "ao").endswith(" --aov ao --rig none")
+    cmd = shlex.split(rebuild_command(load_scene(asset, rig=str(layer), subdiv_level=2)))
+    assert cmd[-4:] == ["--rig", str(layer.resolve()), "--subdiv-level", "2"]
+    assert rebuild_command(load_scene(asset, subdiv_level=2)).endswith(" --subdiv-level 2")  # the auto rig keeps it
+    # the options do not change the key: only what they load does
+    assert load_scene(asset, subdiv_level=2).content_hash() == load_scene(asset).content_hash()  # no subdivision surface here

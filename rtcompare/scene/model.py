@@ -713,6 +713,10 @@ class Scene:
     rig : tuple of str
         What the evaluation rig added or supplied (``"key light /Rig/KeyLight"``, ...), one
         phrase each; empty when nothing came from a rig (see :mod:`rtcompare.scene.rig`).
+    load_args : tuple of str
+        The command-line options that reproduce this load where they differ from the
+        defaults (``("--rig", "none")``, ``("--subdiv-level", "2")``), so that a printed
+        ``references build`` command builds the same scene. Not part of any hash.
     """
 
     name: str
@@ -726,9 +730,11 @@ class Scene:
     up_axis: str = "Y"
     provenance: tuple[tuple[str, str, str], ...] = ()
     rig: tuple[str, ...] = ()
+    load_args: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "rig", tuple(str(x) for x in self.rig))
+        object.__setattr__(self, "load_args", tuple(str(x) for x in self.load_args))
         object.__setattr__(self, "provenance", tuple(tuple(str(x) for x in p) for p in self.provenance))
         for f in ("meshes", "materials", "lights", "warnings"):
             object.__setattr__(self, f, tuple(getattr(self, f)))

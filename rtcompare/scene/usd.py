@@ -247,6 +247,13 @@ def load_scene(
                       rig_layer=None if rig in rig_mod.RIG_MODES else Path(rig), subdiv_level=subdiv_level)
     finally:
         del delegate
+    args: list[str] = []
+    if rig != "auto":
+        args += ["--rig", rig if rig in rig_mod.RIG_MODES else str(Path(rig).resolve())]
+    if subdiv_level != DEFAULT_SUBDIV_LEVEL:
+        args += ["--subdiv-level", str(subdiv_level)]
+    if args:
+        scene = dataclasses.replace(scene, load_args=tuple(args))
     return rig_mod.apply_auto_rig(scene) if rig == "auto" else scene
 
 
