@@ -221,3 +221,14 @@ def test_the_rebuild_command_carries_a_non_default_rig_and_subdivision_level(tmp
     assert rebuild_command(load_scene(asset, subdiv_level=2)).endswith(" --subdiv-level 2")  # the auto rig keeps it
     # the options do not change the key: only what they load does
     assert load_scene(asset, subdiv_level=2).content_hash() == load_scene(asset).content_hash()  # no subdivision surface here
+
+
+def test_a_small_asset_is_told_that_the_default_ao_radius_is_too_large(tmp_path):
+    small = ASSET.replace("metersPerUnit = 1", "metersPerUnit = 0.01")  # a 0.5 cm cube: a real asset's scale in cm
+    scene = load_scene(_write(tmp_path / "small.usda", small))
+    notes = [w for w in scene.warnings if "ao.radius" in w]
+    assert notes == ["the asset is 0.005 m across, smaller than the default ao.radius (0.5 m): "
+                     "AO techniques will score alike; score it with a profile holding [ao] radius = 0.0005"]
+    # a 0.5 m asset is not smaller than the radius, and a stage that needs no rig is not second-guessed
+    assert not [w for w in load_scene(_write(tmp_path / "asset.usda", ASSET)).warnings if "ao.radius" in w]
+    assert R.ao_radius_notes(np.array([[0.0, 0.0, 0.0], [3.0, 1.0, 1.0]])) == ()

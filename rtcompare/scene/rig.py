@@ -152,6 +152,28 @@ def auto_rig(scene: Scene) -> AutoRig:
     return AutoRig(tuple(lights), tuple(meshes), tuple(materials), tuple(notes), camera)
 
 
+#: The default ``ao.radius`` is too large for an asset smaller than this many radii across:
+#: the reference then darkens everything near the ground while screen-space AO cannot
+#: reach that far, so every AO technique (``none`` included) scores alike.
+AO_RADIUS_ASSET_RADII = 1.0
+#: The radius suggested for such an asset, as a fraction of its largest extent (the
+#: built-in scenes use 0.5 m on assets 3-13 m across: 0.04-0.15).
+AO_RADIUS_SUGGESTED_FRACTION = 0.1
+
+
+def ao_radius_notes(bounds: np.ndarray) -> tuple[str, ...]:
+    """A warning when the default ``ao.radius`` is too large for an asset with ``bounds`` ((2, 3) m)."""
+    from ..settings import AOSettings
+
+    radius = AOSettings().radius
+    extent = float(np.max(bounds[1] - bounds[0])) if np.all(np.isfinite(bounds)) else 0.0
+    if extent <= 0.0 or extent >= AO_RADIUS_ASSET_RADII * radius:
+        return ()
+    suggested = float(f"{AO_RADIUS_SUGGESTED_FRACTION * extent:.2g}")
+    return (f"the asset is {extent:.3g} m across, smaller than the default ao.radius ({radius:g} m): "
+            f"AO techniques will score alike; score it with a profile holding [ao] radius = {suggested:g}",)
+
+
 def apply_auto_rig(scene: Scene) -> Scene:
     """``scene`` with :func:`auto_rig` added (the same object when nothing is added)."""
     rig = auto_rig(scene)
@@ -161,13 +183,14 @@ def apply_auto_rig(scene: Scene) -> Scene:
     if scene.camera.name == "<framing>":
         parts.append("camera <framing> (made by the loader: the stage has none)")
     option = ("option", "rig", f"auto v{RIG_VERSION}: " + ", ".join(p.split(" (")[0] for p in parts))
+    notes = rig.notes + ao_radius_notes(scene.bounds)
     return replace(
         scene,
         meshes=scene.meshes + rig.meshes,
         materials=scene.materials + rig.materials,
         lights=scene.lights + rig.lights,
         camera=rig.camera or scene.camera,
-        warnings=tuple(w for w in scene.warnings if w != "no lights in the stage") + rig.notes,
+        warnings=tuple(w for w in scene.warnings if w != "no lights in the stage") + notes,
         rig=tuple(parts),
         provenance=scene.provenance + ((option,) if scene.provenance else ()),
     )
