@@ -1,8 +1,14 @@
 // Pass 4b: one direction of the separable depth-aware blur of the SSAO
-// estimate (also the shadow denoiser's, on a light's (V, depth) pairs). Input and output are (AO, view depth) pairs, so each tap is one
-// fetch. Spatial weights are a box (every pixel of the noise tile counts the
-// same, so the per-pixel rotation pattern averages out); the bilateral weight
-// keeps occlusion from bleeding across depth discontinuities.
+// estimate, and the shadow denoiser's on a light's (visibility, ±depth) pairs.
+// Input and output are (value, view depth) pairs, so each tap is one fetch.
+// Spatial weights are a box (every pixel of the noise tile counts the same, so
+// the per-pixel rotation pattern averages out); the bilateral weight keeps
+// occlusion from bleeding across depth discontinuities. A pixel whose depth is
+// <= 0 keeps its value: background (0), or a shadow the lighting pass marked
+// exact (negative depth: no blocker, umbra, or a narrow kernel whose taps all
+// agreed), so a sharp shadow edge is not widened. Such marked neighbours still
+// count at |depth|, so a penumbra stays centred on its edge. AO depths are
+// never negative, so for AO the abs() changes nothing.
 #include "common.glsl"
 #include "fullscreen.glsl"
 
@@ -26,8 +32,9 @@ void main() {
     for (int i = -BLUR_RADIUS; i <= BLUR_RADIUS; ++i) {
         ivec2 q = clamp(px + u_step * i, ivec2(0), size - 1);
         vec2 s = texelFetch(u_ao, q, 0).rg;
-        float dz = (s.g - z) / (u_depth_sigma * z);
-        float w = s.g > 0.0 ? exp(-0.5 * dz * dz) : 0.0;
+        float sz = abs(s.g);
+        float dz = (sz - z) / (u_depth_sigma * z);
+        float w = sz > 0.0 ? exp(-0.5 * dz * dz) : 0.0;
         sum += w * s.r;
         wsum += w;
     }

@@ -19,7 +19,7 @@
 #default FRESNEL 1
 #default SHADING_MODEL SHADING_BLINN_PHONG
 // SPLIT 1: write (radiance, w) and (V, ±view depth) unblended, so that V can be
-// denoised (shadow_denoise.glsl; depth < 0: V is exact, leave it) before
+// denoised (ao_blur.glsl; depth < 0: V is exact, leave it) before
 // light_accumulate.glsl adds the light in.
 #default SPLIT 0
 

@@ -167,7 +167,7 @@ float pcf(Receiver r, float radius, float angle) {
 // Visibility of the light from a receiver at p with face normal n; sin_a is the
 // sine of the light's angular radius. Technique none shadows nothing, not even
 // the receiver's own triangle. noisy: whether the value carries the per-pixel
-// rotated kernel's noise, for the denoiser (shadow_denoise.glsl): false where
+// rotated kernel's noise, for the denoiser (ao_blur.glsl): false where
 // the answer was decided (no blocker, umbra, every tap agreeing over a kernel
 // narrower than u_denoise_min_radius texels, where a chance agreement of the
 // taps cannot stand for a wide penumbra's faint fringe).

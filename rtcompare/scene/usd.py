@@ -182,6 +182,11 @@ class _Context:
     subdiv_normals_ignored: list[str] = field(default_factory=list)  # prims whose authored normals were dropped
     color_readers: dict = field(default_factory=dict)  # material key -> (primvar name, fallback rgb) feeding its diffuse colour
 
+    def asset_texture(self, path, **kw):
+        """A decoded texture whose file's bytes become part of the scene's key."""
+        self.assets.add(path)
+        return self.textures.texture(path, **kw)
+
     def warn(self, msg: str) -> None:
         if msg not in self.warnings:
             self.warnings.append(msg)
@@ -1031,21 +1036,22 @@ def _build_materials(ctx: _Context, pxr) -> list[Material]:
     return out
 
 
-def _mtlx_material(ctx: _Context, key: str, src: "_MtlxSource", double_sided: bool) -> Material:
-    from . import materialx
-
-    def texture(path, **kw):
-        ctx.assets.add(path)
-        return ctx.textures.texture(path, **kw)
-
-    ctx.assets.update(src.documents)  # the documents' bytes are part of the key
-    kw = materialx.material_inputs(src.documents, src.name, key, ctx.warn, texture)
-    if kw is None:
-        return Material(key, double_sided=double_sided)
+def _mtlx_kw_material(ctx: _Context, key: str, kw: dict, double_sided: bool) -> Material:
+    """The Material of MaterialX-mapped keyword arguments, after checking that constants are finite."""
     for name, value in kw.items():
         if not isinstance(value, Texture) and not np.isfinite(np.asarray(value, dtype=np.float64)).all():
             raise SceneError(f"{ctx.path}: material {key}: MaterialX input for {name} is not finite")
     return Material(key, double_sided=double_sided, **kw)
+
+
+def _mtlx_material(ctx: _Context, key: str, src: "_MtlxSource", double_sided: bool) -> Material:
+    from . import materialx
+
+    ctx.assets.update(src.documents)  # the documents' bytes are part of the key
+    kw = materialx.material_inputs(src.documents, src.name, key, ctx.warn, ctx.asset_texture)
+    if kw is None:
+        return Material(key, double_sided=double_sided)
+    return _mtlx_kw_material(ctx, key, kw, double_sided)
 
 
 #: Surface shaders read as UsdPreviewSurface: USD's own, and MaterialX's node definition of
@@ -1073,10 +1079,6 @@ def _usdshade_mtlx_material(ctx: _Context, pxr, key: str, shader, cat: str, doub
     of the Material, nodes whose ``info:id`` is ``ND_<category>_<type>``).
     """
     from . import materialx
-
-    def texture(path, **kw):
-        ctx.assets.add(path)
-        return ctx.textures.texture(path, **kw)
 
     def value(name: str, default, kind: str):
         inp = shader.GetInput(name)
@@ -1113,7 +1115,7 @@ def _usdshade_mtlx_material(ctx: _Context, pxr, key: str, shader, cat: str, doub
                 return fallback
             space = file_inp.GetAttr().GetColorSpace() or ""
             tiled = node_cat == "tiledimage"
-            return materialx.image_texture(texture, ctx.warn, key, name, kind, Path(resolved), shown, space,
+            return materialx.image_texture(ctx.asset_texture, ctx.warn, key, name, kind, Path(resolved), shown, space,
                                            _input_value(ctx, node.GetInput("uvtiling")) if tiled else None,
                                            _input_value(ctx, node.GetInput("uvoffset")) if tiled else None, scale, bias)
         if node_cat == "geompropvalue" and name in materialx._COLOR_INPUTS:
@@ -1127,10 +1129,7 @@ def _usdshade_mtlx_material(ctx: _Context, pxr, key: str, shader, cat: str, doub
         if inp.GetBaseName() not in handled and (_connected_output(pxr, inp) is not None or _input_value(ctx, inp) is not None):
             ctx.warn(f"material {key}: MaterialX input {cat}.{inp.GetBaseName()} is not supported; ignored")
     kw = materialx.surface_inputs(cat, value, key, ctx.warn)
-    for name, v in kw.items():
-        if not isinstance(v, Texture) and not np.isfinite(np.asarray(v, dtype=np.float64)).all():
-            raise SceneError(f"{ctx.path}: material {key}: MaterialX input for {name} is not finite")
-    return Material(key, double_sided=double_sided, **kw)
+    return _mtlx_kw_material(ctx, key, kw, double_sided)
 
 
 def _material(ctx: _Context, pxr, key: str, prim, double_sided: bool) -> Material:

@@ -7,7 +7,7 @@ normalised Blinn-Phong or GGX in the units of DESIGN.md × the shadow technique
 radiance, light weight) and ``l_direct`` (shadowed radiance, weighted visibility).
 With the shadow denoiser a light is rendered split into ``fbo_ls`` (``ls_light``,
 ``ls_vis``), the penumbra of its visibility blurred (:func:`denoise`, the
-``shadow_denoise`` pass, ``shaders/shadow_denoise.glsl``) and added back by
+``shadow_denoise`` pass, ``shaders/ao_blur.glsl``) and added back by
 :func:`accumulate`.
 """
 
@@ -62,21 +62,14 @@ def begin_split(r, w: int, h: int) -> None:
 def denoise(r, settings: RenderSettings, w: int, h: int) -> None:
     """Blur the penumbra of ``ls_vis`` into ``ls_vis_blur`` (horizontal, then vertical, via ``ls_vis_tmp``).
 
-    A separable depth-aware box of ``shadows.denoise_radius`` pixels that
-    leaves the pixels the lighting pass marked exact (negative depth in
-    ``ls_vis``) as they are (``shadow_denoise.glsl``).
+    The AO passes' separable depth-aware box (``ao_blur.glsl``) of
+    ``shadows.denoise_radius`` pixels; it leaves the pixels the lighting pass
+    marked exact (negative depth in ``ls_vis``) as they are.
     """
-    f = r._frame
+    from .ao import separable_blur
+
     sh = settings.shadows
-    prog = r.programs.get("shadow_denoise.glsl", BLUR_RADIUS=sh.denoise_radius)
-    prog["u_depth_sigma"] = sh.denoise_depth_sigma
-    for a, b, step in (("ls_vis", "ls_vis_tmp", (1, 0)), ("ls_vis_tmp", "ls_vis_blur", (0, 1))):
-        fbo = f["fbo_" + b]
-        fbo.use()
-        fbo.viewport = (0, 0, w, h)
-        prog.bind_sampler("u_vis", f[a], 0)
-        prog["u_step"] = step
-        r._fullscreen(prog)
+    separable_blur(r, sh.denoise_radius, sh.denoise_depth_sigma, "ls_vis", "ls_vis_tmp", "ls_vis_blur", w, h)
 
 
 def accumulate(r, w: int, h: int) -> None:
