@@ -195,8 +195,11 @@ class AOSettings:
         ``blur_depth_sigma``) over its ``noise_size`` rotation tile.
     samples : int
         Hemisphere kernel size: cosine-distributed ray directions per pixel.
-        32 by default: raw ``ssao`` (one kernel for all pixels) needs them to
-        beat no AO in SSIM on crevices and relief (16 did not).
+        48 by default at ``ssao_downsample`` 2 (3/8 of the ray marches of 32
+        at full size): against the references ``ssao_blur`` then scored at or
+        above the full-size 32 in SSIM on 7 of the 8 scenes (McUsd 0.9559 vs
+        0.9563, PSNR within 0.06 dB everywhere); raw ``ssao`` (one kernel for all
+        pixels) needs at least 32 to beat no AO on crevices and relief.
     steps : int
         Depth-buffer tests along each direction's ray (up to ``radius``; the
         last at ``radius``). 3 by default: 2 left PSNR 3–6 dB lower against
@@ -216,12 +219,17 @@ class AOSettings:
     noise_size : int, pixels
         Side of the tiled per-pixel rotation pattern of the ``ssao_blur``
         kernel and of the GTAO slices and steps (raw ``ssao`` uses one kernel
-        for all pixels).
+        for all pixels), laid on the AO grid. 3: on the half-size grids the
+        blur is 3 texels wide, so that each blurred texel sees every rotation
+        once (4 left a pattern; GTAO material_grid 0.9620 → 0.9761 SSIM).
     blur_radius : int, pixels
-        Half-width of the depth-aware blur (``ssao_blur``); 2 (5 taps) spans
-        the 4-pixel noise tile without smearing the occlusion gradient.
+        Half-width of the depth-aware blur (``ssao_blur``, ``gtao``) in
+        full-size pixels; 2 is one texel (3 taps) on the half-size grids, which
+        spans the 3-texel noise tile without smearing the occlusion gradient.
     blur_depth_sigma : float
-        Relative depth difference at which the bilateral weight falls to e^-½.
+        Relative depth difference at which the bilateral weight falls to e^-½
+        (the blur and the half-size upsample). 0.03: 0.05 let the half-size
+        grid's AO bleed across creases (crevices ssao_blur 0.9631 vs 0.9644).
     gtao_slices : int
         GTAO: screen-space slice directions per pixel (each searched both ways).
     gtao_steps : int
@@ -234,6 +242,11 @@ class AOSettings:
         2x2 block (a quarter of the cost), blurs it at that size and brings it
         back with a depth-aware upsample; ``blur_radius`` stays in full-size
         pixels (half as many texels there).
+    ssao_downsample : {1, 2}
+        ``ssao`` / ``ssao_blur``: pixels per AO texel along each axis, as
+        ``gtao_downsample``: 2 marches the rays once per 2x2 block (a quarter of
+        the cost), blurs there and brings the result back with the depth-aware
+        upsample; ``blur_radius`` stays in full-size pixels.
     gtao_layers : {1, 2}
         GTAO: depth layers an occluder sample knows. 1: the visible surface
         and the nearest back surface behind it (its thickness). 2: also the
@@ -245,18 +258,19 @@ class AOSettings:
     """
 
     technique: str = "ssao_blur"
-    samples: int = 32
+    samples: int = 48
     steps: int = 3
     radius: float = 0.5
     bias: float = 0.01
     thickness: float = 0.0
     blur_radius: int = 2
-    blur_depth_sigma: float = 0.05
-    noise_size: int = 4
+    blur_depth_sigma: float = 0.03
+    noise_size: int = 3
     gtao_slices: int = 4
     gtao_steps: int = 12
     gtao_downsample: int = 2
     gtao_layers: int = 2
+    ssao_downsample: int = 2
 
     @property
     def effective_thickness(self) -> float:
@@ -277,6 +291,7 @@ class AOSettings:
         _check(1 <= self.gtao_steps <= 128, f"{prefix}.gtao_steps", f"must be in [1, 128] (got {self.gtao_steps})")
         _check(self.gtao_layers in (1, 2), f"{prefix}.gtao_layers", f"must be 1 or 2 (got {self.gtao_layers})")
         _check(self.gtao_downsample in (1, 2), f"{prefix}.gtao_downsample", f"must be 1 or 2 (got {self.gtao_downsample})")
+        _check(self.ssao_downsample in (1, 2), f"{prefix}.ssao_downsample", f"must be 1 or 2 (got {self.ssao_downsample})")
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,9 @@
 
 #default AO_SAMPLES 16
 #default AO_STEPS 4
+// 2: one texel per 2x2 block, the AO of its (0, 0) pixel (ao.ssao_downsample;
+// ao_upsample.glsl brings it back to full size).
+#default AO_SCALE 1
 
 #if defined(FRAGMENT_SHADER)
 uniform sampler2D g_depth;
@@ -28,12 +31,13 @@ uniform float u_thickness;     // the depth buffer counts as solid this far behi
 out vec2 o_ao;
 
 void main() {
-    ivec2 px = ivec2(gl_FragCoord.xy);
+    ivec2 px = ivec2(gl_FragCoord.xy) * AO_SCALE;
     float depth = texelFetch(g_depth, px, 0).r;
     if (depth <= 0.0) { o_ao = vec2(1.0, 0.0); return; }
-    vec3 p = view_position(gl_FragCoord.xy, depth);
+    vec3 p = view_position(vec2(px) + 0.5, depth);
     vec3 n = u_view_rotation * texelFetch(g_vnormal, px, 0).xyz;
-    vec2 noise = texelFetch(u_noise, px % textureSize(u_noise, 0), 0).rg;
+    // the rotation tile is laid on the AO grid, where the blur averages it
+    vec2 noise = texelFetch(u_noise, ivec2(gl_FragCoord.xy) % textureSize(u_noise, 0), 0).rg;
     vec3 t, b;
     basis(n, t, b);
     float a = 6.28318530718 * noise.r;

@@ -45,8 +45,8 @@ def separable_blur(r, radius: int, depth_sigma: float, src: str, tmp: str, dst: 
 
 
 def _scale(ao) -> int:
-    """Pixels per AO texel along each axis: 2 for half-size GTAO, else 1."""
-    return ao.gtao_downsample if ao.technique == "gtao" else 1
+    """Pixels per AO texel along each axis (``ao.gtao_downsample`` or ``ao.ssao_downsample``)."""
+    return ao.gtao_downsample if ao.technique == "gtao" else ao.ssao_downsample
 
 
 def _half_size(w: int, h: int) -> tuple[int, int]:
@@ -171,7 +171,7 @@ def occlusion(r, ao, w: int, h: int, view: np.ndarray) -> None:
         prog = r.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps, GTAO_SCALE=scale, LAYERS=ao.gtao_layers)
         prog.bind_sampler("u_depth_thickness", f["ao_depth_h" if scale == 2 else "ao_depth3"], 3)
     else:
-        prog = r.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps)
+        prog = r.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps, AO_SCALE=scale)
         prog.set_array("u_kernel", r._kernel("hemisphere", ao.samples))
     if scale == 2:
         fbo, size = f["fbo_ao_raw_h"], _half_size(w, h)
