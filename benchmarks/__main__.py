@@ -14,11 +14,13 @@ Figures (``--only`` picks some; the modes differ in sizes and repeats):
     tune               a tuning trial at 256² (render + score), per study and scene
     metrics            SSIM / PSNR / ꟻLIP per 512² image
     reference_samples  reference samples/s per estimator, against Mitsuba's direct and raw ray casts
-    report             the default report end to end and its peak RSS (full)
+    report             the default report end to end and its peak RSS
     reference_floor    seconds to the 45 dB / 42 dB floors per AOV (full)
     reference_rebuild  the committed color references rebuilt into a temporary store (--rebuild only)
 
-``--quick`` is meant to take under a minute on 2 cores.
+``--quick`` takes about two minutes on 2 cores, of which the default report
+(a budgeted figure of its own, run as the user runs it) is about 75 s; without
+it (``--only gl,tune,metrics,reference_samples``) under a minute.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -35,9 +38,10 @@ if __package__ in (None, ""):  # run as a file: make ``benchmarks`` and ``rtcomp
     __package__ = "benchmarks"
 
 from benchmarks.common import REPO, RESULTS_DIR, Recorder, json_safe, load_budgets, machine_info  # noqa: E402
+from benchmarks.gl import gl_size  # noqa: E402
 
 FIGURES = ("gl", "gl_techniques", "tune", "metrics", "reference_samples", "report", "reference_floor", "reference_rebuild")
-QUICK_FIGURES = ("gl", "tune", "metrics", "reference_samples")
+QUICK_FIGURES = ("gl", "tune", "metrics", "reference_samples", "report")
 FULL_FIGURES = ("gl", "gl_techniques", "tune", "metrics", "reference_samples", "report", "reference_floor")
 STUDIES = ("shadows/pcss", "shadows/pcf", "ao/ssao_blur", "shading/default")
 FLOOR_AOVS = ("visibility", "ao", "shading", "direct", "color")
@@ -52,6 +56,12 @@ DEFAULTS = {
 }
 
 
+def _frame_size(text: str):
+    """``"512"`` → 512 (a square frame), ``"1920x1080"`` → (1920, 1080); ValueError otherwise."""
+    m = re.fullmatch(r"(\d+)\s*[xX]\s*(\d+)", text.strip())
+    return (int(m.group(1)), int(m.group(2))) if m else int(text)
+
+
 class _Parser(argparse.ArgumentParser):
     """One-line errors, exit status 2 (the project's bad-input policy)."""
 
@@ -61,13 +71,13 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m benchmarks", description=__doc__.splitlines()[0], epilog="\n".join(__doc__.splitlines()[2:]), formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--quick", action="store_true", help="the quick set and sizes (under a minute); default: the full set")
+    p.add_argument("--quick", action="store_true", help="the quick set and sizes (about two minutes, the default report included); default: the full set")
     p.add_argument("--only", default=None, help=f"comma-separated figures to run ({', '.join(FIGURES)})")
     p.add_argument("--rebuild", action="store_true", help="add reference_rebuild (minutes: every scene's color reference)")
     p.add_argument("--out", type=Path, default=None, help="JSON file (default: benchmarks/results/MODE-STAMP.json)")
     g = p.add_argument_group("gl")
     g.add_argument("--scenes", default=None, help="scenes of the gl figure: built-in names, McUsd, 'bench' (the 54k-triangle scene) or USD paths")
-    g.add_argument("--sizes", default=None, help="square frame sizes, e.g. 512,256")
+    g.add_argument("--sizes", default=None, help="frame sizes, square or W x H, e.g. 512,256 or 512,1920x1080")
     g.add_argument("--frames", type=int, default=None, help="frames per scene and size (after one warm-up)")
     t = p.add_argument_group("tune")
     t.add_argument("--studies", default=None, help="effect/technique studies, comma-separated")
@@ -121,13 +131,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     opts.report_args = opts.report_args.split()
     opts.rebuild_args = opts.rebuild_args.split()
     try:
-        opts.sizes = [int(s) for s in _split(opts.sizes)]
+        opts.sizes = [_frame_size(s) for s in _split(opts.sizes)]
     except ValueError:
-        p.error(f"--sizes {opts.sizes!r}: expected comma-separated integers, e.g. 512,256")
+        p.error(f"--sizes {opts.sizes!r}: expected comma-separated sizes, square (512) or W x H (1920x1080), e.g. 512,256")
     for name in ("frames", "trials", "metric_repeats", "ref_repeats", "ref_spp", "ref_size", "tune_resolution", "floor_size", "color_floor_size"):
         if getattr(opts, name) < 1:
             p.error(f"--{name.replace('_', '-')} {getattr(opts, name)}: must be >= 1")
-    if not opts.sizes or min(opts.sizes) < 1:
+    if not opts.sizes or min(min(gl_size(s)) for s in opts.sizes) < 1:
         p.error(f"--sizes: expected positive sizes, got {opts.sizes}")
     if opts.metric_size is not None and opts.metric_size < 8:
         p.error(f"--metric-size {opts.metric_size}: must be >= 8 (SSIM's window)")
@@ -202,7 +212,8 @@ def _gl_techniques(opts, rec) -> None:
     from benchmarks import gl
 
     with Renderer(gl.bench_scene(), cache_shadow_maps=False) as r:
-        gl.technique_costs(r, RenderSettings(), max(opts.sizes), opts.frames, rec)
+        square = [s for s in opts.sizes if isinstance(s, int)]
+        gl.technique_costs(r, RenderSettings(), max(square) if square else 512, opts.frames, rec)
 
 
 TITLES = {

@@ -2,8 +2,11 @@
 
 Frames of every (scene, size) are interleaved round by round through one
 :class:`rtcompare.gl.Renderer` per scene (shadow maps re-rendered every frame:
-``cache_shadow_maps=False``, a real-time frame), after one warm-up frame each
-(shader JIT, allocations). Whole frame = ``GLResult.timings["total"]``, the wall
+``cache_shadow_maps=False``, a real-time frame with every pass: the budgeted
+row), after one warm-up frame each (shader JIT, allocations). Beside it: the same
+frame through a Renderer that keeps its shadow maps (the default, what the
+report and the tuner do; a real-time engine does the same for a static light
+and static geometry), and the frame that reads every AOV back. Whole frame = ``GLResult.timings["total"]``, the wall
 time of the render call; passes = the GPU milliseconds of ``GLResult.timings``
 (timer queries; ``readback`` is CPU time).
 
@@ -57,6 +60,20 @@ def bench_scene(target_triangles: int = 50_000):
     return Scene(BENCH_SCENE, tuple(meshes), mats, lights, cam)
 
 
+def gl_size(size) -> tuple[int, int]:
+    """(width, height) of a ``--sizes`` entry: an int (square) or a (W, H) pair."""
+    return (size, size) if isinstance(size, int) else tuple(size)
+
+
+def size_label(size) -> str:
+    """``512²`` for a square frame, ``1920x1080`` otherwise."""
+    return f"{size}²" if isinstance(size, int) else f"{size[0]}x{size[1]}"
+
+
+def _size_info(size):
+    return size if isinstance(size, int) else list(size)
+
+
 def load_scene(name: str):
     """``bench`` (:func:`bench_scene`), a built-in, a ../shared scene (``McUsd``) or a USD path."""
     if name == BENCH_SCENE:
@@ -87,6 +104,7 @@ def run(opts, rec: Recorder) -> None:
 
     settings = RenderSettings()
     renderers = {}
+    kept = {}  # the same scenes through renderers that keep their shadow maps
     try:
         for name in opts.scenes:
             why = missing_shared_scene(name)
@@ -100,34 +118,41 @@ def run(opts, rec: Recorder) -> None:
                 continue
             r = Renderer(scene, cache_shadow_maps=False)
             renderers[name] = r
+            kept[name] = Renderer(scene)
             for size in opts.sizes:
-                r.render(settings, size, size)  # warm-up
+                r.render(settings, *gl_size(size))  # warm-up
+                kept[name].render(settings, *gl_size(size))
         if not renderers:
             return
         first = next(iter(renderers.values()))
         rec.say(f"  ({first.renderer_name}; {opts.frames} frames each, interleaved over scenes and sizes)")
         samples = {(n, s): [] for n in renderers for s in opts.sizes}
         every_aov = {(n, s): [] for n in renderers for s in opts.sizes}
+        static = {(n, s): [] for n in renderers for s in opts.sizes}
         for _ in range(opts.frames):
             for (n, s), acc in samples.items():
-                acc.append(dict(renderers[n].render(settings, s, s, aovs=FRAME_AOVS).timings))
-                every_aov[(n, s)].append(renderers[n].render(settings, s, s).timings["total"])
+                acc.append(dict(renderers[n].render(settings, *gl_size(s), aovs=FRAME_AOVS).timings))
+                static[(n, s)].append(kept[n].render(settings, *gl_size(s), aovs=FRAME_AOVS).timings["total"])
+                every_aov[(n, s)].append(renderers[n].render(settings, *gl_size(s)).timings["total"])
         whole = {k: median([t["total"] for t in v]) for k, v in samples.items()}
         for (n, s), ts in samples.items():
             ratios = {}
-            big = max(opts.sizes)
+            big = max(opts.sizes, key=lambda x: gl_size(x)[0] * gl_size(x)[1])
             if s != big:
-                ratios[f"{n} {big}²"] = whole[(n, s)] / whole[(n, big)]
+                ratios[f"{n} {size_label(big)}"] = whole[(n, s)] / whole[(n, big)]
             if n != BENCH_SCENE and (BENCH_SCENE, s) in whole:
-                ratios[f"{BENCH_SCENE} {s}²"] = whole[(n, s)] / whole[(BENCH_SCENE, s)]
+                ratios[f"{BENCH_SCENE} {size_label(s)}"] = whole[(n, s)] / whole[(BENCH_SCENE, s)]
             passes = pass_medians(ts)
-            rec.add(Row("gl", f"{n} {s}² frame ({renderers[n].scene.triangle_count:,} tris)", whole[(n, s)], "ms", BUDGET_FOR_SIZE.get(s), len(ts), ratios,
-                        {"scene": n, "size": s, "triangles": renderers[n].scene.triangle_count, "passes_ms": passes, "renderer": renderers[n].renderer_name, "settings_digest": settings.digest()}))
+            lab, si = size_label(s), _size_info(s)
+            rec.add(Row("gl", f"{n} {lab} frame ({renderers[n].scene.triangle_count:,} tris)", whole[(n, s)], "ms", BUDGET_FOR_SIZE.get(s) if isinstance(s, int) else None, len(ts), ratios,
+                        {"scene": n, "size": si, "triangles": renderers[n].scene.triangle_count, "passes_ms": passes, "renderer": renderers[n].renderer_name, "settings_digest": settings.digest()}))
             rec.say("      " + "  ".join(f"{p} {v:.1f}" for p, v in passes.items()) + "  (GPU ms per pass)")
-            rec.add(Row("gl", f"{n} {s}² frame, every AOV read back", median(every_aov[(n, s)]), "ms", None, len(every_aov[(n, s)]),
-                        {"frame": median(every_aov[(n, s)]) / whole[(n, s)]}, {"scene": n, "size": s, "aovs": "all"}))
+            rec.add(Row("gl", f"{n} {lab} frame, shadow maps kept", median(static[(n, s)]), "ms", None, len(static[(n, s)]),
+                        {"frame": median(static[(n, s)]) / whole[(n, s)]}, {"scene": n, "size": si, "shadow_maps": "kept"}))
+            rec.add(Row("gl", f"{n} {lab} frame, every AOV read back", median(every_aov[(n, s)]), "ms", None, len(every_aov[(n, s)]),
+                        {"frame": median(every_aov[(n, s)]) / whole[(n, s)]}, {"scene": n, "size": si, "aovs": "all"}))
     finally:
-        for r in renderers.values():
+        for r in [*renderers.values(), *kept.values()]:
             r.release()
 
 

@@ -34,17 +34,20 @@ def test_quick_and_full_defaults():
     full = bench.parse_args([])
     assert quick.mode == "quick" and full.mode == "full"
     assert quick.figures == list(bench.QUICK_FIGURES)
-    assert "report" not in quick.figures and "report" in full.figures and "reference_floor" in full.figures
+    # issue 12: --quick prints the report's budget row too
+    assert "report" in quick.figures and "report" in full.figures and "reference_floor" in full.figures and "reference_floor" not in quick.figures
     assert quick.sizes == [512, 256] and quick.scenes == ["box_on_plane", "McUsd", "bench"]
     assert quick.frames < full.frames and quick.trials < full.trials
     only = bench.parse_args(["--quick", "--only", "gl,metrics", "--sizes", "64", "--frames", "2"])
     assert only.figures == ["gl", "metrics"] and only.sizes == [64] and only.frames == 2
+    assert bench.parse_args(["--sizes", "512,1920x1080"]).sizes == [512, (1920, 1080)]
     assert "reference_rebuild" in bench.parse_args(["--rebuild"]).figures
 
 
 @pytest.mark.parametrize("argv, names", [
     (["--only", "gl,nonsense"], "--only"),
     (["--sizes", "512,abc"], "--sizes"),
+    (["--sizes", "512,0x64"], "--sizes"),
     (["--frames", "0"], "--frames"),
     (["--scenes", "no_such_scene"], "--scenes"),
     (["--floor-aovs", "depth"], "--floor-aovs"),
@@ -115,13 +118,48 @@ def test_tiny_gl_figure_through_the_command_line(tmp_path, gl_renderer):
     assert doc["errors"] == [] and [(s["figure"], s["what"]) for s in doc["skipped"]] == [("gl", "McUsd")]
     assert "skipped McUsd" in proc.stdout
     every = [r for r in doc["rows"] if r["figure"] == "gl" and r["info"].get("aovs") == "all"]
-    rows = [r for r in doc["rows"] if r["figure"] == "gl" and r not in every]
+    static = [r for r in doc["rows"] if r["figure"] == "gl" and r["info"].get("shadow_maps") == "kept"]
+    rows = [r for r in doc["rows"] if r["figure"] == "gl" and r not in every and r not in static]
     assert [r["info"]["size"] for r in rows] == [32, 16]
     # beside each budgeted (display-only) frame: the same frame reading every AOV back, no budget
     assert [r["info"]["size"] for r in every] == [32, 16] and all(r["status"] is None and r["value"] > 0 for r in every)
     assert every[0]["ratios"]["frame"] == pytest.approx(every[0]["value"] / rows[0]["value"])
+    # and the frame of a renderer that keeps its shadow maps (static light and geometry), no budget
+    assert [r["info"]["size"] for r in static] == [32, 16] and all(r["status"] is None and r["value"] > 0 for r in static)
+    assert static[1]["ratios"]["frame"] == pytest.approx(static[1]["value"] / rows[1]["value"])
     for r in rows:
         assert r["samples"] == 2 and r["value"] > 0 and r["status"] is None  # no budget at these sizes
         assert set(PASS_NAMES) <= set(r["info"]["passes_ms"])
     assert rows[1]["ratios"]["box_on_plane 32²"] == pytest.approx(rows[1]["value"] / rows[0]["value"])
     assert "box_on_plane 32² frame" in proc.stdout and "no budget" in proc.stdout
+
+
+def _gpu_check(tmp_path, path_dirs):
+    env = dict(os.environ, PATH=os.pathsep.join(map(str, path_dirs)), PYTHON=sys.executable)
+    return subprocess.run(["bash", str(REPO / "benchmarks" / "gpu_check.sh"), str(tmp_path / "out")], cwd=REPO, capture_output=True, text=True, timeout=60, env=env)
+
+
+def test_gpu_check_refuses_a_machine_without_an_nvidia_gpu(tmp_path):
+    """The prepared GPU script (issue 12 item 6) exits 2 with one line where there is no nvidia-smi."""
+    proc = _gpu_check(tmp_path, ["/usr/bin", "/bin"])
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stderr.strip().splitlines() == ["gpu_check: no nvidia-smi on PATH: this check needs an NVIDIA GPU and its driver"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_gpu_check_never_records_a_software_rasterizer_as_the_gpu(tmp_path, gl_renderer):
+    """With a GPU listed but GL on llvmpipe (this machine), the script stops before any benchmark runs."""
+    from rtcompare.gl.context import is_software
+
+    if not is_software(gl_renderer):
+        pytest.skip(f"GL here is {gl_renderer}, not a software rasterizer")
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    (fake / "nvidia-smi").write_text("#!/bin/sh\necho 'NVIDIA Test Card, 555.00, 1000 MiB'\n")
+    (fake / "nvidia-smi").chmod(0o755)
+    proc = _gpu_check(tmp_path, [fake, "/usr/bin", "/bin"])
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    (line,) = proc.stderr.strip().splitlines()
+    assert line.startswith("gpu_check: GL is not on the GPU here (SOFTWARE llvmpipe")
+    assert (tmp_path / "out" / "gpu.txt").read_text() == "NVIDIA Test Card, 555.00, 1000 MiB\n"
+    assert not (tmp_path / "out" / "gl.json").exists()

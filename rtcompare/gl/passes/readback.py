@@ -82,7 +82,8 @@ def read_aovs(r, settings: RenderSettings, ao_tex, k: int, names=AOV_NAMES) -> d
         elif n == "ao":
             aovs[n] = np.ones((h, w, 1), np.float32) if ao_tex is r._white else channels("ao", slice(0, 1))
         elif n in ("color", "display") and "color" not in aovs:
-            aovs["color"] = channels("color", slice(0, 3))
+            # display alone goes through the transform, which copies anyway: no contiguous copy first
+            aovs["color"] = channels("color", slice(0, 3)) if "color" in want or k > 1 else texture("color")[:, :, 0:3]
         elif n == "depth":
             aovs[n] = channels("g_depth", slice(0, 1))
         elif n == "normal":
