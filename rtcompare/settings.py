@@ -242,6 +242,13 @@ class AOSettings:
         2x2 block (a quarter of the cost), blurs it at that size and brings it
         back with a depth-aware upsample; ``blur_radius`` stays in full-size
         pixels (half as many texels there).
+    multibounce : bool
+        Brighten AO in the composite by the light that bounces between
+        occluders (Jimenez et al. 2016's multi-bounce fit in the albedo),
+        as the references' path-traced colour has it; the ``ao`` AOV stays
+        single-bounce. On (default): ``full`` SSIM summed over the 8 scenes
+        7.5091 → 7.5252 (material_grid 0.9200 → 0.9223, crevices 0.9523 →
+        0.9606); without it ``full`` scored higher with no AO at all.
     ssao_downsample : {1, 2}
         ``ssao`` / ``ssao_blur``: pixels per AO texel along each axis, as
         ``gtao_downsample``: 2 marches the rays once per 2x2 block (a quarter of
@@ -271,6 +278,7 @@ class AOSettings:
     gtao_downsample: int = 2
     gtao_layers: int = 2
     ssao_downsample: int = 2
+    multibounce: bool = True
 
     @property
     def effective_thickness(self) -> float:
@@ -292,6 +300,7 @@ class AOSettings:
         _check(self.gtao_layers in (1, 2), f"{prefix}.gtao_layers", f"must be 1 or 2 (got {self.gtao_layers})")
         _check(self.gtao_downsample in (1, 2), f"{prefix}.gtao_downsample", f"must be 1 or 2 (got {self.gtao_downsample})")
         _check(self.ssao_downsample in (1, 2), f"{prefix}.ssao_downsample", f"must be 1 or 2 (got {self.ssao_downsample})")
+        _check(isinstance(self.multibounce, bool), f"{prefix}.multibounce", f"must be true or false (got {self.multibounce!r})")
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,9 @@
 // Pass 5: final linear colour = direct + emission + ambient, where the ambient
 // term is the dome's (or a constant) radiance La reflected by a uniform
 // environment: La (kd + F0) AO (the normalised lobe integrates to about F0).
+// MULTIBOUNCE 1 (ao.multibounce): AO brightened by the light that bounces between
+// occluders, Jimenez et al. 2016's cubic fit in the albedo kd + F0
+// (rtcompare.gl.maths.multibounce_ao; its coefficients are shared constants).
 // Pixels without geometry show the dome. Display encoding happens in Python
 // through rtcompare.color.to_display, the one transfer both renderers use.
 #include "common.glsl"
@@ -12,6 +15,7 @@
 // lat-long lookup (atan, asin, a texture fetch) would cost every pixel.
 #default DOME_TEXTURE 0
 #default HAS_AO 1
+#default MULTIBOUNCE 1
 
 #if defined(FRAGMENT_SHADER)
 uniform sampler2D g_depth;
@@ -64,7 +68,14 @@ void main() {
 #if EMISSION
     c += texelFetch(g_emission, px, 0).rgb;
 #endif
-    c += u_ambient * (kd + f0) * ao;
+    vec3 rho = kd + f0;
+#if HAS_AO && MULTIBOUNCE
+    vec3 a = MB_A_SLOPE * rho + MB_A_OFFSET, b = MB_B_SLOPE * rho + MB_B_OFFSET, k = MB_C_SLOPE * rho + MB_C_OFFSET;
+    vec3 occlusion = max(vec3(ao), ((a * ao + b) * ao + k) * ao);
+#else
+    vec3 occlusion = vec3(ao);
+#endif
+    c += u_ambient * rho * occlusion;
     o_color = vec4(c, 1.0);
 }
 #endif

@@ -36,4 +36,5 @@ SHARED_CONSTANTS = {
     **{f"SHADING_{m.upper()}": i for i, m in enumerate(SHADING_MODELS)},
     **{f"MAP_{k.upper()}": i for i, k in enumerate(MAP_KINDS)},
     **{f"LIGHT_{k.upper()}": i for i, k in enumerate(LIGHT_KINDS)},
+    **{f"MB_{n}_{part}": v for n, fit in zip("ABC", maths.MULTIBOUNCE_FIT) for part, v in zip(("SLOPE", "OFFSET"), fit)},
 }

@@ -528,3 +528,34 @@ def crease_ao(distance, radius):
     c = np.clip(np.asarray(distance, dtype=np.float64) / radius, 0.0, 1.0)
     out = 1.0 - (np.arccos(c) - c * np.sqrt(1.0 - c * c)) / math.pi
     return float(out) if out.ndim == 0 else out
+
+
+#: Jimenez et al. 2016 ("Practical Realtime Strategies for Accurate Indirect Occlusion",
+#: section 5, eq. 10): the cubic fit of multi-bounce AO against single-bounce AO ``x`` for
+#: albedo ``rho``, ``((a x + b) x + c) x`` with each coefficient ``slope * rho + offset``:
+#: (slope, offset) of a, b, c. Emitted into composite.glsl as MB_{A,B,C}_{SLOPE,OFFSET}.
+MULTIBOUNCE_FIT = ((2.0404, -0.3324), (-4.7951, 0.6417), (2.7552, 0.6903))
+
+
+def multibounce_ao(ao, albedo):
+    """AO with the light that bounces between occluders: Jimenez et al.'s fit, never below ``ao``.
+
+    Parameters
+    ----------
+    ao : array_like, in [0, 1]
+        Single-bounce ambient visibility (what the reference's AO AOV and the GL ``ao`` AOV hold).
+    albedo : array_like, in [0, 1]
+        The surface's (and, as the fit assumes, its surroundings') albedo; broadcasts against ``ao``
+        (e.g. ``ao[..., None]`` with an RGB albedo).
+
+    Returns
+    -------
+    ndarray, float64
+        ``max(ao, ((a ao + b) ao + c) ao)`` with ``a, b, c`` from :data:`MULTIBOUNCE_FIT`:
+        1 at ``ao = 1`` (to 5e-4), ``ao`` itself at albedo 0 up to the fit's error, brighter
+        the higher the albedo.
+    """
+    x = np.asarray(ao, dtype=np.float64)
+    rho = np.asarray(albedo, dtype=np.float64)
+    a, b, c = ((slope * rho + offset) for slope, offset in MULTIBOUNCE_FIT)
+    return np.maximum(x, ((a * x + b) * x + c) * x)

@@ -2,8 +2,9 @@
 
 Reads ``g_depth, g_kd, g_f0``, ``g_emission`` (when a material emits), ``l_direct`` (:mod:`.lighting`), the AO
 texture (:mod:`.ao`, or the renderer's white texture without AO) and the dome.
-Writes ``color``: direct + emission + ambient × (kd + F0) × AO, and the dome's
-radiance behind the geometry.
+Writes ``color``: direct + emission + ambient × (kd + F0) × AO (× the multi-bounce
+fit of :func:`rtcompare.gl.maths.multibounce_ao` at ``ao.multibounce``), and the
+dome's radiance behind the geometry.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ def render(r, settings: RenderSettings, ao_tex, view_proj: np.ndarray, w: int, h
     """Composite the frame into ``fbo_color``; ``ao_tex`` is the AO texture or ``r._white``."""
     f = r._frame
     prog = r.programs.get("composite.glsl", EMISSION=int(gbuffer.emissive(r.scene)), DOME_TEXTURE=int(r._dome_tex is not None),
-                          HAS_AO=int(ao_tex is not r._white))
+                          HAS_AO=int(ao_tex is not r._white), MULTIBOUNCE=int(settings.ao.multibounce))
     fbo = f["fbo_color"]
     fbo.use()
     fbo.viewport = (0, 0, w, h)
