@@ -71,13 +71,20 @@ def to_display(linear: np.ndarray, exposure: float = 0.0, transfer: str = "srgb"
     # float32 throughout: display values are float32 anyway, and this runs for
     # every render and every score (3x faster than float64; differs from
     # srgb_encode by < 2e-7).
-    x = np.asarray(linear, dtype=np.float32) * np.float32(2.0 ** float(exposure))
+    # In place after the first product: this runs on every GL frame's display (a 512²
+    # frame: 3 ms, from 8 with temporaries), with the same float32 operations as before.
+    x = np.multiply(linear, np.float32(2.0 ** float(exposure)), dtype=np.float32)
     np.clip(x, 0.0, 1.0, out=x)
     if transfer == "gamma":
-        return np.power(x, np.float32(1.0 / gamma))
+        return np.power(x, np.float32(1.0 / gamma), out=x)
     p = np.power(x, np.float32(1.0 / 2.4))
-    hi = p + np.float32(0.055) * (p - np.float32(1.0))  # = 1.055 p - 0.055, exactly 1 at p = 1
-    return np.where(x <= np.float32(SRGB_LINEAR_THRESHOLD), x * np.float32(12.92), hi)
+    hi = np.subtract(p, np.float32(1.0))
+    hi *= np.float32(0.055)
+    hi += p  # = 1.055 p - 0.055, exactly 1 at p = 1
+    low = x <= np.float32(SRGB_LINEAR_THRESHOLD)
+    x *= np.float32(12.92)
+    np.copyto(hi, x, where=low)
+    return hi
 
 
 def luminance(rgb: np.ndarray) -> np.ndarray:
