@@ -138,6 +138,7 @@ SEARCH_SPACES: dict[tuple[str, str], tuple[Param, ...]] = {
         _i("ao.steps", 1, 8),
         _f("ao.bias", 0.0, 0.05),
         _f("ao.thickness", 0.0, 1.0),
+        _c("ao.ssao_downsample", 2, 1),
     ),
     ("ao", "ssao_blur"): (
         _i("ao.samples", 8, 64, log=True),
@@ -147,6 +148,7 @@ SEARCH_SPACES: dict[tuple[str, str], tuple[Param, ...]] = {
         _i("ao.blur_radius", 0, 6),
         _f("ao.blur_depth_sigma", 0.005, 0.5, log=True),
         _i("ao.noise_size", 2, 8),
+        _c("ao.ssao_downsample", 2, 1),
     ),
     ("shading", "default"): (
         # The exponent mapping n = 2/α² − 2 is clamped to [exponent_min, exponent_max]
