@@ -472,6 +472,24 @@ def test_background_shows_the_dome_latlong(ctx):
         assert res.aovs["color"][8, 8, 0] == pytest.approx(column, abs=0.05)
 
 
+@pytest.mark.parametrize("scale", [1.0, 1e5])
+def test_textures_keep_their_values_half_or_float(ctx, scale):
+    """LDR textures upload as half floats, HDR ones beyond float16 range stay float32 (renderer.HALF_TEXTURE_MAX).
+
+    An HDR dome with a 1e5 sun column must not turn into inf (float16 tops out at 65504).
+    """
+    values = (np.arange(8, dtype=np.float32) + 0.3) * np.float32(scale)
+    tex = Texture(np.tile(values[None, :, None], (1, 1, 3)))
+    dome = DomeLight("/dome", (1.0, 1.0, 1.0), texture=tex)
+    for column in (2, 5):
+        phi = 2 * math.pi * (column + 0.5) / 8
+        d = np.array([math.sin(phi), 0.0, -math.cos(phi)])
+        sc = scene([ground(1.0, y=-50.0)], [lambert()], [dome], camera((0, 0, 0), d, fov=10.0))
+        c = float(render(ctx, sc, **{"ao.technique": "none"}, size=16).aovs["color"][8, 8, 0])
+        # the dome is filtered bilinearly: the view direction sits within 0.01 texel of the column centre
+        assert math.isfinite(c) and c == pytest.approx(float(values[column]), abs=0.02 * scale), (scale, column, c)
+
+
 def _distant_edge_penumbra(ctx, angle, plate_height, size=128):
     d = np.array([0.5, -1.0, 0.0])
     d /= np.linalg.norm(d)

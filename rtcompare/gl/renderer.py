@@ -117,6 +117,11 @@ class _Group:
     colors: object = None  # per-vertex colour buffer (COLOR_LAYOUT) when a mesh has Mesh.colors
 
 
+#: Textures whose values all lie below this go to the GPU as half floats (float16's largest
+#: finite value is 65504; an HDR texel above it keeps the texture float32).
+HALF_TEXTURE_MAX = 65000.0
+
+
 def instance_attributes(instances: np.ndarray) -> np.ndarray:
     """(K, 25) float32 per-instance vertex data: the model matrix and the normal matrix.
 
@@ -316,9 +321,12 @@ class Renderer:
 
     def _make_texture(self, tex: Texture):
         padded, _ = black_border(tex.data, tex.wrap_s, tex.wrap_t)
-        data = np.ascontiguousarray(padded[::-1], dtype=np.float32)  # row 0 = bottom (st t = 0)
+        # Half floats where every value fits (any 8-bit source does: relative error < 2^-11):
+        # llvmpipe filters them about a quarter faster than float32 (McUsd's G-buffer).
+        half = bool(np.abs(padded).max(initial=0.0) < HALF_TEXTURE_MAX)
+        data = np.ascontiguousarray(padded[::-1], dtype=np.float16 if half else np.float32)  # row 0 = bottom (st t = 0)
         h, w, c = data.shape
-        t = self.ctx.texture((w, h), c, data.tobytes(), dtype="f4")
+        t = self.ctx.texture((w, h), c, data.tobytes(), dtype="f2" if half else "f4")
         if c == 1:
             t.swizzle = "RRR1"
         elif c == 2:
