@@ -15,6 +15,8 @@
 #default BLOCKER_TAPS 16
 #default FILTER_TAPS 32
 #default MAX_SLOPE 50.0
+// 0: every cube tap chooses its face (the general path tap_face() must agree with)
+#default FACE_TAPS 1
 
 uniform sampler2D u_shadow_map;
 uniform int u_map_res;
@@ -51,13 +53,21 @@ ivec2 texel_of(vec2 uv) {
 // (out) the direction of that texel's centre: the stored distance is exact
 // along that ray, so comparing it with the receiver plane's depth along the
 // same ray needs no bias for the texel's footprint (see tap()).
-float fetch_dir(vec3 d, out vec3 centre) {
 #if MAP_KIND == MAP_CUBE
+// The face a direction from the light falls in: its major axis and sign.
+int cube_face(vec3 d) {
     vec3 a = abs(d);
     int axis = (a.x >= a.y && a.x >= a.z) ? 0 : (a.y >= a.z ? 1 : 2);
     float c = axis == 0 ? d.x : (axis == 1 ? d.y : d.z);
-    int face = 2 * axis + (c < 0.0 ? 1 : 0);
-    vec2 uv = vec2(dot(d, u_face_right[face]), dot(d, u_face_up[face])) / abs(c) * 0.5 + 0.5;
+    return 2 * axis + (c < 0.0 ? 1 : 0);
+}
+#endif
+
+float fetch_dir(vec3 d, out vec3 centre) {
+#if MAP_KIND == MAP_CUBE
+    int face = cube_face(d);
+    float c = dot(d, u_face_fwd[face]);
+    vec2 uv = vec2(dot(d, u_face_right[face]), dot(d, u_face_up[face])) / c * 0.5 + 0.5;
     ivec2 t = texel_of(uv);
     vec2 uc = (vec2(t) + 0.5) / float(u_map_res) * 2.0 - 1.0;
     centre = u_face_fwd[face] + uc.x * u_face_right[face] + uc.y * u_face_up[face];
@@ -86,6 +96,17 @@ struct Receiver {
     vec2 xy;      // ortho: map coordinates, metres
     float tan_theta; // of the light's incidence on the receiver
     float texel;  // metres per texel at the receiver
+    float k;      // cube/persp: dot(n, p - light), the receiver plane's offset from the light
+#if MAP_KIND == MAP_CUBE
+    // The receiver ray's face, and the ray, the tangent basis and the normal
+    // in that face's (right, up, forward) frame: a kernel that stays in the
+    // face maps each tap to the face linearly (tap_face()), without choosing
+    // a face per tap.
+    int face;
+    ivec2 tile;   // the face's texel origin in the atlas
+    vec3 fa, ft, fb, fn;
+    float margin; // forward minus the largest side component of dir, tangent units
+#endif
 };
 
 Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
@@ -101,6 +122,7 @@ Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
     vec3 q = r.p - u_map_origin;
     r.dist = dot(q, r.dir);
     r.xy = vec2(dot(q, r.t), dot(q, r.b));
+    r.k = 0.0;
 #else
     float d0 = length(p - u_map_origin);
     r.texel = u_texel * d0;
@@ -110,6 +132,17 @@ Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
     r.dir = v / r.dist;
     basis(r.dir, r.t, r.b);
     r.xy = vec2(0.0);
+    r.k = dot(n, r.p - u_map_origin);
+#if MAP_KIND == MAP_CUBE
+    r.face = cube_face(r.dir);
+    r.tile = ivec2(r.face % 3, r.face / 3) * u_map_res;
+    mat3 f = transpose(mat3(u_face_right[r.face], u_face_up[r.face], u_face_fwd[r.face]));
+    r.fa = f * r.dir;
+    r.ft = f * r.t;
+    r.fb = f * r.b;
+    r.fn = f * n;
+    r.margin = r.fa.z - max(abs(r.fa.x), abs(r.fa.y));
+#endif
 #endif
     r.n = n;
     r.tan_theta = tan_theta;
@@ -124,7 +157,54 @@ Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
 // texel's centre, passes behind the adjoining face), not the texel's
 // footprint, which is what the old comparison along the tap's own ray needed
 // it for.
-vec2 tap(Receiver r, vec2 o) {
+// Cube/perspective taps: the receiver plane's depth along the texel centre's
+// unit ray, whose cosine with the normal is nd, less the bias; and stored.
+vec2 plane_tap(Receiver r, float nd, float stored) {
+    float t = r.dist;
+    // A ray that never meets the receiver's plane compares with the
+    // receiver's own distance; one that meets it far away is capped.
+    if (nd < -0.02) t = min(r.k / nd, 4.0 * r.dist);
+    float c = max(-nd, 0.02);
+    float tan_theta = min(sqrt(max(1.0 - c * c, 0.0)) / c, MAX_SLOPE);
+    float bias = u_texel * t * (u_depth_bias + u_slope_bias * tan_theta);
+    return vec2(t - bias, stored);
+}
+
+#if MAP_KIND == MAP_CUBE
+// Whether every tap of a kernel of radius R (tangent units) about the
+// receiver's ray falls in the ray's own face. Side s of the face is where
+// dot(g_s, x) = x.z -+ x.x (or x.y) = 0, |g_s| = sqrt(2); over the disk of
+// offsets o (perpendicular to the unit ray a, |o| <= R) the least value of
+// dot(g_s, a + o) is m - R sqrt(2 - m^2), m = dot(g_s, a), which grows with
+// m: the nearest side (margin) decides.
+bool in_face(Receiver r, float R) {
+    float m = r.margin;
+    return m > 0.0 && m * m > R * R * (2.0 - m * m);
+}
+
+// tap() for a tap known to fall in the receiver ray's face (in_face()): the
+// same texel and the same comparison as fetch_dir(), computed in the face's
+// frame, where the tap's direction is linear in o.
+vec2 tap_face(Receiver r, vec2 o) {
+    vec3 x = r.fa + o.x * r.ft + o.y * r.fb;
+    ivec2 t = texel_of(x.xy / x.z * 0.5 + 0.5);
+    vec2 uc = (vec2(t) + 0.5) / float(u_map_res) * 2.0 - 1.0;
+    float stored = texelFetch(u_shadow_map, t + r.tile, 0).r;
+    // the texel centre's ray is (uc, 1) in the face's frame
+    float nd = (dot(r.fn.xy, uc) + r.fn.z) * inversesqrt(dot(uc, uc) + 1.0);
+    return plane_tap(r, nd, stored);
+}
+#endif
+
+// One tap: x = the receiver plane's depth along the ray through the centre
+// of the texel the tap falls in, minus the bias; y = the distance stored in
+// that texel. Both are depths along the same ray, so on a planar receiver
+// they agree to rounding at any incidence: the bias covers rounding, curved
+// receivers and concave creases (where the plane, carried to a neighbouring
+// texel's centre, passes behind the adjoining face), not the texel's
+// footprint, which is what the old comparison along the tap's own ray needed
+// it for. fast: the tap is in the receiver ray's cube face (in_face()).
+vec2 tap(Receiver r, vec2 o, bool fast) {
 #if MAP_KIND == MAP_ORTHO
     vec2 xy = r.xy + o;
     vec2 uv = xy / u_map_extent + 0.5;
@@ -138,18 +218,21 @@ vec2 tap(Receiver r, vec2 o) {
     float bias = r.texel * (u_depth_bias + u_slope_bias * r.tan_theta);
     return vec2(r.dist + dz - bias, stored);
 #else
+#if MAP_KIND == MAP_CUBE
+    if (fast) return tap_face(r, o);
+#endif
     vec3 dc;
     float stored = fetch_dir(r.dir + o.x * r.t + o.y * r.b, dc);
-    dc = normalize(dc);
-    float nd = dot(r.n, dc);
-    float t = r.dist;
-    // A ray that never meets the receiver's plane compares with the
-    // receiver's own distance; one that meets it far away is capped.
-    if (nd < -0.02) t = min(dot(r.n, r.p - u_map_origin) / nd, 4.0 * r.dist);
-    float c = max(-nd, 0.02);
-    float tan_theta = min(sqrt(max(1.0 - c * c, 0.0)) / c, MAX_SLOPE);
-    float bias = u_texel * t * (u_depth_bias + u_slope_bias * tan_theta);
-    return vec2(t - bias, stored);
+    return plane_tap(r, dot(r.n, normalize(dc)), stored);
+#endif
+}
+
+// Whether the fast per-face taps serve a kernel of radius R (tangent units).
+bool fast_kernel(Receiver r, float R) {
+#if MAP_KIND == MAP_CUBE && FACE_TAPS
+    return in_face(r, R);
+#else
+    return false;
 #endif
 }
 
@@ -157,11 +240,42 @@ float pcf(Receiver r, float radius, float angle) {
     float c = cos(angle), s = sin(angle);
     mat2 rot = mat2(c, s, -s, c);
     float lit = 0.0;
-    for (int i = 0; i < FILTER_TAPS; ++i) {
-        vec2 z = tap(r, rot * u_filter_taps[i] * radius);
-        lit += z.y >= z.x ? 1.0 : 0.0;
+    // One loop or the other, not a branch per tap: llvmpipe runs both sides
+    // of a branch its lanes disagree on, and a per-tap branch costs more
+    // than the face selection it saves.
+    if (fast_kernel(r, radius)) {
+        for (int i = 0; i < FILTER_TAPS; ++i) {
+            vec2 z = tap(r, rot * u_filter_taps[i] * radius, true);
+            lit += z.y >= z.x ? 1.0 : 0.0;
+        }
+    } else {
+        for (int i = 0; i < FILTER_TAPS; ++i) {
+            vec2 z = tap(r, rot * u_filter_taps[i] * radius, false);
+            lit += z.y >= z.x ? 1.0 : 0.0;
+        }
     }
     return lit / float(FILTER_TAPS);
+}
+
+// PCSS blocker search over the kernel u_blocker_taps rotated by rot and
+// scaled to search (tangent units / metres): (sum of the blockers' stored
+// distances, their count). fast as in tap(), the same for every tap.
+vec2 blockers(Receiver r, mat2 rot, float search, bool fast) {
+    vec2 acc = vec2(0.0);
+    for (int i = 0; i < BLOCKER_TAPS; ++i) {
+        vec2 o = rot * u_blocker_taps[i] * search;
+        vec2 z = tap(r, o, fast);
+        // A closer surface is a blocker only inside the cone from the receiver
+        // to the light's disk: at distance d_s from the light that cone's
+        // radius is r (1/d_s - 1/d_r) in tangent units (ortho: tan(half) (d_r - d_s)).
+#if MAP_KIND == MAP_ORTHO
+        float cone = u_light_size * (r.dist - z.y);
+#else
+        float cone = u_light_size * (1.0 / max(z.y, 1e-4) - 1.0 / r.dist);
+#endif
+        if (z.y < z.x && length(o) <= max(cone, u_radius_min * u_texel)) acc += vec2(z.y, 1.0);
+    }
+    return acc;
 }
 
 // Visibility of the light from a receiver at p with face normal n; sin_a is the
@@ -180,7 +294,7 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out
     if (dot(n, to_light) <= -sin_a) return 0.0;
     Receiver r = make_receiver(p, n, to_light);
 #if TECHNIQUE == SHADOW_HARD
-    vec2 z = tap(r, vec2(0.0));
+    vec2 z = tap(r, vec2(0.0), false);
     return z.y >= z.x ? 1.0 : 0.0;
 #else
     float angle = 6.28318530718 * ign(px);
@@ -202,22 +316,10 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out
     mat2 rot = mat2(c, s, -s, c);
     // The receiver's own ray is always inside its cone: with it, a contact
     // blocker (whose cone is a texel wide) cannot fall between the taps.
-    vec2 zc = tap(r, vec2(0.0));
-    float sum = zc.y < zc.x ? zc.y : 0.0;
-    float count = zc.y < zc.x ? 1.0 : 0.0;
-    for (int i = 0; i < BLOCKER_TAPS; ++i) {
-        vec2 o = rot * u_blocker_taps[i] * search;
-        vec2 z = tap(r, o);
-        // A closer surface is a blocker only inside the cone from the receiver
-        // to the light's disk: at distance d_s from the light that cone's
-        // radius is r (1/d_s - 1/d_r) in tangent units (ortho: tan(half) (d_r - d_s)).
-#if MAP_KIND == MAP_ORTHO
-        float cone = u_light_size * (r.dist - z.y);
-#else
-        float cone = u_light_size * (1.0 / max(z.y, 1e-4) - 1.0 / r.dist);
-#endif
-        if (z.y < z.x && length(o) <= max(cone, u_radius_min * u_texel)) { sum += z.y; count += 1.0; }
-    }
+    vec2 zc = tap(r, vec2(0.0), false);
+    vec2 found = fast_kernel(r, search) ? blockers(r, rot, search, true) : blockers(r, rot, search, false);
+    float sum = (zc.y < zc.x ? zc.y : 0.0) + found.x;
+    float count = (zc.y < zc.x ? 1.0 : 0.0) + found.y;
     // A search wider than u_denoise_min_radius texels that found nothing may
     // have missed the few blockers of a wide penumbra's fringe (and one that
     // found only blockers may sit in its inner rim): there the early-outs are

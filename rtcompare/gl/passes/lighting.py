@@ -24,6 +24,12 @@ from ..constants import SHARED_CONSTANTS
 from .shadow_maps import light_radius, map_kind
 
 
+#: Cube-map kernels that stay in one face map their taps to it linearly
+#: (``FACE_TAPS`` in shadow_lookup.glsl); False selects a face per tap, the
+#: general path the tests compare the fast one with.
+FACE_TAPS = True
+
+
 def denoised(settings: RenderSettings) -> bool:
     """Whether shadowed lights go through the split / denoise / accumulate path."""
     return settings.shadows.technique in ("pcf", "pcss") and settings.shadows.denoise_radius > 0
@@ -132,6 +138,7 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         FRESNEL=int(settings.shading.fresnel),
         SHADING_MODEL=SHARED_CONSTANTS[f"SHADING_{settings.shading.model.upper()}"],
         SPLIT=int(split),
+        FACE_TAPS=int(FACE_TAPS),
     )
     r._set_camera(prog, r._cam_uniforms)
     for unit, name in enumerate(("depth", "normal", "kd", "f0", "vnormal")):
