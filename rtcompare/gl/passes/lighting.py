@@ -28,6 +28,7 @@ from .shadow_maps import light_radius, map_kind
 #: (``FACE_TAPS`` in shadow_lookup.glsl); False selects a face per tap, the
 #: general path the tests compare the fast one with.
 FACE_TAPS = True
+BEHIND_PLANE = True
 
 
 def denoised(settings: RenderSettings) -> bool:
@@ -139,6 +140,7 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         SHADING_MODEL=SHARED_CONSTANTS[f"SHADING_{settings.shading.model.upper()}"],
         SPLIT=int(split),
         FACE_TAPS=int(FACE_TAPS),
+        BEHIND_PLANE=int(BEHIND_PLANE),
     )
     r._set_camera(prog, r._cam_uniforms)
     for unit, name in enumerate(("depth", "normal", "kd", "f0", "vnormal")):
