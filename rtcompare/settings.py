@@ -154,9 +154,15 @@ class PCSSSettings:
     Attributes
     ----------
     blocker_taps : int
-        Taps of the blocker search.
+        Taps of the blocker search. On cube and distant-light maps each tap
+        reads the 2×2 texels around it (one ``textureGather``, about one
+        fetch's cost on llvmpipe), so 12 taps see 48 texels: more than the 16
+        single texels they replaced, at less cost (perspective maps read one
+        texel per tap).
     filter_taps : int
-        Taps of the PCF filter over the estimated penumbra.
+        Taps of the PCF filter over the estimated penumbra. 16: the denoiser
+        covers the noise of fewer taps (every scene's shadows score tied or
+        rose from 32 to 16).
     light_size_scale : float
         Multiplier on the light's physical size (1 = physically sized; a tuning knob).
     max_radius : float, texels
@@ -168,8 +174,8 @@ class PCSSSettings:
         then beat PCSS there).
     """
 
-    blocker_taps: int = 16
-    filter_taps: int = 32
+    blocker_taps: int = 12
+    filter_taps: int = 16
     light_size_scale: float = 1.0
     max_radius: float = 64.0
     min_radius: float = 0.5

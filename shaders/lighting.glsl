@@ -1,4 +1,5 @@
-// Pass 3: direct lighting from one light, added (blended) into two targets:
+#version 400 core
+// Pass 3 (GLSL 4.00 for the blocker search's textureGather): direct lighting from one light, added (blended) into two targets:
 //   o_shading = (unshadowed radiance,  w)      w = luminance of the unshadowed irradiance
 //   o_direct  = (shadowed radiance,    w * V)  V = shadow visibility
 // so that visibility = sum(w V) / sum(w) is weighted by each light's contribution.

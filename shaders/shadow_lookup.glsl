@@ -18,6 +18,8 @@
 // 0: every cube tap chooses its face (the general path tap_face() must agree with)
 #default FACE_TAPS 1
 #default BEHIND_PLANE 1
+// 1: the blocker search gathers 2x2 texels per tap (cube and ortho maps)
+#default BLOCKER_GATHER 1
 
 uniform sampler2D u_shadow_map;
 uniform int u_map_res;
@@ -98,6 +100,7 @@ struct Receiver {
     float tan_theta; // of the light's incidence on the receiver
     float texel;  // metres per texel at the receiver
     float k;      // cube/persp: dot(n, p - light), the receiver plane's offset from the light
+    float beta;   // the bias as a height above the receiver's plane, metres (blocker search)
 #if MAP_KIND == MAP_CUBE
     // The receiver ray's face, and the ray, the tangent basis and the normal
     // in that face's (right, up, forward) frame: a kernel that stays in the
@@ -147,6 +150,8 @@ Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
 #endif
     r.n = n;
     r.tan_theta = tan_theta;
+    // the along-the-ray bias of tap(), texel (depth + slope tan), times cos
+    r.beta = r.texel * (u_depth_bias * c + u_slope_bias * sqrt(1.0 - c * c));
     return r;
 }
 
@@ -276,11 +281,91 @@ float pcf(Receiver r, float radius, float angle) {
     return lit / float(FILTER_TAPS);
 }
 
+#if BLOCKER_GATHER && MAP_KIND != MAP_PERSPECTIVE
+// The blocker search reads 2x2 texels per tap (textureGather, one fetch's
+// cost on llvmpipe), in textureGather's order (i0, j1), (i1, j1), (i1, j0),
+// (i0, j0); perspective maps read one texel per tap.
+#define GATHER 4
+const vec4 GATHER_DX = vec4(0.0, 1.0, 1.0, 0.0);
+const vec4 GATHER_DY = vec4(1.0, 1.0, 0.0, 0.0);
+
+// Blockers among four gathered texels: s = their stored distances (ortho:
+// depths), h = the height of each stored point above the receiver's plane
+// (n . (b - p), metres), rho = the tap's offset (tangent units / metres).
+// A blocker lies in front of the plane by more than the bias (the receiver's
+// own surface, and anything behind its plane, cannot hide the light above
+// its horizon), nearer the light than the receiver, and inside the cone from
+// the receiver to the light's disk, as in tap()'s search. (sum of s, count).
+vec2 quad_blockers(Receiver r, vec4 s, vec4 h, float rho) {
+    vec4 front = vec4(greaterThan(h, vec4(r.beta)));
+    vec4 nearer = vec4(lessThan(s, vec4(r.dist)));
+#if MAP_KIND == MAP_ORTHO
+    vec4 cone = vec4(lessThanEqual(vec4(rho), u_light_size * (r.dist - s)));
+#else
+    // rho <= L (1/s - 1/d)  <=>  s (rho + L/d) <= L
+    vec4 cone = vec4(lessThanEqual(s * (rho + u_light_size / r.dist), vec4(u_light_size)));
+#endif
+    if (rho <= u_radius_min * u_texel) cone = vec4(1.0);
+    vec4 m = front * nearer * cone;
+    return vec2(dot(m, s), dot(m, vec4(1.0)));
+}
+
+#if MAP_KIND == MAP_CUBE
+// The quad of face `face` (atlas tile origin `tile`, receiver normal fnf in
+// the face's frame) around face uv in [0, 1]^2, kept inside the face.
+vec2 face_quad(Receiver r, ivec2 tile, vec3 fnf, vec2 uv, float rho) {
+    float res = float(u_map_res);
+    ivec2 i0 = clamp(ivec2(floor(uv * res - 0.5)), ivec2(0), ivec2(u_map_res - 2));
+    vec4 s = textureGather(u_shadow_map, (vec2(i0 + tile) + 1.0) / vec2(3 * u_map_res, 2 * u_map_res), 0);
+    // texel centres in the face's [-1, 1]^2; a stored point is light + s (ux, uy, 1) / |(ux, uy, 1)|
+    vec4 ux = (float(i0.x) + 0.5 + GATHER_DX) / res * 2.0 - 1.0;
+    vec4 uy = (float(i0.y) + 0.5 + GATHER_DY) / res * 2.0 - 1.0;
+    vec4 h = s * (fnf.x * ux + fnf.y * uy + fnf.z) * inversesqrt(ux * ux + uy * uy + 1.0) - r.k;
+    return quad_blockers(r, s, h, rho);
+}
+#endif
+
+// The blocker search's gathered quad at tap offset o; fast as in tap().
+vec2 search_quad(Receiver r, vec2 o, bool fast, vec3 nt) {
+    float rho = length(o);
+#if MAP_KIND == MAP_ORTHO
+    vec2 xy = r.xy + o;
+    vec2 uv = xy / u_map_extent + 0.5;
+    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return vec2(0.0);
+    float res = float(u_map_res);
+    ivec2 i0 = clamp(ivec2(floor(uv * res - 0.5)), ivec2(0), ivec2(u_map_res - 2));
+    vec4 s = textureGather(u_shadow_map, (vec2(i0) + 1.0) / res, 0);
+    // texel centres relative to the receiver in the map plane, metres; nt =
+    // the normal's (right, up, direction) components
+    float e = u_map_extent / res;
+    vec2 c0 = ((vec2(i0) + 0.5) / res - 0.5) * u_map_extent - r.xy;
+    vec4 h = (c0.x + e * GATHER_DX) * nt.x + (c0.y + e * GATHER_DY) * nt.y + (s - r.dist) * nt.z;
+    return quad_blockers(r, s, h, rho);
+#else
+    if (fast) {
+        vec3 x = r.fa + o.x * r.ft + o.y * r.fb;
+        return face_quad(r, r.tile, r.fn, x.xy / x.z * 0.5 + 0.5, rho);
+    }
+    vec3 d = r.dir + o.x * r.t + o.y * r.b;
+    int face = cube_face(d);
+    vec3 R = u_face_right[face], U = u_face_up[face], F = u_face_fwd[face];
+    vec2 uv = vec2(dot(d, R), dot(d, U)) / dot(d, F) * 0.5 + 0.5;
+    return face_quad(r, ivec2(face % 3, face / 3) * u_map_res, vec3(dot(r.n, R), dot(r.n, U), dot(r.n, F)), uv, rho);
+#endif
+}
+#else
+#define GATHER 1
+#endif
+
 // PCSS blocker search over the kernel u_blocker_taps rotated by rot and
 // scaled to search (tangent units / metres): (sum of the blockers' stored
 // distances, their count). fast as in tap(), the same for every tap.
 vec2 blockers(Receiver r, mat2 rot, float search, bool fast) {
     vec2 acc = vec2(0.0);
+#if GATHER == 4
+    vec3 nt = vec3(dot(r.n, r.t), dot(r.n, r.b), dot(r.n, r.dir));
+    for (int i = 0; i < BLOCKER_TAPS; ++i) acc += search_quad(r, rot * u_blocker_taps[i] * search, fast, nt);
+#else
     for (int i = 0; i < BLOCKER_TAPS; ++i) {
         vec2 o = rot * u_blocker_taps[i] * search;
         vec2 z = tap(r, o, fast);
@@ -294,6 +379,7 @@ vec2 blockers(Receiver r, mat2 rot, float search, bool fast) {
 #endif
         if (z.y < z.x && length(o) <= max(cone, u_radius_min * u_texel)) acc += vec2(z.y, 1.0);
     }
+#endif
     return acc;
 }
 
@@ -346,7 +432,7 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out
     bool narrow = search <= u_denoise_min_radius * u_texel;
     if (count == 0.0) { noisy = !narrow; return 1.0; }
     // Every tap blocked: the receiver is in the umbra (the filter would agree).
-    if (count == float(BLOCKER_TAPS + 1)) { noisy = !narrow; return 0.0; }
+    if (count == float(GATHER * BLOCKER_TAPS + 1)) { noisy = !narrow; return 0.0; }
     float d_blocker = sum / count;
     // PCSS 2: penumbra w = (d_r - d_b) W_light / d_b at the receiver, as a radius in the map.
 #if MAP_KIND == MAP_ORTHO

@@ -29,6 +29,7 @@ from .shadow_maps import light_radius, map_kind
 #: general path the tests compare the fast one with.
 FACE_TAPS = True
 BEHIND_PLANE = True
+BLOCKER_GATHER = True
 
 
 def denoised(settings: RenderSettings) -> bool:
@@ -141,6 +142,7 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         SPLIT=int(split),
         FACE_TAPS=int(FACE_TAPS),
         BEHIND_PLANE=int(BEHIND_PLANE),
+        BLOCKER_GATHER=int(BLOCKER_GATHER),
     )
     r._set_camera(prog, r._cam_uniforms)
     for unit, name in enumerate(("depth", "normal", "kd", "f0", "vnormal")):
