@@ -1,0 +1,106 @@
+"""Property tests of the cheaper shadow-map paths in shaders/shadow_lookup.glsl.
+
+- a kernel that stays in its receiver's cube face maps its taps to that face
+  linearly (``FACE_TAPS``): the same visibility as choosing a face per tap;
+- a face whose area light's centre is just behind its plane (the light
+  straddles its horizon) and that nothing else occludes is fully lit: what a
+  tap meets behind the receiver's plane cannot hide the part of the light
+  above it (``BEHIND_PLANE``);
+- the blocker search that gathers 2x2 texels per tap (``BLOCKER_GATHER``)
+  agrees with the one-texel search in the lit region and in the umbra.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rtcompare.scene import SphereLight
+from rtcompare.settings import RenderSettings
+
+from gl_helpers import box, camera, ground, lambert, require_gl, scene, world_positions
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    return require_gl()
+
+
+def _settings(technique, **kw):
+    return RenderSettings().replace(**{"shadows.technique": technique, "ao.technique": "none", **kw})
+
+
+def _visibility(sc, settings, monkeypatch, size=128, **flags):
+    from rtcompare.gl import Renderer
+    from rtcompare.gl.passes import lighting
+
+    with monkeypatch.context() as m:
+        for name, value in flags.items():
+            assert hasattr(lighting, name)
+            m.setattr(lighting, name, value)
+        with Renderer(sc) as r:
+            res = r.render(settings, size, size)
+    return res
+
+
+def _boxes_scene():
+    # three boxes on a ground under a sphere light: contact shadows, wide
+    # penumbrae, receivers on several cube faces of the light
+    meshes = [ground(4.0, segments=4),
+              box("/a", 0.6, (-0.7, 0.3, 0.0), 1),
+              box("/b", 0.3, (0.6, 0.5, 0.4), 1),
+              box("/c", 0.4, (0.2, 0.2, -0.7), 1)]
+    light = SphereLight("/l", (0.3, 1.6, 0.4), 0.3, (60.0, 60.0, 60.0))
+    return scene(meshes, [lambert(), lambert("/b", 0.5)], [light], camera((0.0, 2.6, 2.6), (0.0, 0.2, 0.0), fov=55.0))
+
+
+@pytest.mark.parametrize("technique", ["pcf", "pcss"])
+def test_face_taps_give_the_per_tap_face_selection_visibility(ctx, monkeypatch, technique):
+    sc = _boxes_scene()
+    s = _settings(technique, **{"shadows.denoise_radius": 0, "pcf.radius": 6.0})
+    fast = _visibility(sc, s, monkeypatch, FACE_TAPS=True)
+    slow = _visibility(sc, s, monkeypatch, FACE_TAPS=False)
+    mask = slow.aovs["mask"][:, :, 0] > 0
+    a, b = fast.aovs["visibility"][:, :, 0][mask], slow.aovs["visibility"][:, :, 0][mask]
+    assert ((b > 0.0) & (b < 1.0)).sum() > 200, "the scene must have penumbrae"
+    # The two compute the same texel and comparison in a different order: a
+    # tap may flip only where rounding puts it on a texel's edge.
+    diff = np.abs(a - b)
+    assert np.mean(diff > 1e-6) < 1e-3, f"{np.mean(diff > 1e-6):.3%} of the pixels differ"
+
+
+@pytest.mark.parametrize("technique", ["hard", "pcf", "pcss"])
+def test_face_an_area_light_straddles_is_not_shadowed_by_its_own_solid(ctx, monkeypatch, technique):
+    # The light's centre is 0.2 m behind the box's -x face (x = -0.5), 2.5 m
+    # up: 4.6° below that face's horizon, its 0.3 m disk (6.9°) partly above
+    # it. Only the box itself, all
+    # behind the face's plane, lies near the rays from the face to the part
+    # of the light it sees. Reference visibility = shadowed / unshadowed = 1.
+    cube = box("/box", 1.0, (0.0, 0.5, 0.0), 1)
+    light = SphereLight("/l", (-0.3, 3.0, 0.0), 0.3, (60.0, 60.0, 60.0))
+    sc = scene([ground(6.0, segments=4), cube], [lambert(), lambert("/b", 0.5)], [light],
+               camera((-3.0, 0.6, 0.8), (0.0, 0.5, 0.0), fov=40.0))
+    res = _visibility(sc, _settings(technique), monkeypatch)
+    p = world_positions(sc.camera, res.aovs["depth"])
+    mask = res.aovs["mask"][:, :, 0] > 0
+    face = mask & (np.abs(p[:, :, 0] + 0.5) < 2e-3) & (p[:, :, 1] > 0.05) & (p[:, :, 1] < 0.95) & (np.abs(p[:, :, 2]) < 0.45)
+    assert face.sum() > 500
+    v = res.aovs["visibility"][:, :, 0][face]
+    assert np.mean(v < 0.999) < 0.01, f"{np.mean(v < 0.999):.1%} of the face shadowed (mean {v.mean():.3f})"
+
+
+def test_gathered_blocker_search_agrees_with_the_one_texel_search(ctx, monkeypatch):
+    sc = _boxes_scene()
+    s = _settings("pcss", **{"shadows.denoise_radius": 0})
+    g = _visibility(sc, s, monkeypatch, BLOCKER_GATHER=True)
+    one = _visibility(sc, s.replace(**{"pcss.blocker_taps": 48}), monkeypatch, BLOCKER_GATHER=False)
+    mask = one.aovs["mask"][:, :, 0] > 0
+    a, b = g.aovs["visibility"][:, :, 0][mask], one.aovs["visibility"][:, :, 0][mask]
+    lit, umbra = b == 1.0, b == 0.0
+    assert lit.sum() > 2000 and umbra.sum() > 100
+    # Both searches decide the lit region and the umbra; in between they are
+    # two estimates of the same penumbra.
+    assert np.mean(a[lit] == 1.0) > 0.99
+    assert np.mean(a[umbra] == 0.0) > 0.97
+    pen = ~lit & ~umbra
+    assert np.abs(a[pen] - b[pen]).mean() < 0.1
