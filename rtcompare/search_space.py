@@ -120,7 +120,8 @@ SEARCH_SPACES: dict[tuple[str, str], tuple[Param, ...]] = {
         # Disjoint ranges: pcss.max_radius > pcss.min_radius always holds.
         _f("pcss.min_radius", 0.0, 4.0),
         _f("pcss.max_radius", 8.0, 128.0, log=True),
-        *_BIASES,
+        *_BIASES[:2],
+        _f("pcss.normal_offset", 0.0, 4.0),  # shadows.normal_offset is hard's and pcf's
         *_DENOISE,
     ),
     ("shadows", "pcf"): (

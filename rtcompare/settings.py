@@ -77,7 +77,8 @@ class ShadowSettings:
     slope_bias : float
         Extra bias × tan(angle between normal and light), in texels.
     normal_offset : float
-        Receiver offset along the normal, in texels. It still keeps the
+        Receiver offset along the normal, in texels, for hard shadows and PCF
+        (PCSS has its own, ``pcss.normal_offset``). It still keeps the
         tessellated curved surfaces of relief from shadowing themselves (hard
         shadows' ``direct`` score there needs it), but each texel of it also
         erases small occluders' shadows under grazing light: 0.75, not 1.
@@ -172,6 +173,14 @@ class PCSSSettings:
         Half a texel: the 1° sun of distant_sun and McUsd casts penumbrae
         narrower than a texel, which a whole-texel floor blurred (hard shadows
         then beat PCSS there).
+    normal_offset : float
+        PCSS's receiver offset along the normal, in texels (``shadows.normal_offset``
+        is hard shadows' and PCF's). 0: PCSS's blocker search tests each texel's
+        height above the receiver's plane and its filter the plane's depth
+        along each texel's ray, so it needs no offset against acne, and any
+        offset erases the shadows of small occluders and shortens contact
+        shadows (at 0.75 texels relief scored 0.8547, distant_sun 0.9705,
+        McUsd 0.9829; at 0: 0.8682, 0.9791, 0.9874).
     """
 
     blocker_taps: int = 12
@@ -179,6 +188,7 @@ class PCSSSettings:
     light_size_scale: float = 1.0
     max_radius: float = 64.0
     min_radius: float = 0.5
+    normal_offset: float = 0.0
 
     def validate(self, prefix: str = "pcss") -> None:
         _check(1 <= self.blocker_taps <= 256, f"{prefix}.blocker_taps", f"must be in [1, 256] (got {self.blocker_taps})")
@@ -186,6 +196,7 @@ class PCSSSettings:
         _check(self.light_size_scale > 0.0, f"{prefix}.light_size_scale", f"must be > 0 (got {self.light_size_scale})")
         _check(self.min_radius >= 0.0, f"{prefix}.min_radius", f"must be >= 0 (got {self.min_radius})")
         _check(self.max_radius > self.min_radius, f"{prefix}.max_radius", "must be > pcss.min_radius")
+        _check(self.normal_offset >= 0.0, f"{prefix}.normal_offset", f"must be >= 0 texels (got {self.normal_offset})")
 
 
 @dataclass(frozen=True)
