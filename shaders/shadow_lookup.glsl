@@ -281,6 +281,30 @@ float pcf(Receiver r, float radius, float angle) {
     return lit / float(FILTER_TAPS);
 }
 
+// Radius of the cone from the receiver to the light's disk where it passes
+// distance (ortho: depth) s from the light, in map units: r (1/s - 1/d_r) in
+// tangent units, tan(half angle) (d_r - s) metres for ortho maps. A closer
+// surface is a blocker only inside it.
+float cone_radius(Receiver r, float s) {
+#if MAP_KIND == MAP_ORTHO
+    return u_light_size * (r.dist - s);
+#else
+    return u_light_size * (1.0 / max(s, 1e-4) - 1.0 / r.dist);
+#endif
+}
+
+// Weight of a blocker at s in the blocker search's average depth. The
+// search's taps thin out as 1/rho (maths.blocker_search_kernel), so the taps
+// that land on a blocker are about as many as its cone is wide: a blocker
+// far from the receiver (wide cone) would outvote one at the receiver
+// (narrow cone) however much of the light each hides. Dividing by the cone
+// (at least the filter's smallest radius) counts each about by the part of
+// the light it hides; contact shadows no longer take the softness of the
+// far blockers beside them.
+float blocker_weight(Receiver r, float s) {
+    return 1.0 / max(cone_radius(r, s), u_radius_min * u_texel);
+}
+
 #if BLOCKER_GATHER && MAP_KIND != MAP_PERSPECTIVE
 // The blocker search reads 2x2 texels per tap (textureGather, one fetch's
 // cost on llvmpipe), in textureGather's order (i0, j1), (i1, j1), (i1, j0),
@@ -295,25 +319,26 @@ const vec4 GATHER_DY = vec4(1.0, 1.0, 0.0, 0.0);
 // A blocker lies in front of the plane by more than the bias (the receiver's
 // own surface, and anything behind its plane, cannot hide the light above
 // its horizon), nearer the light than the receiver, and inside the cone from
-// the receiver to the light's disk, as in tap()'s search. (sum of s, count).
-vec2 quad_blockers(Receiver r, vec4 s, vec4 h, float rho) {
+// the receiver to the light's disk, as in tap()'s search. Returns
+// (sum of w s, sum of w, count) over the blockers, w = blocker_weight().
+vec3 quad_blockers(Receiver r, vec4 s, vec4 h, float rho) {
     vec4 front = vec4(greaterThan(h, vec4(r.beta)));
     vec4 nearer = vec4(lessThan(s, vec4(r.dist)));
+    // cone_radius() and blocker_weight(), four at a time
 #if MAP_KIND == MAP_ORTHO
-    vec4 cone = vec4(lessThanEqual(vec4(rho), u_light_size * (r.dist - s)));
+    vec4 radius = max(u_light_size * (r.dist - s), vec4(u_radius_min * u_texel));
 #else
-    // rho <= L (1/s - 1/d)  <=>  s (rho + L/d) <= L
-    vec4 cone = vec4(lessThanEqual(s * (rho + u_light_size / r.dist), vec4(u_light_size)));
+    vec4 radius = max(u_light_size * (1.0 / max(s, vec4(1e-4)) - 1.0 / r.dist), vec4(u_radius_min * u_texel));
 #endif
-    if (rho <= u_radius_min * u_texel) cone = vec4(1.0);
-    vec4 m = front * nearer * cone;
-    return vec2(dot(m, s), dot(m, vec4(1.0)));
+    vec4 m = front * nearer * vec4(lessThanEqual(vec4(rho), radius));
+    vec4 w = m / radius;
+    return vec3(dot(w, s), dot(w, vec4(1.0)), dot(m, vec4(1.0)));
 }
 
 #if MAP_KIND == MAP_CUBE
 // The quad of face `face` (atlas tile origin `tile`, receiver normal fnf in
 // the face's frame) around face uv in [0, 1]^2, kept inside the face.
-vec2 face_quad(Receiver r, ivec2 tile, vec3 fnf, vec2 uv, float rho) {
+vec3 face_quad(Receiver r, ivec2 tile, vec3 fnf, vec2 uv, float rho) {
     float res = float(u_map_res);
     ivec2 i0 = clamp(ivec2(floor(uv * res - 0.5)), ivec2(0), ivec2(u_map_res - 2));
     vec4 s = textureGather(u_shadow_map, (vec2(i0 + tile) + 1.0) / vec2(3 * u_map_res, 2 * u_map_res), 0);
@@ -326,12 +351,12 @@ vec2 face_quad(Receiver r, ivec2 tile, vec3 fnf, vec2 uv, float rho) {
 #endif
 
 // The blocker search's gathered quad at tap offset o; fast as in tap().
-vec2 search_quad(Receiver r, vec2 o, bool fast, vec3 nt) {
+vec3 search_quad(Receiver r, vec2 o, bool fast, vec3 nt) {
     float rho = length(o);
 #if MAP_KIND == MAP_ORTHO
     vec2 xy = r.xy + o;
     vec2 uv = xy / u_map_extent + 0.5;
-    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return vec2(0.0);
+    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return vec3(0.0);
     float res = float(u_map_res);
     ivec2 i0 = clamp(ivec2(floor(uv * res - 0.5)), ivec2(0), ivec2(u_map_res - 2));
     vec4 s = textureGather(u_shadow_map, (vec2(i0) + 1.0) / res, 0);
@@ -358,10 +383,11 @@ vec2 search_quad(Receiver r, vec2 o, bool fast, vec3 nt) {
 #endif
 
 // PCSS blocker search over the kernel u_blocker_taps rotated by rot and
-// scaled to search (tangent units / metres): (sum of the blockers' stored
-// distances, their count). fast as in tap(), the same for every tap.
-vec2 blockers(Receiver r, mat2 rot, float search, bool fast) {
-    vec2 acc = vec2(0.0);
+// scaled to search (tangent units / metres): (weighted sum of the blockers'
+// stored distances, sum of weights, count), weights blocker_weight(). fast
+// as in tap(), the same for every tap.
+vec3 blockers(Receiver r, mat2 rot, float search, bool fast) {
+    vec3 acc = vec3(0.0);
 #if GATHER == 4
     vec3 nt = vec3(dot(r.n, r.t), dot(r.n, r.b), dot(r.n, r.dir));
     for (int i = 0; i < BLOCKER_TAPS; ++i) acc += search_quad(r, rot * u_blocker_taps[i] * search, fast, nt);
@@ -369,15 +395,10 @@ vec2 blockers(Receiver r, mat2 rot, float search, bool fast) {
     for (int i = 0; i < BLOCKER_TAPS; ++i) {
         vec2 o = rot * u_blocker_taps[i] * search;
         vec2 z = tap(r, o, fast);
-        // A closer surface is a blocker only inside the cone from the receiver
-        // to the light's disk: at distance d_s from the light that cone's
-        // radius is r (1/d_s - 1/d_r) in tangent units (ortho: tan(half) (d_r - d_s)).
-#if MAP_KIND == MAP_ORTHO
-        float cone = u_light_size * (r.dist - z.y);
-#else
-        float cone = u_light_size * (1.0 / max(z.y, 1e-4) - 1.0 / r.dist);
-#endif
-        if (z.y < z.x && length(o) <= max(cone, u_radius_min * u_texel)) acc += vec2(z.y, 1.0);
+        if (z.y < z.x && length(o) <= max(cone_radius(r, z.y), u_radius_min * u_texel)) {
+            float w = blocker_weight(r, z.y);
+            acc += vec3(w * z.y, w, 1.0);
+        }
     }
 #endif
     return acc;
@@ -422,9 +443,9 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out
     // The receiver's own ray is always inside its cone: with it, a contact
     // blocker (whose cone is a texel wide) cannot fall between the taps.
     vec2 zc = tap(r, vec2(0.0), false);
-    vec2 found = fast_kernel(r, search) ? blockers(r, rot, search, true) : blockers(r, rot, search, false);
-    float sum = (zc.y < zc.x ? zc.y : 0.0) + found.x;
-    float count = (zc.y < zc.x ? 1.0 : 0.0) + found.y;
+    vec3 found = fast_kernel(r, search) ? blockers(r, rot, search, true) : blockers(r, rot, search, false);
+    if (zc.y < zc.x) found += vec3(blocker_weight(r, zc.y) * vec2(zc.y, 1.0), 1.0);
+    float count = found.z;
     // A search wider than u_denoise_min_radius texels that found nothing may
     // have missed the few blockers of a wide penumbra's fringe (and one that
     // found only blockers may sit in its inner rim): there the early-outs are
@@ -433,7 +454,7 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out
     if (count == 0.0) { noisy = !narrow; return 1.0; }
     // Every tap blocked: the receiver is in the umbra (the filter would agree).
     if (count == float(GATHER * BLOCKER_TAPS + 1)) { noisy = !narrow; return 0.0; }
-    float d_blocker = sum / count;
+    float d_blocker = found.x / found.y;
     // PCSS 2: penumbra w = (d_r - d_b) W_light / d_b at the receiver, as a radius in the map.
 #if MAP_KIND == MAP_ORTHO
     float radius = max(r.dist - d_blocker, 0.0) * u_light_size;
