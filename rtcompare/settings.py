@@ -94,6 +94,10 @@ class ShadowSettings:
         is exact and left out of the denoiser's blur, so that sharp shadows stay
         sharp; over wider kernels a unanimous result may be the chance
         agreement of a faint penumbra's taps, and is blurred with the rest.
+    denoise_sharp_pixels : float, pixels
+        PCSS only: a penumbra at most this wide on screen (its filter kernel's
+        diameter on the receiver) is left out of the blur even where its taps
+        disagree: it is a sharp edge's antialiasing, which the blur only widens.
     kernel : {"poisson", "rotated_disk"}
         Tap pattern of PCF and PCSS (rotated per pixel). ``rotated_disk`` (a
         golden-angle spiral, evenly stratified) is the default: in a PCSS
@@ -111,6 +115,7 @@ class ShadowSettings:
     denoise_radius: int = 2
     denoise_depth_sigma: float = 0.05
     denoise_min_radius: float = 8.0
+    denoise_sharp_pixels: float = 2.0
     kernel: str = "rotated_disk"
 
     def validate(self, prefix: str = "shadows") -> None:
@@ -124,6 +129,7 @@ class ShadowSettings:
         _check(isinstance(self.denoise_radius, int) and 0 <= self.denoise_radius <= 32, f"{prefix}.denoise_radius", f"must be an integer in [0, 32] (got {self.denoise_radius})")
         _check(self.denoise_depth_sigma > 0.0, f"{prefix}.denoise_depth_sigma", f"must be > 0 (got {self.denoise_depth_sigma})")
         _check(self.denoise_min_radius >= 0.0, f"{prefix}.denoise_min_radius", f"must be >= 0 texels (got {self.denoise_min_radius})")
+        _check(self.denoise_sharp_pixels >= 0.0, f"{prefix}.denoise_sharp_pixels", f"must be >= 0 pixels (got {self.denoise_sharp_pixels})")
 
 
 @dataclass(frozen=True)

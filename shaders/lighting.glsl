@@ -147,7 +147,7 @@ void main() {
     vec3 radiance = brdf * irr;
     float w = luminance(e) * cos_v;
     bool noisy;
-    float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy, noisy);
+    float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy, 2.0 * depth / (u_proj_scale.y * u_frame_size.y), noisy);
 #if SPLIT
     o_shading = vec4(radiance, w);
     // The depth's sign tells the denoiser which values to leave alone.

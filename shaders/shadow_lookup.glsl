@@ -43,6 +43,7 @@ uniform float u_radius_min;    // PCSS filter radius bounds, texels
 uniform float u_radius_max;
 uniform float u_pcf_radius;    // PCF radius, texels
 uniform float u_denoise_min_radius; // kernels up to this radius (texels) that agree are exact
+uniform float u_denoise_sharp_pixels; // PCSS penumbrae up to this wide (pixels) are exact
 uniform vec2 u_blocker_taps[BLOCKER_TAPS];
 uniform vec2 u_filter_taps[FILTER_TAPS];
 
@@ -410,8 +411,10 @@ vec3 blockers(Receiver r, mat2 rot, float search, bool fast) {
 // rotated kernel's noise, for the denoiser (ao_blur.glsl): false where
 // the answer was decided (no blocker, umbra, every tap agreeing over a kernel
 // narrower than u_denoise_min_radius texels, where a chance agreement of the
-// taps cannot stand for a wide penumbra's faint fringe).
-float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out bool noisy) {
+// taps cannot stand for a wide penumbra's faint fringe, any PCSS kernel
+// narrower than u_denoise_sharp_pixels on screen). pixel: the pixel's
+// size at the receiver, metres.
+float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, float pixel, out bool noisy) {
     noisy = false;
 #if TECHNIQUE == SHADOW_NONE
     return 1.0;
@@ -465,7 +468,16 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out
     radius = clamp(radius, u_radius_min * u_texel, u_radius_max * u_texel);
     // PCSS 3: filter over the penumbra (other rotation than the search).
     float v = pcf(r, radius, angle + 2.39996323);
-    noisy = (v > 0.0 && v < 1.0) || radius > u_denoise_min_radius * u_texel;
+    // A penumbra at most u_denoise_sharp_pixels wide on the receiver (the
+    // kernel's diameter in metres, stretched by the light's incidence) is a
+    // sharp edge's antialiasing: blurring it only widens the edge.
+#if MAP_KIND == MAP_ORTHO
+    float width = 2.0 * radius;
+#else
+    float width = 2.0 * radius * r.dist;
+#endif
+    bool sharp = width * sqrt(1.0 + r.tan_theta * r.tan_theta) <= u_denoise_sharp_pixels * pixel;
+    noisy = !sharp && ((v > 0.0 && v < 1.0) || radius > u_denoise_min_radius * u_texel);
     return v;
 #endif
 #endif

@@ -199,6 +199,7 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         prog["u_radius_max"] = settings.pcss.max_radius
         prog["u_pcf_radius"] = settings.pcf.radius
         prog["u_denoise_min_radius"] = sh.denoise_min_radius
+        prog["u_denoise_sharp_pixels"] = sh.denoise_sharp_pixels
         if technique in ("pcf", "pcss"):
             prog.set_array("u_filter_taps", r._kernel(sh.kernel, filter_taps))
         if technique == "pcss":
