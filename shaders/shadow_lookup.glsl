@@ -7,8 +7,14 @@
 // wide PCF/PCSS kernels on tilted receivers do not self-shadow; the remaining
 // constant + slope-scaled bias is in shadow-map texels at the receiver.
 //
+// The PCSS blocker search instead tests each texel's stored point by its
+// height above the receiver's plane (search_quad()), the same bias turned
+// into metres along the normal.
+//
 // Cube maps are six faces in one 3x2 atlas (face f at tile (f % 3, f / 3)).
-// Every tap selects its own face, so kernels cross face edges seamlessly.
+// A kernel that cannot leave its receiver's face maps its taps to that face
+// directly (tap_face()); otherwise every tap selects its own face, so kernels
+// cross face edges seamlessly.
 
 #default MAP_KIND MAP_CUBE
 #default TECHNIQUE SHADOW_PCSS
