@@ -163,9 +163,10 @@ class PCSSSettings:
     blocker_taps : int
         Taps of the blocker search. On cube and distant-light maps each tap
         reads the 2×2 texels around it (one ``textureGather``, about one
-        fetch's cost on llvmpipe), so 12 taps see 48 texels: more than the 16
-        single texels they replaced, at less cost (perspective maps read one
-        texel per tap).
+        fetch's cost on llvmpipe), so 8 taps see 32 texels: twice the 16
+        single texels they replaced, at half the cost (perspective maps read
+        one texel per tap). 12 taps scored up to 0.0024 higher (contact_shadows)
+        for 14 % more lighting time on the bench scene.
     filter_taps : int
         Taps of the PCF filter over the estimated penumbra. 16: the denoiser
         covers the noise of fewer taps (every scene's shadows score tied or
@@ -189,7 +190,7 @@ class PCSSSettings:
         McUsd 0.9829; at 0: 0.8682, 0.9791, 0.9874).
     """
 
-    blocker_taps: int = 12
+    blocker_taps: int = 8
     filter_taps: int = 16
     light_size_scale: float = 1.0
     max_radius: float = 64.0
