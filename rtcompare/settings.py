@@ -77,7 +77,8 @@ class ShadowSettings:
     slope_bias : float
         Extra bias × tan(angle between normal and light), in texels.
     normal_offset : float
-        Receiver offset along the normal, in texels. It still keeps the
+        Receiver offset along the normal, in texels, for hard shadows and PCF
+        (PCSS has its own, ``pcss.normal_offset``). It still keeps the
         tessellated curved surfaces of relief from shadowing themselves (hard
         shadows' ``direct`` score there needs it), but each texel of it also
         erases small occluders' shadows under grazing light: 0.75, not 1.
@@ -93,6 +94,10 @@ class ShadowSettings:
         is exact and left out of the denoiser's blur, so that sharp shadows stay
         sharp; over wider kernels a unanimous result may be the chance
         agreement of a faint penumbra's taps, and is blurred with the rest.
+    denoise_sharp_pixels : float, pixels
+        PCSS only: a penumbra at most this wide on screen (its filter kernel's
+        diameter on the receiver) is left out of the blur even where its taps
+        disagree: it is a sharp edge's antialiasing, which the blur only widens.
     kernel : {"poisson", "rotated_disk"}
         Tap pattern of PCF and PCSS (rotated per pixel). ``rotated_disk`` (a
         golden-angle spiral, evenly stratified) is the default: in a PCSS
@@ -110,6 +115,7 @@ class ShadowSettings:
     denoise_radius: int = 2
     denoise_depth_sigma: float = 0.05
     denoise_min_radius: float = 8.0
+    denoise_sharp_pixels: float = 2.0
     kernel: str = "rotated_disk"
 
     def validate(self, prefix: str = "shadows") -> None:
@@ -123,6 +129,7 @@ class ShadowSettings:
         _check(isinstance(self.denoise_radius, int) and 0 <= self.denoise_radius <= 32, f"{prefix}.denoise_radius", f"must be an integer in [0, 32] (got {self.denoise_radius})")
         _check(self.denoise_depth_sigma > 0.0, f"{prefix}.denoise_depth_sigma", f"must be > 0 (got {self.denoise_depth_sigma})")
         _check(self.denoise_min_radius >= 0.0, f"{prefix}.denoise_min_radius", f"must be >= 0 texels (got {self.denoise_min_radius})")
+        _check(self.denoise_sharp_pixels >= 0.0, f"{prefix}.denoise_sharp_pixels", f"must be >= 0 pixels (got {self.denoise_sharp_pixels})")
 
 
 @dataclass(frozen=True)
@@ -154,9 +161,16 @@ class PCSSSettings:
     Attributes
     ----------
     blocker_taps : int
-        Taps of the blocker search.
+        Taps of the blocker search. On cube and distant-light maps each tap
+        reads the 2×2 texels around it (one ``textureGather``, about one
+        fetch's cost on llvmpipe), so 8 taps see 32 texels: twice the 16
+        single texels they replaced, at half the cost (perspective maps read
+        one texel per tap). 12 taps scored up to 0.0024 higher (contact_shadows)
+        for 14 % more lighting time on the bench scene.
     filter_taps : int
-        Taps of the PCF filter over the estimated penumbra.
+        Taps of the PCF filter over the estimated penumbra. 16: the denoiser
+        covers the noise of fewer taps (every scene's shadows score tied or
+        rose from 32 to 16).
     light_size_scale : float
         Multiplier on the light's physical size (1 = physically sized; a tuning knob).
     max_radius : float, texels
@@ -166,13 +180,22 @@ class PCSSSettings:
         Half a texel: the 1° sun of distant_sun and McUsd casts penumbrae
         narrower than a texel, which a whole-texel floor blurred (hard shadows
         then beat PCSS there).
+    normal_offset : float
+        PCSS's receiver offset along the normal, in texels (``shadows.normal_offset``
+        is hard shadows' and PCF's). 0: PCSS's blocker search tests each texel's
+        height above the receiver's plane and its filter the plane's depth
+        along each texel's ray, so it needs no offset against acne, and any
+        offset erases the shadows of small occluders and shortens contact
+        shadows (at 0.75 texels relief scored 0.8547, distant_sun 0.9705,
+        McUsd 0.9829; at 0: 0.8682, 0.9791, 0.9874).
     """
 
-    blocker_taps: int = 16
-    filter_taps: int = 32
+    blocker_taps: int = 8
+    filter_taps: int = 16
     light_size_scale: float = 1.0
     max_radius: float = 64.0
     min_radius: float = 0.5
+    normal_offset: float = 0.0
 
     def validate(self, prefix: str = "pcss") -> None:
         _check(1 <= self.blocker_taps <= 256, f"{prefix}.blocker_taps", f"must be in [1, 256] (got {self.blocker_taps})")
@@ -180,6 +203,7 @@ class PCSSSettings:
         _check(self.light_size_scale > 0.0, f"{prefix}.light_size_scale", f"must be > 0 (got {self.light_size_scale})")
         _check(self.min_radius >= 0.0, f"{prefix}.min_radius", f"must be >= 0 (got {self.min_radius})")
         _check(self.max_radius > self.min_radius, f"{prefix}.max_radius", "must be > pcss.min_radius")
+        _check(self.normal_offset >= 0.0, f"{prefix}.normal_offset", f"must be >= 0 texels (got {self.normal_offset})")
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,5 @@
-// Pass 3: direct lighting from one light, added (blended) into two targets:
+#version 400 core
+// Pass 3 (GLSL 4.00 for the blocker search's textureGather): direct lighting from one light, added (blended) into two targets:
 //   o_shading = (unshadowed radiance,  w)      w = luminance of the unshadowed irradiance
 //   o_direct  = (shadowed radiance,    w * V)  V = shadow visibility
 // so that visibility = sum(w V) / sum(w) is weighted by each light's contribution.
@@ -146,7 +147,7 @@ void main() {
     vec3 radiance = brdf * irr;
     float w = luminance(e) * cos_v;
     bool noisy;
-    float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy, noisy);
+    float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy, 2.0 * depth / (u_proj_scale.y * u_frame_size.y), noisy);
 #if SPLIT
     o_shading = vec4(radiance, w);
     // The depth's sign tells the denoiser which values to leave alone.

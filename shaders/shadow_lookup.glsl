@@ -7,14 +7,25 @@
 // wide PCF/PCSS kernels on tilted receivers do not self-shadow; the remaining
 // constant + slope-scaled bias is in shadow-map texels at the receiver.
 //
+// The PCSS blocker search instead tests each texel's stored point by its
+// height above the receiver's plane (search_quad()), the same bias turned
+// into metres along the normal.
+//
 // Cube maps are six faces in one 3x2 atlas (face f at tile (f % 3, f / 3)).
-// Every tap selects its own face, so kernels cross face edges seamlessly.
+// A kernel that cannot leave its receiver's face maps its taps to that face
+// directly (tap_face()); otherwise every tap selects its own face, so kernels
+// cross face edges seamlessly.
 
 #default MAP_KIND MAP_CUBE
 #default TECHNIQUE SHADOW_PCSS
 #default BLOCKER_TAPS 16
 #default FILTER_TAPS 32
 #default MAX_SLOPE 50.0
+// 0: every cube tap chooses its face (the general path tap_face() must agree with)
+#default FACE_TAPS 1
+#default BEHIND_PLANE 1
+// 1: the blocker search gathers 2x2 texels per tap (cube and ortho maps)
+#default BLOCKER_GATHER 1
 
 uniform sampler2D u_shadow_map;
 uniform int u_map_res;
@@ -38,6 +49,7 @@ uniform float u_radius_min;    // PCSS filter radius bounds, texels
 uniform float u_radius_max;
 uniform float u_pcf_radius;    // PCF radius, texels
 uniform float u_denoise_min_radius; // kernels up to this radius (texels) that agree are exact
+uniform float u_denoise_sharp_pixels; // PCSS penumbrae up to this wide (pixels) are exact
 uniform vec2 u_blocker_taps[BLOCKER_TAPS];
 uniform vec2 u_filter_taps[FILTER_TAPS];
 
@@ -51,13 +63,21 @@ ivec2 texel_of(vec2 uv) {
 // (out) the direction of that texel's centre: the stored distance is exact
 // along that ray, so comparing it with the receiver plane's depth along the
 // same ray needs no bias for the texel's footprint (see tap()).
-float fetch_dir(vec3 d, out vec3 centre) {
 #if MAP_KIND == MAP_CUBE
+// The face a direction from the light falls in: its major axis and sign.
+int cube_face(vec3 d) {
     vec3 a = abs(d);
     int axis = (a.x >= a.y && a.x >= a.z) ? 0 : (a.y >= a.z ? 1 : 2);
     float c = axis == 0 ? d.x : (axis == 1 ? d.y : d.z);
-    int face = 2 * axis + (c < 0.0 ? 1 : 0);
-    vec2 uv = vec2(dot(d, u_face_right[face]), dot(d, u_face_up[face])) / abs(c) * 0.5 + 0.5;
+    return 2 * axis + (c < 0.0 ? 1 : 0);
+}
+#endif
+
+float fetch_dir(vec3 d, out vec3 centre) {
+#if MAP_KIND == MAP_CUBE
+    int face = cube_face(d);
+    float c = dot(d, u_face_fwd[face]);
+    vec2 uv = vec2(dot(d, u_face_right[face]), dot(d, u_face_up[face])) / c * 0.5 + 0.5;
     ivec2 t = texel_of(uv);
     vec2 uc = (vec2(t) + 0.5) / float(u_map_res) * 2.0 - 1.0;
     centre = u_face_fwd[face] + uc.x * u_face_right[face] + uc.y * u_face_up[face];
@@ -86,6 +106,18 @@ struct Receiver {
     vec2 xy;      // ortho: map coordinates, metres
     float tan_theta; // of the light's incidence on the receiver
     float texel;  // metres per texel at the receiver
+    float k;      // cube/persp: dot(n, p - light), the receiver plane's offset from the light
+    float beta;   // the bias as a height above the receiver's plane, metres (blocker search)
+#if MAP_KIND == MAP_CUBE
+    // The receiver ray's face, and the ray, the tangent basis and the normal
+    // in that face's (right, up, forward) frame: a kernel that stays in the
+    // face maps each tap to the face linearly (tap_face()), without choosing
+    // a face per tap.
+    int face;
+    ivec2 tile;   // the face's texel origin in the atlas
+    vec3 fa, ft, fb, fn;
+    float margin; // forward minus the largest side component of dir, tangent units
+#endif
 };
 
 Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
@@ -101,6 +133,7 @@ Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
     vec3 q = r.p - u_map_origin;
     r.dist = dot(q, r.dir);
     r.xy = vec2(dot(q, r.t), dot(q, r.b));
+    r.k = 0.0;
 #else
     float d0 = length(p - u_map_origin);
     r.texel = u_texel * d0;
@@ -110,9 +143,22 @@ Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
     r.dir = v / r.dist;
     basis(r.dir, r.t, r.b);
     r.xy = vec2(0.0);
+    r.k = dot(n, r.p - u_map_origin);
+#if MAP_KIND == MAP_CUBE
+    r.face = cube_face(r.dir);
+    r.tile = ivec2(r.face % 3, r.face / 3) * u_map_res;
+    mat3 f = transpose(mat3(u_face_right[r.face], u_face_up[r.face], u_face_fwd[r.face]));
+    r.fa = f * r.dir;
+    r.ft = f * r.t;
+    r.fb = f * r.b;
+    r.fn = f * n;
+    r.margin = r.fa.z - max(abs(r.fa.x), abs(r.fa.y));
+#endif
 #endif
     r.n = n;
     r.tan_theta = tan_theta;
+    // the along-the-ray bias of tap(), texel (depth + slope tan), times cos
+    r.beta = r.texel * (u_depth_bias * c + u_slope_bias * sqrt(1.0 - c * c));
     return r;
 }
 
@@ -124,7 +170,64 @@ Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
 // texel's centre, passes behind the adjoining face), not the texel's
 // footprint, which is what the old comparison along the tap's own ray needed
 // it for.
-vec2 tap(Receiver r, vec2 o) {
+// Cube/perspective taps: the receiver plane's depth along the texel centre's
+// unit ray, whose cosine with the normal is nd, less the bias; and stored.
+vec2 plane_tap(Receiver r, float nd, float stored) {
+    float t = r.dist;
+    // A ray that never meets the receiver's plane compares with the
+    // receiver's own distance; one that meets it far away is capped.
+    if (nd < -0.02) t = min(r.k / nd, 4.0 * r.dist);
+    float c = max(-nd, 0.02);
+    float tan_theta = min(sqrt(max(1.0 - c * c, 0.0)) / c, MAX_SLOPE);
+    float bias = u_texel * t * (u_depth_bias + u_slope_bias * tan_theta);
+#if BEHIND_PLANE
+    // A ray that meets the receiver's plane from behind (the part of the
+    // light it comes from is below the receiver's horizon): what it meets
+    // before the plane lies behind it, and nothing behind the plane can hide
+    // the part of the light above the horizon (a blocker lies on a segment
+    // from the receiver to that part, wholly in front of the plane). Without
+    // this, a face that an area light grazes, or a sphere near its
+    // terminator, is shadowed by its own solid.
+    if (nd > 0.02 && stored * nd - r.k < u_texel * r.dist * u_depth_bias) stored = NO_BLOCKER;
+#endif
+    return vec2(t - bias, stored);
+}
+
+#if MAP_KIND == MAP_CUBE
+// Whether every tap of a kernel of radius R (tangent units) about the
+// receiver's ray falls in the ray's own face. Side s of the face is where
+// dot(g_s, x) = x.z -+ x.x (or x.y) = 0, |g_s| = sqrt(2); over the disk of
+// offsets o (perpendicular to the unit ray a, |o| <= R) the least value of
+// dot(g_s, a + o) is m - R sqrt(2 - m^2), m = dot(g_s, a), which grows with
+// m: the nearest side (margin) decides.
+bool in_face(Receiver r, float R) {
+    float m = r.margin;
+    return m > 0.0 && m * m > R * R * (2.0 - m * m);
+}
+
+// tap() for a tap known to fall in the receiver ray's face (in_face()): the
+// same texel and the same comparison as fetch_dir(), computed in the face's
+// frame, where the tap's direction is linear in o.
+vec2 tap_face(Receiver r, vec2 o) {
+    vec3 x = r.fa + o.x * r.ft + o.y * r.fb;
+    ivec2 t = texel_of(x.xy / x.z * 0.5 + 0.5);
+    vec2 uc = (vec2(t) + 0.5) / float(u_map_res) * 2.0 - 1.0;
+    float stored = texelFetch(u_shadow_map, t + r.tile, 0).r;
+    // the texel centre's ray is (uc, 1) in the face's frame
+    float nd = (dot(r.fn.xy, uc) + r.fn.z) * inversesqrt(dot(uc, uc) + 1.0);
+    return plane_tap(r, nd, stored);
+}
+#endif
+
+// One tap: x = the receiver plane's depth along the ray through the centre
+// of the texel the tap falls in, minus the bias; y = the distance stored in
+// that texel. Both are depths along the same ray, so on a planar receiver
+// they agree to rounding at any incidence: the bias covers rounding, curved
+// receivers and concave creases (where the plane, carried to a neighbouring
+// texel's centre, passes behind the adjoining face), not the texel's
+// footprint, which is what the old comparison along the tap's own ray needed
+// it for. fast: the tap is in the receiver ray's cube face (in_face()).
+vec2 tap(Receiver r, vec2 o, bool fast) {
 #if MAP_KIND == MAP_ORTHO
     vec2 xy = r.xy + o;
     vec2 uv = xy / u_map_extent + 0.5;
@@ -136,20 +239,31 @@ vec2 tap(Receiver r, vec2 o) {
     float dz = abs(nd) > 1e-2 ? -dot(r.n, off) / nd : 0.0;
     float stored = texelFetch(u_shadow_map, t, 0).r;
     float bias = r.texel * (u_depth_bias + u_slope_bias * r.tan_theta);
+#if BEHIND_PLANE
+    // The light's centre below the horizon (see plane_tap()): only what lies
+    // in front of the plane can hide the part of the light above it.
+    if (nd > 1e-2) {
+        if (stored < r.dist + dz + r.texel * u_depth_bias) stored = NO_BLOCKER;
+        return vec2(r.dist - bias, stored);
+    }
+#endif
     return vec2(r.dist + dz - bias, stored);
 #else
+#if MAP_KIND == MAP_CUBE
+    if (fast) return tap_face(r, o);
+#endif
     vec3 dc;
     float stored = fetch_dir(r.dir + o.x * r.t + o.y * r.b, dc);
-    dc = normalize(dc);
-    float nd = dot(r.n, dc);
-    float t = r.dist;
-    // A ray that never meets the receiver's plane compares with the
-    // receiver's own distance; one that meets it far away is capped.
-    if (nd < -0.02) t = min(dot(r.n, r.p - u_map_origin) / nd, 4.0 * r.dist);
-    float c = max(-nd, 0.02);
-    float tan_theta = min(sqrt(max(1.0 - c * c, 0.0)) / c, MAX_SLOPE);
-    float bias = u_texel * t * (u_depth_bias + u_slope_bias * tan_theta);
-    return vec2(t - bias, stored);
+    return plane_tap(r, dot(r.n, normalize(dc)), stored);
+#endif
+}
+
+// Whether the fast per-face taps serve a kernel of radius R (tangent units).
+bool fast_kernel(Receiver r, float R) {
+#if MAP_KIND == MAP_CUBE && FACE_TAPS
+    return in_face(r, R);
+#else
+    return false;
 #endif
 }
 
@@ -157,11 +271,144 @@ float pcf(Receiver r, float radius, float angle) {
     float c = cos(angle), s = sin(angle);
     mat2 rot = mat2(c, s, -s, c);
     float lit = 0.0;
-    for (int i = 0; i < FILTER_TAPS; ++i) {
-        vec2 z = tap(r, rot * u_filter_taps[i] * radius);
-        lit += z.y >= z.x ? 1.0 : 0.0;
+    // One loop or the other, not a branch per tap: llvmpipe runs both sides
+    // of a branch its lanes disagree on, and a per-tap branch costs more
+    // than the face selection it saves.
+    if (fast_kernel(r, radius)) {
+        for (int i = 0; i < FILTER_TAPS; ++i) {
+            vec2 z = tap(r, rot * u_filter_taps[i] * radius, true);
+            lit += z.y >= z.x ? 1.0 : 0.0;
+        }
+    } else {
+        for (int i = 0; i < FILTER_TAPS; ++i) {
+            vec2 z = tap(r, rot * u_filter_taps[i] * radius, false);
+            lit += z.y >= z.x ? 1.0 : 0.0;
+        }
     }
     return lit / float(FILTER_TAPS);
+}
+
+// Radius of the cone from the receiver to the light's disk where it passes
+// distance (ortho: depth) s from the light, in map units: r (1/s - 1/d_r) in
+// tangent units, tan(half angle) (d_r - s) metres for ortho maps. A closer
+// surface is a blocker only inside it.
+float cone_radius(Receiver r, float s) {
+#if MAP_KIND == MAP_ORTHO
+    return u_light_size * (r.dist - s);
+#else
+    return u_light_size * (1.0 / max(s, 1e-4) - 1.0 / r.dist);
+#endif
+}
+
+// Weight of a blocker at s in the blocker search's average depth. The
+// search's taps thin out as 1/rho (maths.blocker_search_kernel), so the taps
+// that land on a blocker are about as many as its cone is wide: a blocker
+// far from the receiver (wide cone) would outvote one at the receiver
+// (narrow cone) however much of the light each hides. Dividing by the cone
+// (at least the filter's smallest radius) counts each about by the part of
+// the light it hides; contact shadows no longer take the softness of the
+// far blockers beside them.
+float blocker_weight(Receiver r, float s) {
+    return 1.0 / max(cone_radius(r, s), u_radius_min * u_texel);
+}
+
+#if BLOCKER_GATHER && MAP_KIND != MAP_PERSPECTIVE
+// The blocker search reads 2x2 texels per tap (textureGather, one fetch's
+// cost on llvmpipe), in textureGather's order (i0, j1), (i1, j1), (i1, j0),
+// (i0, j0); perspective maps read one texel per tap.
+#define GATHER 4
+const vec4 GATHER_DX = vec4(0.0, 1.0, 1.0, 0.0);
+const vec4 GATHER_DY = vec4(1.0, 1.0, 0.0, 0.0);
+
+// Blockers among four gathered texels: s = their stored distances (ortho:
+// depths), h = the height of each stored point above the receiver's plane
+// (n . (b - p), metres), rho = the tap's offset (tangent units / metres).
+// A blocker lies in front of the plane by more than the bias (the receiver's
+// own surface, and anything behind its plane, cannot hide the light above
+// its horizon), nearer the light than the receiver, and inside the cone from
+// the receiver to the light's disk, as in tap()'s search. Returns
+// (sum of w s, sum of w, count) over the blockers, w = blocker_weight().
+vec3 quad_blockers(Receiver r, vec4 s, vec4 h, float rho) {
+    vec4 front = vec4(greaterThan(h, vec4(r.beta)));
+    vec4 nearer = vec4(lessThan(s, vec4(r.dist)));
+    // cone_radius() and blocker_weight(), four at a time
+#if MAP_KIND == MAP_ORTHO
+    vec4 radius = max(u_light_size * (r.dist - s), vec4(u_radius_min * u_texel));
+#else
+    vec4 radius = max(u_light_size * (1.0 / max(s, vec4(1e-4)) - 1.0 / r.dist), vec4(u_radius_min * u_texel));
+#endif
+    vec4 m = front * nearer * vec4(lessThanEqual(vec4(rho), radius));
+    vec4 w = m / radius;
+    return vec3(dot(w, s), dot(w, vec4(1.0)), dot(m, vec4(1.0)));
+}
+
+#if MAP_KIND == MAP_CUBE
+// The quad of face `face` (atlas tile origin `tile`, receiver normal fnf in
+// the face's frame) around face uv in [0, 1]^2, kept inside the face.
+vec3 face_quad(Receiver r, ivec2 tile, vec3 fnf, vec2 uv, float rho) {
+    float res = float(u_map_res);
+    ivec2 i0 = clamp(ivec2(floor(uv * res - 0.5)), ivec2(0), ivec2(u_map_res - 2));
+    vec4 s = textureGather(u_shadow_map, (vec2(i0 + tile) + 1.0) / vec2(3 * u_map_res, 2 * u_map_res), 0);
+    // texel centres in the face's [-1, 1]^2; a stored point is light + s (ux, uy, 1) / |(ux, uy, 1)|
+    vec4 ux = (float(i0.x) + 0.5 + GATHER_DX) / res * 2.0 - 1.0;
+    vec4 uy = (float(i0.y) + 0.5 + GATHER_DY) / res * 2.0 - 1.0;
+    vec4 h = s * (fnf.x * ux + fnf.y * uy + fnf.z) * inversesqrt(ux * ux + uy * uy + 1.0) - r.k;
+    return quad_blockers(r, s, h, rho);
+}
+#endif
+
+// The blocker search's gathered quad at tap offset o; fast as in tap().
+vec3 search_quad(Receiver r, vec2 o, bool fast, vec3 nt) {
+    float rho = length(o);
+#if MAP_KIND == MAP_ORTHO
+    vec2 xy = r.xy + o;
+    vec2 uv = xy / u_map_extent + 0.5;
+    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return vec3(0.0);
+    float res = float(u_map_res);
+    ivec2 i0 = clamp(ivec2(floor(uv * res - 0.5)), ivec2(0), ivec2(u_map_res - 2));
+    vec4 s = textureGather(u_shadow_map, (vec2(i0) + 1.0) / res, 0);
+    // texel centres relative to the receiver in the map plane, metres; nt =
+    // the normal's (right, up, direction) components
+    float e = u_map_extent / res;
+    vec2 c0 = ((vec2(i0) + 0.5) / res - 0.5) * u_map_extent - r.xy;
+    vec4 h = (c0.x + e * GATHER_DX) * nt.x + (c0.y + e * GATHER_DY) * nt.y + (s - r.dist) * nt.z;
+    return quad_blockers(r, s, h, rho);
+#else
+    if (fast) {
+        vec3 x = r.fa + o.x * r.ft + o.y * r.fb;
+        return face_quad(r, r.tile, r.fn, x.xy / x.z * 0.5 + 0.5, rho);
+    }
+    vec3 d = r.dir + o.x * r.t + o.y * r.b;
+    int face = cube_face(d);
+    vec3 R = u_face_right[face], U = u_face_up[face], F = u_face_fwd[face];
+    vec2 uv = vec2(dot(d, R), dot(d, U)) / dot(d, F) * 0.5 + 0.5;
+    return face_quad(r, ivec2(face % 3, face / 3) * u_map_res, vec3(dot(r.n, R), dot(r.n, U), dot(r.n, F)), uv, rho);
+#endif
+}
+#else
+#define GATHER 1
+#endif
+
+// PCSS blocker search over the kernel u_blocker_taps rotated by rot and
+// scaled to search (tangent units / metres): (weighted sum of the blockers'
+// stored distances, sum of weights, count), weights blocker_weight(). fast
+// as in tap(), the same for every tap.
+vec3 blockers(Receiver r, mat2 rot, float search, bool fast) {
+    vec3 acc = vec3(0.0);
+#if GATHER == 4
+    vec3 nt = vec3(dot(r.n, r.t), dot(r.n, r.b), dot(r.n, r.dir));
+    for (int i = 0; i < BLOCKER_TAPS; ++i) acc += search_quad(r, rot * u_blocker_taps[i] * search, fast, nt);
+#else
+    for (int i = 0; i < BLOCKER_TAPS; ++i) {
+        vec2 o = rot * u_blocker_taps[i] * search;
+        vec2 z = tap(r, o, fast);
+        if (z.y < z.x && length(o) <= max(cone_radius(r, z.y), u_radius_min * u_texel)) {
+            float w = blocker_weight(r, z.y);
+            acc += vec3(w * z.y, w, 1.0);
+        }
+    }
+#endif
+    return acc;
 }
 
 // Visibility of the light from a receiver at p with face normal n; sin_a is the
@@ -170,8 +417,10 @@ float pcf(Receiver r, float radius, float angle) {
 // rotated kernel's noise, for the denoiser (ao_blur.glsl): false where
 // the answer was decided (no blocker, umbra, every tap agreeing over a kernel
 // narrower than u_denoise_min_radius texels, where a chance agreement of the
-// taps cannot stand for a wide penumbra's faint fringe).
-float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out bool noisy) {
+// taps cannot stand for a wide penumbra's faint fringe, any PCSS kernel
+// narrower than u_denoise_sharp_pixels on screen). pixel: the pixel's
+// size at the receiver, metres.
+float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, float pixel, out bool noisy) {
     noisy = false;
 #if TECHNIQUE == SHADOW_NONE
     return 1.0;
@@ -180,7 +429,7 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out
     if (dot(n, to_light) <= -sin_a) return 0.0;
     Receiver r = make_receiver(p, n, to_light);
 #if TECHNIQUE == SHADOW_HARD
-    vec2 z = tap(r, vec2(0.0));
+    vec2 z = tap(r, vec2(0.0), false);
     return z.y >= z.x ? 1.0 : 0.0;
 #else
     float angle = 6.28318530718 * ign(px);
@@ -202,22 +451,10 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out
     mat2 rot = mat2(c, s, -s, c);
     // The receiver's own ray is always inside its cone: with it, a contact
     // blocker (whose cone is a texel wide) cannot fall between the taps.
-    vec2 zc = tap(r, vec2(0.0));
-    float sum = zc.y < zc.x ? zc.y : 0.0;
-    float count = zc.y < zc.x ? 1.0 : 0.0;
-    for (int i = 0; i < BLOCKER_TAPS; ++i) {
-        vec2 o = rot * u_blocker_taps[i] * search;
-        vec2 z = tap(r, o);
-        // A closer surface is a blocker only inside the cone from the receiver
-        // to the light's disk: at distance d_s from the light that cone's
-        // radius is r (1/d_s - 1/d_r) in tangent units (ortho: tan(half) (d_r - d_s)).
-#if MAP_KIND == MAP_ORTHO
-        float cone = u_light_size * (r.dist - z.y);
-#else
-        float cone = u_light_size * (1.0 / max(z.y, 1e-4) - 1.0 / r.dist);
-#endif
-        if (z.y < z.x && length(o) <= max(cone, u_radius_min * u_texel)) { sum += z.y; count += 1.0; }
-    }
+    vec2 zc = tap(r, vec2(0.0), false);
+    vec3 found = fast_kernel(r, search) ? blockers(r, rot, search, true) : blockers(r, rot, search, false);
+    if (zc.y < zc.x) found += vec3(blocker_weight(r, zc.y) * vec2(zc.y, 1.0), 1.0);
+    float count = found.z;
     // A search wider than u_denoise_min_radius texels that found nothing may
     // have missed the few blockers of a wide penumbra's fringe (and one that
     // found only blockers may sit in its inner rim): there the early-outs are
@@ -225,8 +462,8 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out
     bool narrow = search <= u_denoise_min_radius * u_texel;
     if (count == 0.0) { noisy = !narrow; return 1.0; }
     // Every tap blocked: the receiver is in the umbra (the filter would agree).
-    if (count == float(BLOCKER_TAPS + 1)) { noisy = !narrow; return 0.0; }
-    float d_blocker = sum / count;
+    if (count == float(GATHER * BLOCKER_TAPS + 1)) { noisy = !narrow; return 0.0; }
+    float d_blocker = found.x / found.y;
     // PCSS 2: penumbra w = (d_r - d_b) W_light / d_b at the receiver, as a radius in the map.
 #if MAP_KIND == MAP_ORTHO
     float radius = max(r.dist - d_blocker, 0.0) * u_light_size;
@@ -237,7 +474,16 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, out
     radius = clamp(radius, u_radius_min * u_texel, u_radius_max * u_texel);
     // PCSS 3: filter over the penumbra (other rotation than the search).
     float v = pcf(r, radius, angle + 2.39996323);
-    noisy = (v > 0.0 && v < 1.0) || radius > u_denoise_min_radius * u_texel;
+    // A penumbra at most u_denoise_sharp_pixels wide on the receiver (the
+    // kernel's diameter in metres, stretched by the light's incidence) is a
+    // sharp edge's antialiasing: blurring it only widens the edge.
+#if MAP_KIND == MAP_ORTHO
+    float width = 2.0 * radius;
+#else
+    float width = 2.0 * radius * r.dist;
+#endif
+    bool sharp = width * sqrt(1.0 + r.tan_theta * r.tan_theta) <= u_denoise_sharp_pixels * pixel;
+    noisy = !sharp && ((v > 0.0 && v < 1.0) || radius > u_denoise_min_radius * u_texel);
     return v;
 #endif
 #endif

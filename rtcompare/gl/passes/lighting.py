@@ -24,6 +24,14 @@ from ..constants import SHARED_CONSTANTS
 from .shadow_maps import light_radius, map_kind
 
 
+#: Cube-map kernels that stay in one face map their taps to it linearly
+#: (``FACE_TAPS`` in shadow_lookup.glsl); False selects a face per tap, the
+#: general path the tests compare the fast one with.
+FACE_TAPS = True
+BEHIND_PLANE = True
+BLOCKER_GATHER = True
+
+
 def denoised(settings: RenderSettings) -> bool:
     """Whether shadowed lights go through the split / denoise / accumulate path."""
     return settings.shadows.technique in ("pcf", "pcss") and settings.shadows.denoise_radius > 0
@@ -132,6 +140,9 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         FRESNEL=int(settings.shading.fresnel),
         SHADING_MODEL=SHARED_CONSTANTS[f"SHADING_{settings.shading.model.upper()}"],
         SPLIT=int(split),
+        FACE_TAPS=int(FACE_TAPS),
+        BEHIND_PLANE=int(BEHIND_PLANE),
+        BLOCKER_GATHER=int(BLOCKER_GATHER),
     )
     r._set_camera(prog, r._cam_uniforms)
     for unit, name in enumerate(("depth", "normal", "kd", "f0", "vnormal")):
@@ -181,13 +192,14 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         prog["u_texel"] = float(smap["texel"])
         prog["u_depth_bias"] = sh.depth_bias
         prog["u_slope_bias"] = sh.slope_bias
-        prog["u_normal_offset"] = sh.normal_offset
+        prog["u_normal_offset"] = settings.pcss.normal_offset if technique == "pcss" else sh.normal_offset
         prog["u_light_size"] = float(light_size)
         prog["u_search_near"] = float(smap["search_near"])
         prog["u_radius_min"] = settings.pcss.min_radius
         prog["u_radius_max"] = settings.pcss.max_radius
         prog["u_pcf_radius"] = settings.pcf.radius
         prog["u_denoise_min_radius"] = sh.denoise_min_radius
+        prog["u_denoise_sharp_pixels"] = sh.denoise_sharp_pixels
         if technique in ("pcf", "pcss"):
             prog.set_array("u_filter_taps", r._kernel(sh.kernel, filter_taps))
         if technique == "pcss":
