@@ -1,10 +1,11 @@
 """The headless OpenGL context (moderngl through EGL).
 
 On a machine without a GPU this is Mesa's llvmpipe; on an NVIDIA machine it is
-the GPU's EGL driver. Both give a core profile ≥ 3.3, which is all the shaders
-need (``#version 330 core``).
+the GPU's EGL driver. Both give a core profile ≥ 4.0, which is what the shaders
+need: most are ``#version 330 core``; the lighting pass (the PCSS blocker search)
+and GTAO use ``textureGather`` and declare ``#version 400 core``.
 
-When no context can be made (no libEGL, no Mesa driver, GL older than 3.3) the
+When no context can be made (no libEGL, no Mesa driver, GL older than 4.0) the
 error is one :class:`~rtcompare.errors.GLContextError` naming the Debian packages
 to install. Mesa's libEGL prints its own loader warnings to stderr on the way
 ("MESA-LOADER: failed to open swrast ..."); they would break the one-line error,
@@ -20,7 +21,7 @@ import os
 from ..errors import GLContextError
 
 #: Lowest OpenGL version the shaders are written for (moderngl's version_code).
-REQUIRED_GL_VERSION = 330
+REQUIRED_GL_VERSION = 400
 
 _INSTALL_HINT = (
     "install Mesa's EGL and software rasterizer "
@@ -39,7 +40,7 @@ def create_context():
     ------
     GLContextError
         moderngl is missing, EGL cannot create a context, or the context is older
-        than OpenGL 3.3; the message says what to install.
+        than OpenGL 4.0; the message says what to install.
     """
     try:
         import moderngl
@@ -53,7 +54,7 @@ def create_context():
     if ctx.version_code < REQUIRED_GL_VERSION:
         version = ctx.info.get("GL_VERSION", ctx.version_code)
         ctx.release()
-        raise GLContextError(f"OpenGL {version} is older than 3.3; {_INSTALL_HINT}")
+        raise GLContextError(f"OpenGL {version} is older than {REQUIRED_GL_VERSION // 100}.{REQUIRED_GL_VERSION // 10 % 10}; {_INSTALL_HINT}")
     return ctx
 
 
