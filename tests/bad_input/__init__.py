@@ -488,7 +488,9 @@ def _environment() -> list[Case]:
         Case("env_no_libgl", render_builtin, egl, env={"GLCONTEXT_LINUX_LIBGL": "/nonexistent/libGL.so.1"}),
         Case("env_no_egl_vendor", render_builtin, egl, env={"__EGL_VENDOR_LIBRARY_FILENAMES": "/nonexistent/egl_vendor.json"}),
         Case("env_no_mesa_dri_driver", render_builtin, egl, env=mesa_env(LIBGL_DRIVERS_PATH="/nonexistent/dri"), skip=_need_mesa),
-        Case("env_gl_too_old", render_builtin, ("OpenGL 3.3",) + (EGL_PACKAGES,), env=mesa_env(MESA_GL_VERSION_OVERRIDE="3.2"), skip=_need_mesa),
+        Case("env_gl_too_old", render_builtin, ("OpenGL 4.0",) + (EGL_PACKAGES,), env=mesa_env(MESA_GL_VERSION_OVERRIDE="3.2"), skip=_need_mesa),
+        # 3.3 was enough before the lighting pass's textureGather (#version 400 core)
+        Case("env_gl_33", render_builtin, ("OpenGL 4.0",) + (EGL_PACKAGES,), env=mesa_env(MESA_GL_VERSION_OVERRIDE="3.3"), skip=_need_mesa),
         Case("env_llvm_path_missing", llvm_build, ("DRJIT_LIBLLVM_PATH", "/nonexistent/libLLVM-19.so", LLVM_PACKAGE),
              env={"DRJIT_LIBLLVM_PATH": "/nonexistent/libLLVM-19.so", **force_llvm}),
         Case("env_llvm_path_too_old", llvm_build, ("DRJIT_LIBLLVM_PATH", "LLVM 15", LLVM_PACKAGE),
