@@ -58,12 +58,20 @@ def first_hit(scene, ray, has_cutouts: bool, active=True):
     si = scene.ray_intersect(ray, active)
     if not has_cutouts:
         return si
-    # Unrolled (no early exit): evaluating a mask mid-kernel would materialise every lane's
-    # interaction in memory.
-    for _ in range(MAX_CUTOUT_LAYERS):
-        through = _passes(si, mi.Bool(active) & si.is_valid())
+    # Up to MAX_CUTOUT_LAYERS holes stepped through, as a symbolic loop: a lane (and, on
+    # the LLVM backend, a SIMD packet) whose hit is no hole skips it, instead of paying
+    # every layer's intersection and mask lookup. Same hits as the layers unrolled.
+    through = _passes(si, mi.Bool(active) & si.is_valid())
+    layer = dr.zeros(mi.UInt32, dr.width(through))
+
+    def body(si, through, layer):
         nxt = scene.ray_intersect(si.spawn_ray(ray.d), through)
         si = dr.select(through, nxt, si)
+        layer += 1
+        through = _passes(si, through & si.is_valid()) & (layer < MAX_CUTOUT_LAYERS)
+        return si, through, layer
+
+    si, _, _ = dr.while_loop(state=(si, through, layer), cond=lambda si, through, layer: through, body=body, labels=("si", "through", "layer"))
     return si
 
 
@@ -72,17 +80,23 @@ def occluded(scene, ray, has_cutouts: bool, active):
     mi, dr = _mi()
     if not has_cutouts:
         return scene.ray_test(ray, active)
-    blocked = dr.full(mi.Bool, False, dr.width(active))
     pending = mi.Bool(active)
-    r = mi.Ray3f(ray)
-    for _ in range(MAX_CUTOUT_LAYERS):
+    n = dr.width(pending)
+    # Same layers as first_hit, as a symbolic loop (see there).
+    def body(r, pending, blocked, layer):
         si = scene.ray_intersect(r, pending)
         hit = pending & si.is_valid()
         hole = _passes(si, hit)
         blocked |= hit & ~hole
-        pending = hole
-        r = si.spawn_ray(ray.d)
-        r.maxt = dr.maximum(ray.maxt - dr.norm(si.p - ray.o), 0.0)
+        layer += 1
+        pending = hole & (layer < MAX_CUTOUT_LAYERS)
+        r2 = si.spawn_ray(ray.d)
+        r2.maxt = dr.maximum(ray.maxt - dr.norm(si.p - ray.o), 0.0)
+        r = dr.select(pending, r2, r)
+        return r, pending, blocked, layer
+
+    state = (mi.Ray3f(ray), pending, dr.full(mi.Bool, False, n), dr.zeros(mi.UInt32, n))
+    _, _, blocked, _ = dr.while_loop(state=state, cond=lambda r, pending, blocked, layer: pending, body=body, labels=("ray", "pending", "blocked", "layer"))
     return blocked
 
 
@@ -319,19 +333,23 @@ def path_custom(ms, si_geo, ray, sampler, active, max_depth: int, rr_depth: int 
     spheres = tuple(spheres)
     r = native_ray(si_geo, ray)
     alive = mi.Bool(active)
-    si = first_hit(scene, r, cut, alive)
-    n = dr.width(si.t)
+    n = dr.width(r.o.x)
     result = dr.zeros(mi.Color3f, n)
     beta = dr.full(mi.Color3f, 1.0, n)
-    prev_si = dr.zeros(mi.SurfaceInteraction3f, n)
+    # The loop carries the ray and the previous vertex as an Interaction3f (position,
+    # normal) and intersects at the top of each bounce, as Mitsuba's ``path`` does:
+    # two full SurfaceInteraction3f in the loop state made every bounce move ~90 more
+    # values through the loop (same samples, same images).
+    prev_si = dr.zeros(mi.Interaction3f, n)
     prev_pdf = dr.full(mi.Float, 1.0, n)
     prev_delta = dr.full(mi.Bool, True, n)
     depth = dr.zeros(mi.UInt32, n)
 
-    def cond(sampler, r, si, result, beta, alive, prev_si, prev_pdf, prev_delta, depth):
+    def cond(sampler, r, result, beta, alive, prev_si, prev_pdf, prev_delta, depth):
         return alive
 
-    def body(sampler, r, si, result, beta, alive, prev_si, prev_pdf, prev_delta, depth):
+    def body(sampler, r, result, beta, alive, prev_si, prev_pdf, prev_delta, depth):
+        si = first_hit(scene, r, cut, alive)
         # Emission found by the previous BSDF sample (or seen directly at depth 0).
         emitter = si.emitter(scene, alive)
         has_e = alive & (emitter != None)  # noqa: E711 - Dr.Jit pointer comparison
@@ -395,7 +413,7 @@ def path_custom(ms, si_geo, ray, sampler, active, max_depth: int, rr_depth: int 
             wo, weight, pdf_next = bs.wo, w_b, bs.pdf
         beta = dr.select(alive, beta * weight, beta)
         alive &= (pdf_next > 0) & dr.any(weight != 0)
-        prev_si = si
+        prev_si = mi.Interaction3f(si)
         prev_pdf = pdf_next
         prev_delta = delta
         rr = alive & (depth + 1 >= rr_depth)
@@ -404,13 +422,12 @@ def path_custom(ms, si_geo, ray, sampler, active, max_depth: int, rr_depth: int 
         beta = dr.select(rr, dr.select(survive, beta / dr.maximum(q, 1e-8), 0.0), beta)
         alive &= ~rr | survive
         r = si.spawn_ray(si.to_world(wo))
-        si = first_hit(scene, r, cut, alive)
-        return sampler, r, si, result, beta, alive, prev_si, prev_pdf, prev_delta, depth + 1
+        return sampler, r, result, beta, alive, prev_si, prev_pdf, prev_delta, depth + 1
 
     state = dr.while_loop(
-        state=(sampler, r, si, result, beta, alive, prev_si, prev_pdf, prev_delta, depth),
+        state=(sampler, r, result, beta, alive, prev_si, prev_pdf, prev_delta, depth),
         cond=cond,
         body=body,
-        labels=("sampler", "ray", "si", "result", "beta", "alive", "prev_si", "prev_pdf", "prev_delta", "depth"),
+        labels=("sampler", "ray", "result", "beta", "alive", "prev_si", "prev_pdf", "prev_delta", "depth"),
     )
-    return {"radiance": state[3]}
+    return {"radiance": state[2]}
