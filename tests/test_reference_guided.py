@@ -94,10 +94,18 @@ def test_guiding_lowers_the_noise_of_box_on_plane_caustic():
     assert floors["guided"] > floors["native"] + 4.0, floors
 
 
-def test_colour_estimator_version_is_2_only_where_guiding_can_apply():
-    from rtcompare.reference.render import ESTIMATOR_VERSIONS, UNGUIDED_COLOR_VERSION, estimator_version
+def test_colour_estimator_version_follows_what_changes_its_samples():
+    from rtcompare.reference.render import ESTIMATOR_VERSIONS, GUIDED_COLOR_VERSION, UNGUIDED_COLOR_VERSION, color_emitter_count, estimator_version
 
-    assert estimator_version("color", load_scene("box_on_plane")) == ESTIMATOR_VERSIONS["color"] == 2
-    # No glossy metal: estimator 2 runs estimator 1's code path, so those references stay valid.
-    assert estimator_version("color", load_scene("distant_sun")) == UNGUIDED_COLOR_VERSION == 1
+    # Two emitters or more (every built-in scene: a key light and a dome): emitters are
+    # picked by brightness (version 3), guided or not.
+    assert color_emitter_count(load_scene("box_on_plane")) == 2
+    assert estimator_version("color", load_scene("box_on_plane")) == ESTIMATOR_VERSIONS["color"] == 3
+    assert estimator_version("color", load_scene("distant_sun")) == 3
+    # One emitter: the samples of versions 1 (no glossy metal) and 2 (guided), unchanged.
+    lone = _metal_sphere_scene()
+    assert color_emitter_count(lone) == 1
+    assert estimator_version("color", lone) == GUIDED_COLOR_VERSION == 2
+    plain = dataclasses.replace(lone, materials=(lone.materials[0], dataclasses.replace(lone.materials[1], roughness=0.5)))
+    assert estimator_version("color", plain) == UNGUIDED_COLOR_VERSION == 1
     assert estimator_version("ao", load_scene("box_on_plane")) == ESTIMATOR_VERSIONS["ao"]

@@ -86,3 +86,53 @@ def test_cutout_loop_finds_the_hits_of_the_unrolled_layers():
     b_new, b_old = np.array(est.occluded(ms.geometry, up, True, valid)), np.array(_unrolled_occluded(ms.geometry, up, valid))
     np.testing.assert_array_equal(b_new, b_old)
     assert 0 < b_old.sum() < b_old.size  # some blocked, some through every layer
+
+
+def test_nee_weights_follow_brightness_with_a_floor():
+    w = est.nee_weights([4.0, 0.5, 0.0])
+    np.testing.assert_allclose(w, [1.0, 0.125, est.NEE_MIN_SHARE])
+    np.testing.assert_array_equal(est.nee_weights([0.0, 0.0]), [1.0, 1.0])
+    np.testing.assert_array_equal(est.nee_weights([np.nan, 2.0]), [est.NEE_MIN_SHARE, 1.0])
+
+
+def _key_light_and_dome_scene() -> M.Scene:
+    mats = (M.Material("g", diffuse_color=(0.7, 0.7, 0.7), roughness=0.8), M.Material("m", diffuse_color=(0.9, 0.6, 0.3), metallic=1.0, roughness=0.4))
+    g = S.make_mesh("ground", S.tessellate_plane(8, 8, axis="Y"))
+    cube = S.make_mesh("cube", S.tessellate_cube(1.0), S.translate(-0.8, 0.5, 0))
+    sph = S.make_mesh("sph", S.tessellate_sphere(0.5, 24, 12), S.translate(0.8, 0.5, 0.3), material=1)
+    lights = (M.SphereLight("l", (1.5, 3, 1.5), 0.2, (80, 80, 80)), M.DomeLight("d", (0.1, 0.12, 0.15)))
+    cam = M.Camera("c", S.look_at((0, 2.5, 5), (0, 0.4, 0)), 40, 40)
+    return M.Scene("keydome", (g, cube, sph), mats, lights, cam)
+
+
+def test_balanced_emitter_sampling_is_unbiased_and_less_noisy():
+    """Same mean as uniform emitter selection (per 4×4 block, within the noise), higher floor at equal spp."""
+    from rtcompare.reference.convert import to_mitsuba
+    from rtcompare.reference.render import combine_halves, render_half
+    from rtcompare.settings import RenderSettings
+
+    import mitsuba as mi
+
+    scene, s, size, spp = _key_light_and_dome_scene(), RenderSettings(), 32, 256
+    out = {}
+    real = est.balance_emitter_sampling
+    try:
+        for mode in ("uniform", "balanced"):
+            ms = to_mitsuba(scene, size, size)
+            est.balance_emitter_sampling = real if mode == "balanced" else (lambda scene: None)
+            a = render_half(ms, "color", spp, 30, s)
+            b = render_half(ms, "color", spp, 31, s)
+            out[mode] = combine_halves("color", a, b, scene, s)
+            if mode == "balanced":
+                params = mi.traverse(ms.full)
+                weights = sorted(float(params[k]) for k in params.keys() if k.endswith("sampling_weight") and "silhouette" not in k)
+    finally:
+        est.balance_emitter_sampling = real
+    assert weights[-1] == 1.0 and weights[0] < 0.5, weights  # the key light outweighs the dome
+    u, b = out["uniform"], out["balanced"]
+    k = 4
+    blocks = lambda x: x.astype(np.float64).reshape(size // k, k, size // k, k, 3).sum(axis=(1, 3))
+    z = (blocks(b["image"]) - blocks(u["image"])) / np.sqrt(blocks(b["variance"]) + blocks(u["variance"]) + 1e-30)
+    assert np.abs(z).max() < 4.5, np.round(z[..., 1], 1)  # 192 independent block-channels
+    assert np.sqrt((z**2).mean()) < 1.6
+    assert b["floor_psnr"] > u["floor_psnr"] + 1.0, (b["floor_psnr"], u["floor_psnr"])

@@ -55,19 +55,33 @@ AOVS = ("visibility", "ao", "shading", "direct", "color")
 # Version of each AOV's estimator, part of the reference key: bump one in the same commit as
 # a change to that estimator (or to the Scene -> Mitsuba conversion it uses) that alters its
 # images, and its references read as stale ("estimator 1 -> 2").
-ESTIMATOR_VERSIONS = {"visibility": 1, "ao": 1, "shading": 1, "direct": 1, "color": 2}
-# color 2 chooses between plain and guided path tracing (see _choose_guiding) on scenes
-# with glossy-metal guide targets; on the others it runs estimator 1's code path and
-# gives its images for the same seeds, so they keep version 1 (estimator_version).
+ESTIMATOR_VERSIONS = {"visibility": 1, "ao": 1, "shading": 1, "direct": 1, "color": 3}
+# color 2 chose between plain and guided path tracing (see _choose_guiding) on scenes with
+# glossy-metal guide targets; on the others it ran estimator 1's code path. color 3 also
+# picks next-event emitters by brightness instead of uniformly
+# (estimators.balance_emitter_sampling): same expectation, other samples, so every scene
+# with two emitters or more gets version 3; with one emitter the samples are those of 1 / 2.
 UNGUIDED_COLOR_VERSION = 1
+GUIDED_COLOR_VERSION = 2
+
+
+def color_emitter_count(scene: Scene) -> int:
+    """Emitters of the ``color`` estimators' scene: lights (dome included) and emissive meshes."""
+    from ..scene.model import Texture
+
+    def emits(m) -> bool:
+        e = scene.materials[m.material].emissive_color if 0 <= m.material < len(scene.materials) else (0.0, 0.0, 0.0)
+        return isinstance(e, Texture) or max(e) > 0.0
+
+    return len(scene.lights) + sum(1 for m in scene.meshes if emits(m))
 
 
 def estimator_version(aov: str, scene: Scene) -> int:
     """The estimator version in ``aov``'s reference key for ``scene`` (see ESTIMATOR_VERSIONS)."""
     from .convert import glossy_bounding_spheres
 
-    if aov == "color" and not glossy_bounding_spheres(scene):
-        return UNGUIDED_COLOR_VERSION
+    if aov == "color" and color_emitter_count(scene) < 2:
+        return GUIDED_COLOR_VERSION if glossy_bounding_spheres(scene) else UNGUIDED_COLOR_VERSION
     return int(ESTIMATOR_VERSIONS[aov])
 CHANNELS = {"visibility": 1, "ao": 1, "shading": 3, "direct": 3, "color": 3}
 DISPLAY_AOVS = frozenset({"shading", "direct", "color"})
@@ -237,6 +251,10 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
     # A scene lit by its dome alone has nothing for the light-sampling estimators to sample.
     no_lights = len(ms.lights.emitters()) == 0
     integrator = environment = native_scene = None
+    if aov == "color":
+        # Emitter selection by brightness instead of uniformly (same expectation, see
+        # estimators.NEE_MIN_SHARE); idempotent, so every half of a build agrees.
+        est.balance_emitter_sampling(ms.full)
     if custom:
         pass
     elif aov == "direct":
@@ -595,6 +613,8 @@ def render_reference(
                 break
             want_total = min(want_total, affordable)
     info = integrator_info(aov, max_depth, ms.has_cutouts, guided=guide and bool(ms.glossy_spheres))
+    if aov == "color" and color_emitter_count(scene) >= 2:
+        info["emitter_sampling"] = f"by brightness from the scene centre, each at least {est.NEE_MIN_SHARE:g} of the brightest"
     if density is not None:
         info["adaptive"] = (f"per-pixel spp ∝ σ from an independent {2 * pilot_n}-spp pilot (discarded), "
                             f"density in [{DENSITY_RANGE[0]:g}, {DENSITY_RANGE[1]:g}]× the mean; spp is the mean")
