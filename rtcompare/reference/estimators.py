@@ -382,13 +382,16 @@ def path_custom(ms, si_geo, ray, sampler, active, max_depth: int, rr_depth: int 
         # Next-event estimation.
         ds, w_em = scene.sample_emitter_direction(si, sampler.next_2d(alive), False, alive)
         act_e = alive & (ds.pdf > 0)
-        f, pdf_b = bsdf.eval_pdf(ctx, si, si.to_local(ds.d), act_e)
+        # The BSDF at the light sample and the continuation sample in one call (one
+        # dispatch over the BSDFs instead of two, as Mitsuba's path does); the same
+        # sampler draws in the same order as separate eval_pdf and sample calls.
+        u_lobe, u_dir = sampler.next_1d(alive), sampler.next_2d(alive)
+        f, pdf_b, bs, w_b = bsdf.eval_pdf_sample(ctx, si, si.to_local(ds.d), u_lobe, u_dir, alive)
         occ = occluded(scene, _shadow_ray(si, ds), cut, act_e)
         mis = dr.select(ds.delta, 1.0, _power(ds.pdf, mixture_pdf(pdf_b, ds.d)))
         result += dr.select(act_e & ~occ, beta * f * w_em * mis, 0.0)
 
         # Continue the path.
-        bs, w_b = bsdf.sample(ctx, si, sampler.next_1d(alive), sampler.next_2d(alive), alive)
         delta = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
         if spheres:
             u_tech = sampler.next_1d(alive)
