@@ -136,3 +136,35 @@ def test_balanced_emitter_sampling_is_unbiased_and_less_noisy():
     assert np.abs(z).max() < 4.5, np.round(z[..., 1], 1)  # 192 independent block-channels
     assert np.sqrt((z**2).mean()) < 1.6
     assert b["floor_psnr"] > u["floor_psnr"] + 1.0, (b["floor_psnr"], u["floor_psnr"])
+
+
+def test_colour_schedule_lands_on_the_floor_in_one_step_at_the_monte_carlo_rate():
+    """Synthetic halves whose noise falls as 1/√spp (3.01 dB per doubling, colour's best case).
+
+    From the 32-spp first batch, one more batch reaches 42 dB (the stratified 4 dB rate
+    fell short and cost a third), with at most ~1.3× the samples the floor needed.
+    """
+    import types
+
+    from rtcompare.reference.render import TARGETS_DB, render_reference
+    from rtcompare.scene import load_scene
+
+    size, sigma = 64, 0.142  # linear σ per sample at 0.2: ~42 dB at 400 spp in display values
+    calls = []
+
+    def runner(tasks):
+        out = []
+        for t in tasks:
+            rng = np.random.default_rng(t.seed)
+            calls.append(t.spp)
+            noise = rng.normal(0.0, sigma / np.sqrt(t.spp), (size, size, 1)).astype(np.float32)
+            out.append({"mask": np.ones((size, size, 1), np.float32), "radiance": np.repeat(0.2 + noise, 3, axis=2)})
+        return out
+
+    ms = types.SimpleNamespace(width=size, height=size, glossy_spheres=(), has_cutouts=False, warnings=())
+    res = render_reference(load_scene("distant_sun"), "color", size, size, mitsuba_scenes=ms, runner=runner)
+    first = res.history[0]
+    need = first["spp"] * 2.0 ** ((TARGETS_DB["color"] - first["floor_psnr"]) / 3.01)
+    assert res.floor_psnr >= TARGETS_DB["color"]
+    assert len(res.history) == 2, res.history
+    assert res.spp <= 1.3 * need, (res.spp, need)

@@ -99,7 +99,15 @@ MAX_BATCHES = 16
 # samplers converge faster than 1/spp on the smooth parts of an image (the pilot-to-288 spp
 # step of a 512² AO gained 4.4 dB per doubling with multijitter).
 FIRST_RATE_DB = {"multijitter": 4.0, "stratified": 4.0, "ldsampler": 4.0, "independent": 3.01}
+# Path-traced colour gains at most the Monte Carlo 3.01 dB per doubling on display values
+# (all eight scenes at 256²: 1.1-3.0 from the 32-spp pilot on, lowest where fireflies
+# clip at 1): aimed at the stratified rate, its first batch fell short and cost a round
+# (relief: 32 -> 320 -> 608 spp; at 3.01 it aims at ~580 in one step).
+FIRST_RATE_DB_AOV = {"color": 3.01}
 TARGET_MARGIN_DB = 0.5
+# Colour's floor is predicted at <= its real rate (the rate grows with spp as fireflies
+# stop clipping), so it lands past the aim: a smaller margin suffices.
+TARGET_MARGIN_DB_AOV = {"color": 0.25}
 MIN_BATCH_GROWTH = 1.25
 MAX_LANES = 1 << 22
 PATH_MAX_DEPTH = 8
@@ -536,6 +544,8 @@ def render_reference(
     history: list[dict] = []
     seconds = 0.0
     guide = True
+    first_rate = FIRST_RATE_DB_AOV.get(aov, FIRST_RATE_DB.get(sampler, 3.01))
+    margin = TARGET_MARGIN_DB_AOV.get(aov, TARGET_MARGIN_DB)
     if aov == "color" and ms.glossy_spheres and spp is None:
         guide = _choose_guiding(scene, ms, settings, seed, sampler, max_depth, history)
         seconds += sum(h["seconds"] for h in history)
@@ -554,7 +564,7 @@ def render_reference(
         # The first batch is sized from the pilot's (uniform) floor, at the optimistic
         # stratified rate: it falls short rather than past the target.
         if math.isfinite(p["floor_psnr"]):
-            want_total = max(min_total, spp_for_target(2 * pilot_n, p["floor_psnr"], target + TARGET_MARGIN_DB, cap=cap, db_per_doubling=FIRST_RATE_DB.get(sampler, 3.01)))
+            want_total = max(min_total, spp_for_target(2 * pilot_n, p["floor_psnr"], target + margin, cap=cap, db_per_doubling=first_rate))
     acc: list[dict] = [{}, {}]
     done = 0.0  # mean samples per pixel per half so far
     done_px = None  # (H, W, 1) samples per pixel per half so far (adaptive)
@@ -600,12 +610,12 @@ def render_reference(
             break
         if out["floor_psnr"] >= target and 2 * done >= min_total:
             break
-        rate = convergence_rate([h for h in history if not h.get("pilot")], default=FIRST_RATE_DB.get(sampler, 3.01))
+        rate = convergence_rate([h for h in history if not h.get("pilot")], default=first_rate)
         # Aim a little past the target so that noise in the floor estimate does not cost a round.
         # Every earlier sample is kept, so a short last batch costs only its samples: grow by
         # as little as MIN_BATCH_GROWTH instead of doubling past the target (material_grid's
         # colour went 468 -> 980 spp for a floor needed at ~660, 43.8 dB for a 42 dB target).
-        want_total = max(min_total, spp_for_target(max(1, round(2 * done)), out["floor_psnr"], target + TARGET_MARGIN_DB, cap=cap, db_per_doubling=rate, minimum_step=MIN_BATCH_GROWTH))
+        want_total = max(min_total, spp_for_target(max(1, round(2 * done)), out["floor_psnr"], target + margin, cap=cap, db_per_doubling=rate, minimum_step=MIN_BATCH_GROWTH))
         if time_budget is not None:
             per_spp = dt / (2 * n_mean)
             affordable = 2 * done + int((time_budget - seconds) / per_spp)
