@@ -20,7 +20,9 @@ accumulate for that lane; :mod:`rtcompare.reference.render` sums them per pixel.
     Mitsuba's native ``direct`` and ``path`` integrators, called through ``sample()`` on a
     ray that starts just in front of the primary hit (so light geometry between camera and
     surface is skipped, as in the rasterizer); ``color`` of a pixel that hits nothing is
-    the dome's radiance in that direction.
+    the dome's radiance in that direction. ``color`` picks the emitter of each light
+    sample with probability ∝ its brightness (:func:`balance_emitter_sampling`), not
+    uniformly; with cut-outs or glossy-metal guide targets it runs :func:`path_custom`.
 
 Normals: the interpolated shading normal (normal maps are the BSDF's business) turned
 to the side the camera sees, so back faces behave like front faces.

@@ -19,7 +19,9 @@ measured convergence rate, until the floor reaches :data:`TARGETS_DB` (and the s
 kept: each half is the spp-weighted mean of its batches. Every batch is recorded in
 :attr:`ReferenceResult.history`.
 
-``color`` (estimator 2) on a scene with glossy metal first picks its estimator from a
+``color`` (estimator 3) picks next-event emitters by their brightness
+(:func:`rtcompare.reference.estimators.balance_emitter_sampling`). On a scene with glossy
+metal it first picks its estimator from a
 small independent pilot: Mitsuba's ``path`` (or ours, with cut-outs), or our path tracer
 guided towards the lights' images in the metal (:func:`_choose_guiding`). Batches are
 :class:`HalfTask` s handed to a runner: rendered here one after the other, or on Dask
