@@ -68,9 +68,12 @@ def test_spp_prediction():
 
 def test_half_spp_matches_what_the_samplers_accept():
     assert half_spp("multijitter", 16) == 16
-    assert half_spp("multijitter", 17) == 25  # 5×5 grid
+    assert half_spp("multijitter", 17) == 20  # a 4×5 grid, as Mitsuba rounds it
+    assert half_spp("multijitter", 125) == 132  # 11×12 (a square grid took 144)
+    assert half_spp("stratified", 17) == 25  # 5×5
     assert half_spp("multijitter", 1) == 1
-    assert half_spp("ldsampler", 100) == 128
+    assert half_spp("ldsampler", 100) == 256  # powers of four only (Mitsuba 3.9)
+    assert half_spp("ldsampler", 1) == 4
     assert half_spp("independent", 37) == 37
 
 

@@ -168,3 +168,25 @@ def test_colour_schedule_lands_on_the_floor_in_one_step_at_the_monte_carlo_rate(
     assert res.floor_psnr >= TARGETS_DB["color"]
     assert len(res.history) == 2, res.history
     assert res.spp <= 1.3 * need, (res.spp, need)
+
+
+def test_half_spp_is_a_count_mitsuba_keeps_as_it_is():
+    """Every count half_spp returns is one the sampler renders unchanged (the merge weighs by it)."""
+    import mitsuba as mi
+
+    from rtcompare.reference.backend import init_mitsuba
+    from rtcompare.reference.render import _largest_half_within, half_spp
+
+    init_mitsuba()
+    level = mi.log_level()
+    mi.set_log_level(mi.LogLevel.Error)  # rounding warnings for the raw requests
+    try:
+        for sampler in ("multijitter", "stratified", "ldsampler", "independent"):
+            for want in (1, 2, 3, 5, 17, 49, 50, 65, 125, 130, 288, 1000):
+                n = half_spp(sampler, want)
+                assert n >= want
+                assert mi.load_dict({"type": sampler, "sample_count": n}).sample_count() == n, (sampler, want, n)
+                assert mi.load_dict({"type": sampler, "sample_count": want}).sample_count() == n, (sampler, want, n)
+            assert half_spp(sampler, _largest_half_within(sampler, 100)) <= 100
+    finally:
+        mi.set_log_level(level)

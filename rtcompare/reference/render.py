@@ -201,15 +201,24 @@ def _check_aov(aov: str) -> None:
 def half_spp(sampler: str, want: int) -> int:
     """Samples per pixel of one half that ``sampler`` accepts as they are, at least ``want``.
 
-    multijitter and stratified stratify a k×k grid; ldsampler needs a power of two;
-    independent takes any count.
+    multijitter stratifies an r×c grid, r = ⌊√want⌋, c = ⌈want / r⌉ (Mitsuba's own rounding:
+    at most r − 1 samples over, where a square grid went up to 2√want over: relief's
+    colour batch of 125 became 144, now 132); stratified a k×k grid; ldsampler a power of
+    four, at least 4 (Mitsuba 3.9 rounds 8 up to 16: a power of two rendered twice the
+    samples the merge divided by); independent takes any count.
     """
     want = max(1, int(want))
-    if sampler in ("multijitter", "stratified"):
+    if sampler == "multijitter":
+        r = math.isqrt(want)
+        return r * -(-want // r)
+    if sampler == "stratified":
         k = math.isqrt(want - 1) + 1
         return k * k
     if sampler == "ldsampler":
-        return 1 << math.ceil(math.log2(want))
+        n = 4
+        while n < want:
+            n *= 4
+        return n
     return want
 
 
@@ -286,7 +295,8 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
     dr.eval(ray_pix, si_pix, start_pix)
     for n, sel, group_seed in groups:
         smp = mi.load_dict({"type": sampler, "sample_count": n})
-        n = int(smp.sample_count())
+        if int(smp.sample_count()) != n:  # the per-pixel sums are divided by n
+            raise ValueError(f"sampler {sampler} renders {int(smp.sample_count())} samples for {n} requested (see half_spp)")
         npx = pixels if sel is None else len(sel)
         per_pass = _spp_per_pass(n, npx)
         passes = n // per_pass
