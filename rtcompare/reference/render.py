@@ -19,7 +19,9 @@ measured convergence rate, until the floor reaches :data:`TARGETS_DB` (and the s
 kept: each half is the spp-weighted mean of its batches. Every batch is recorded in
 :attr:`ReferenceResult.history`.
 
-``color`` (estimator 2) on a scene with glossy metal first picks its estimator from a
+``color`` (estimator 3) picks next-event emitters by their brightness
+(:func:`rtcompare.reference.estimators.balance_emitter_sampling`). On a scene with glossy
+metal it first picks its estimator from a
 small independent pilot: Mitsuba's ``path`` (or ours, with cut-outs), or our path tracer
 guided towards the lights' images in the metal (:func:`_choose_guiding`). Batches are
 :class:`HalfTask` s handed to a runner: rendered here one after the other, or on Dask
@@ -55,19 +57,33 @@ AOVS = ("visibility", "ao", "shading", "direct", "color")
 # Version of each AOV's estimator, part of the reference key: bump one in the same commit as
 # a change to that estimator (or to the Scene -> Mitsuba conversion it uses) that alters its
 # images, and its references read as stale ("estimator 1 -> 2").
-ESTIMATOR_VERSIONS = {"visibility": 1, "ao": 1, "shading": 1, "direct": 1, "color": 2}
-# color 2 chooses between plain and guided path tracing (see _choose_guiding) on scenes
-# with glossy-metal guide targets; on the others it runs estimator 1's code path and
-# gives its images for the same seeds, so they keep version 1 (estimator_version).
+ESTIMATOR_VERSIONS = {"visibility": 1, "ao": 1, "shading": 1, "direct": 1, "color": 3}
+# color 2 chose between plain and guided path tracing (see _choose_guiding) on scenes with
+# glossy-metal guide targets; on the others it ran estimator 1's code path. color 3 also
+# picks next-event emitters by brightness instead of uniformly
+# (estimators.balance_emitter_sampling): same expectation, other samples, so every scene
+# with two emitters or more gets version 3; with one emitter the samples are those of 1 / 2.
 UNGUIDED_COLOR_VERSION = 1
+GUIDED_COLOR_VERSION = 2
+
+
+def color_emitter_count(scene: Scene) -> int:
+    """Emitters of the ``color`` estimators' scene: lights (dome included) and emissive meshes."""
+    from ..scene.model import Texture
+
+    def emits(m) -> bool:
+        e = scene.materials[m.material].emissive_color if 0 <= m.material < len(scene.materials) else (0.0, 0.0, 0.0)
+        return isinstance(e, Texture) or max(e) > 0.0
+
+    return len(scene.lights) + sum(1 for m in scene.meshes if emits(m))
 
 
 def estimator_version(aov: str, scene: Scene) -> int:
     """The estimator version in ``aov``'s reference key for ``scene`` (see ESTIMATOR_VERSIONS)."""
     from .convert import glossy_bounding_spheres
 
-    if aov == "color" and not glossy_bounding_spheres(scene):
-        return UNGUIDED_COLOR_VERSION
+    if aov == "color" and color_emitter_count(scene) < 2:
+        return GUIDED_COLOR_VERSION if glossy_bounding_spheres(scene) else UNGUIDED_COLOR_VERSION
     return int(ESTIMATOR_VERSIONS[aov])
 CHANNELS = {"visibility": 1, "ao": 1, "shading": 3, "direct": 3, "color": 3}
 DISPLAY_AOVS = frozenset({"shading", "direct", "color"})
@@ -85,7 +101,15 @@ MAX_BATCHES = 16
 # samplers converge faster than 1/spp on the smooth parts of an image (the pilot-to-288 spp
 # step of a 512² AO gained 4.4 dB per doubling with multijitter).
 FIRST_RATE_DB = {"multijitter": 4.0, "stratified": 4.0, "ldsampler": 4.0, "independent": 3.01}
+# Path-traced colour gains at most the Monte Carlo 3.01 dB per doubling on display values
+# (all eight scenes at 256²: 1.1-3.0 from the 32-spp pilot on, lowest where fireflies
+# clip at 1): aimed at the stratified rate, its first batch fell short and cost a round
+# (relief: 32 -> 320 -> 608 spp; at 3.01 it aims at ~580 in one step).
+FIRST_RATE_DB_AOV = {"color": 3.01}
 TARGET_MARGIN_DB = 0.5
+# Colour's floor is predicted at <= its real rate (the rate grows with spp as fireflies
+# stop clipping), so it lands past the aim: a smaller margin suffices.
+TARGET_MARGIN_DB_AOV = {"color": 0.25}
 MIN_BATCH_GROWTH = 1.25
 MAX_LANES = 1 << 22
 PATH_MAX_DEPTH = 8
@@ -177,15 +201,24 @@ def _check_aov(aov: str) -> None:
 def half_spp(sampler: str, want: int) -> int:
     """Samples per pixel of one half that ``sampler`` accepts as they are, at least ``want``.
 
-    multijitter and stratified stratify a k×k grid; ldsampler needs a power of two;
-    independent takes any count.
+    multijitter stratifies an r×c grid, r = ⌊√want⌋, c = ⌈want / r⌉ (Mitsuba's own rounding:
+    at most r − 1 samples over, where a square grid went up to 2√want over: relief's
+    colour batch of 125 became 144, now 132); stratified a k×k grid; ldsampler a power of
+    four, at least 4 (Mitsuba 3.9 rounds 8 up to 16: a power of two rendered twice the
+    samples the merge divided by); independent takes any count.
     """
     want = max(1, int(want))
-    if sampler in ("multijitter", "stratified"):
+    if sampler == "multijitter":
+        r = math.isqrt(want)
+        return r * -(-want // r)
+    if sampler == "stratified":
         k = math.isqrt(want - 1) + 1
         return k * k
     if sampler == "ldsampler":
-        return 1 << math.ceil(math.log2(want))
+        n = 4
+        while n < want:
+            n *= 4
+        return n
     return want
 
 
@@ -237,6 +270,10 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
     # A scene lit by its dome alone has nothing for the light-sampling estimators to sample.
     no_lights = len(ms.lights.emitters()) == 0
     integrator = environment = native_scene = None
+    if aov == "color":
+        # Emitter selection by brightness instead of uniformly (same expectation, see
+        # estimators.NEE_MIN_SHARE); idempotent, so every half of a build agrees.
+        est.balance_emitter_sampling(ms.full)
     if custom:
         pass
     elif aov == "direct":
@@ -258,7 +295,8 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
     dr.eval(ray_pix, si_pix, start_pix)
     for n, sel, group_seed in groups:
         smp = mi.load_dict({"type": sampler, "sample_count": n})
-        n = int(smp.sample_count())
+        if int(smp.sample_count()) != n:  # the per-pixel sums are divided by n
+            raise ValueError(f"sampler {sampler} renders {int(smp.sample_count())} samples for {n} requested (see half_spp)")
         npx = pixels if sel is None else len(sel)
         per_pass = _spp_per_pass(n, npx)
         passes = n // per_pass
@@ -518,6 +556,8 @@ def render_reference(
     history: list[dict] = []
     seconds = 0.0
     guide = True
+    first_rate = FIRST_RATE_DB_AOV.get(aov, FIRST_RATE_DB.get(sampler, 3.01))
+    margin = TARGET_MARGIN_DB_AOV.get(aov, TARGET_MARGIN_DB)
     if aov == "color" and ms.glossy_spheres and spp is None:
         guide = _choose_guiding(scene, ms, settings, seed, sampler, max_depth, history)
         seconds += sum(h["seconds"] for h in history)
@@ -536,7 +576,7 @@ def render_reference(
         # The first batch is sized from the pilot's (uniform) floor, at the optimistic
         # stratified rate: it falls short rather than past the target.
         if math.isfinite(p["floor_psnr"]):
-            want_total = max(min_total, spp_for_target(2 * pilot_n, p["floor_psnr"], target + TARGET_MARGIN_DB, cap=cap, db_per_doubling=FIRST_RATE_DB.get(sampler, 3.01)))
+            want_total = max(min_total, spp_for_target(2 * pilot_n, p["floor_psnr"], target + margin, cap=cap, db_per_doubling=first_rate))
     acc: list[dict] = [{}, {}]
     done = 0.0  # mean samples per pixel per half so far
     done_px = None  # (H, W, 1) samples per pixel per half so far (adaptive)
@@ -582,12 +622,12 @@ def render_reference(
             break
         if out["floor_psnr"] >= target and 2 * done >= min_total:
             break
-        rate = convergence_rate([h for h in history if not h.get("pilot")], default=FIRST_RATE_DB.get(sampler, 3.01))
+        rate = convergence_rate([h for h in history if not h.get("pilot")], default=first_rate)
         # Aim a little past the target so that noise in the floor estimate does not cost a round.
         # Every earlier sample is kept, so a short last batch costs only its samples: grow by
         # as little as MIN_BATCH_GROWTH instead of doubling past the target (material_grid's
         # colour went 468 -> 980 spp for a floor needed at ~660, 43.8 dB for a 42 dB target).
-        want_total = max(min_total, spp_for_target(max(1, round(2 * done)), out["floor_psnr"], target + TARGET_MARGIN_DB, cap=cap, db_per_doubling=rate, minimum_step=MIN_BATCH_GROWTH))
+        want_total = max(min_total, spp_for_target(max(1, round(2 * done)), out["floor_psnr"], target + margin, cap=cap, db_per_doubling=rate, minimum_step=MIN_BATCH_GROWTH))
         if time_budget is not None:
             per_spp = dt / (2 * n_mean)
             affordable = 2 * done + int((time_budget - seconds) / per_spp)
@@ -595,6 +635,8 @@ def render_reference(
                 break
             want_total = min(want_total, affordable)
     info = integrator_info(aov, max_depth, ms.has_cutouts, guided=guide and bool(ms.glossy_spheres))
+    if aov == "color" and color_emitter_count(scene) >= 2:
+        info["emitter_sampling"] = f"by brightness from the scene centre, each at least {est.NEE_MIN_SHARE:g} of the brightest"
     if density is not None:
         info["adaptive"] = (f"per-pixel spp ∝ σ from an independent {2 * pilot_n}-spp pilot (discarded), "
                             f"density in [{DENSITY_RANGE[0]:g}, {DENSITY_RANGE[1]:g}]× the mean; spp is the mean")
