@@ -123,6 +123,7 @@ SEARCH_SPACES: dict[tuple[str, str], tuple[Param, ...]] = {
         *_BIASES[:2],
         _f("pcss.normal_offset", 0.0, 4.0),  # shadows.normal_offset is hard's and pcf's
         *_DENOISE,
+        _f("shadows.denoise_sharp_pixels", 0.0, 6.0),  # read by PCSS only
     ),
     ("shadows", "pcf"): (
         _f("pcf.radius", 0.5, 16.0, log=True),
