@@ -23,7 +23,6 @@
 #default MAX_SLOPE 50.0
 // 0: every cube tap chooses its face (the general path tap_face() must agree with)
 #default FACE_TAPS 1
-#default BEHIND_PLANE 1
 // 1: the blocker search gathers 2x2 texels per tap (cube and ortho maps)
 #default BLOCKER_GATHER 1
 
@@ -180,7 +179,6 @@ vec2 plane_tap(Receiver r, float nd, float stored) {
     float c = max(-nd, 0.02);
     float tan_theta = min(sqrt(max(1.0 - c * c, 0.0)) / c, MAX_SLOPE);
     float bias = u_texel * t * (u_depth_bias + u_slope_bias * tan_theta);
-#if BEHIND_PLANE
     // A ray that meets the receiver's plane from behind (the part of the
     // light it comes from is below the receiver's horizon): what it meets
     // before the plane lies behind it, and nothing behind the plane can hide
@@ -189,7 +187,6 @@ vec2 plane_tap(Receiver r, float nd, float stored) {
     // this, a face that an area light grazes, or a sphere near its
     // terminator, is shadowed by its own solid.
     if (nd > 0.02 && stored * nd - r.k < u_texel * r.dist * u_depth_bias) stored = NO_BLOCKER;
-#endif
     return vec2(t - bias, stored);
 }
 
@@ -239,14 +236,12 @@ vec2 tap(Receiver r, vec2 o, bool fast) {
     float dz = abs(nd) > 1e-2 ? -dot(r.n, off) / nd : 0.0;
     float stored = texelFetch(u_shadow_map, t, 0).r;
     float bias = r.texel * (u_depth_bias + u_slope_bias * r.tan_theta);
-#if BEHIND_PLANE
     // The light's centre below the horizon (see plane_tap()): only what lies
     // in front of the plane can hide the part of the light above it.
     if (nd > 1e-2) {
         if (stored < r.dist + dz + r.texel * u_depth_bias) stored = NO_BLOCKER;
         return vec2(r.dist - bias, stored);
     }
-#endif
     return vec2(r.dist + dz - bias, stored);
 #else
 #if MAP_KIND == MAP_CUBE

@@ -5,7 +5,7 @@
 - a face whose area light's centre is just behind its plane (the light
   straddles its horizon) and that nothing else occludes is fully lit: what a
   tap meets behind the receiver's plane cannot hide the part of the light
-  above it (``BEHIND_PLANE``);
+  above it (``plane_tap()`` in shadow_lookup.glsl);
 - the blocker search that gathers 2x2 texels per tap (``BLOCKER_GATHER``)
   agrees with the one-texel search in the lit region and in the umbra.
 """

@@ -181,9 +181,17 @@ class MitsubaScenes:
 
     @property
     def full(self):
-        """Everything (lights, dome, emissive surfaces) for the native ``path`` integrator."""
+        """Everything (lights, dome, emissive surfaces) for the colour estimators (native ``path``, ``path_custom``).
+
+        Its emitters are sampled by brightness, not uniformly
+        (:func:`rtcompare.reference.estimators.balance_emitter_sampling`), set once here.
+        """
         if self._full is None:
-            self._full = _Builder(self.source, self.width, self.height).load(lights=True, dome=True, emission=True)
+            from .estimators import balance_emitter_sampling
+
+            full = _Builder(self.source, self.width, self.height).load(lights=True, dome=True, emission=True)
+            balance_emitter_sampling(full)
+            self._full = full
         return self._full
 
 

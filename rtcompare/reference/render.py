@@ -270,10 +270,6 @@ def render_half(ms: MitsubaScenes, aov: str, spp: int, seed: int, settings: Rend
     # A scene lit by its dome alone has nothing for the light-sampling estimators to sample.
     no_lights = len(ms.lights.emitters()) == 0
     integrator = environment = native_scene = None
-    if aov == "color":
-        # Emitter selection by brightness instead of uniformly (same expectation, see
-        # estimators.NEE_MIN_SHARE); idempotent, so every half of a build agrees.
-        est.balance_emitter_sampling(ms.full)
     if custom:
         pass
     elif aov == "direct":

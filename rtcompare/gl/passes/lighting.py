@@ -28,7 +28,8 @@ from .shadow_maps import light_radius, map_kind
 #: (``FACE_TAPS`` in shadow_lookup.glsl); False selects a face per tap, the
 #: general path the tests compare the fast one with.
 FACE_TAPS = True
-BEHIND_PLANE = True
+#: The PCSS blocker search gathers 2x2 texels per tap (``BLOCKER_GATHER``); False reads
+#: one texel per tap, the search tests/test_shadow_search.py compares it with.
 BLOCKER_GATHER = True
 
 
@@ -141,7 +142,6 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         SHADING_MODEL=SHARED_CONSTANTS[f"SHADING_{settings.shading.model.upper()}"],
         SPLIT=int(split),
         FACE_TAPS=int(FACE_TAPS),
-        BEHIND_PLANE=int(BEHIND_PLANE),
         BLOCKER_GATHER=int(BLOCKER_GATHER),
     )
     r._set_camera(prog, r._cam_uniforms)
