@@ -78,10 +78,10 @@ class ShadowSettings:
         Extra bias × tan(angle between normal and light), in texels.
     normal_offset : float
         Receiver offset along the normal, in texels, for hard shadows and PCF
-        (PCSS has its own, ``pcss.normal_offset``). It still keeps the
-        tessellated curved surfaces of relief from shadowing themselves (hard
-        shadows' ``direct`` score there needs it), but each texel of it also
-        erases small occluders' shadows under grazing light: 0.75, not 1.
+        (PCSS has its own, ``pcss.normal_offset``). Each texel of it erases
+        small occluders' shadows under grazing light: 0.75, not 1 (0 and 0.4
+        tie with 0.75 over the eight scenes once ``facet_strips`` models the
+        triangles' own shadows).
     denoise_radius : int, pixels
         PCF and PCSS only: half-width of a separable depth-aware box blur of
         each light's visibility before it is applied (0 = off). Per-pixel
@@ -103,6 +103,17 @@ class ShadowSettings:
         golden-angle spiral, evenly stratified) is the default: in a PCSS
         penumbra its per-pixel noise with 32 taps is that of 48 Poisson taps
         (std 0.025 vs 0.033, measured on a straight edge).
+    facet_strips : int
+        Hard, PCF and PCSS: strips of the light's disk over which the share of
+        its light from above the receiver's own triangle is integrated, each
+        in closed form (:func:`rtcompare.gl.maths.facet_visibility`; 0 = off;
+        4 is within 0.001 of the converged value). The
+        references' shadow rays that leave below a triangle's plane enter the
+        surface, so a tessellated curved surface darkens towards its
+        terminator sooner than its smooth normal says; no shadow map shows
+        it. Measured at 512²: PCSS on relief 0.8674 -> 0.9068 SSIM, hard
+        0.8424 -> 0.9059, and no scene's shadows lower; no measurable GL time
+        (only terminator pixels integrate).
     """
 
     technique: str = "pcss"
@@ -117,6 +128,7 @@ class ShadowSettings:
     denoise_min_radius: float = 8.0
     denoise_sharp_pixels: float = 2.0
     kernel: str = "rotated_disk"
+    facet_strips: int = 4
 
     def validate(self, prefix: str = "shadows") -> None:
         _check(self.technique in SHADOW_TECHNIQUES, f"{prefix}.technique", f"must be one of {', '.join(SHADOW_TECHNIQUES)} (got {self.technique!r})")
@@ -125,6 +137,7 @@ class ShadowSettings:
         _check(0.0 < self.perspective_fov < 179.0, f"{prefix}.perspective_fov", "must be in (0, 179) degrees")
         for k in ("depth_bias", "slope_bias", "normal_offset"):
             _check(getattr(self, k) >= 0.0, f"{prefix}.{k}", f"must be >= 0 (got {getattr(self, k)})")
+        _check(isinstance(self.facet_strips, int) and 0 <= self.facet_strips <= 64, f"{prefix}.facet_strips", f"must be an integer in [0, 64] (got {self.facet_strips})")
         _check(self.kernel in KERNELS, f"{prefix}.kernel", f"must be one of {', '.join(KERNELS)}")
         _check(isinstance(self.denoise_radius, int) and 0 <= self.denoise_radius <= 32, f"{prefix}.denoise_radius", f"must be an integer in [0, 32] (got {self.denoise_radius})")
         _check(self.denoise_depth_sigma > 0.0, f"{prefix}.denoise_depth_sigma", f"must be > 0 (got {self.denoise_depth_sigma})")

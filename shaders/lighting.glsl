@@ -1,7 +1,7 @@
 #version 400 core
 // Pass 3 (GLSL 4.00 for the blocker search's textureGather): direct lighting from one light, added (blended) into two targets:
 //   o_shading = (unshadowed radiance,  w)      w = luminance of the unshadowed irradiance
-//   o_direct  = (shadowed radiance,    w * V)  V = shadow visibility
+//   o_direct  = (shadowed radiance,    w * V)  V = shadow visibility (map x facet)
 // so that visibility = sum(w V) / sum(w) is weighted by each light's contribution.
 // As in the reference, w uses the smooth (interpolated, not normal-mapped)
 // normal; the normal map only changes the shading.
@@ -148,13 +148,15 @@ void main() {
     float w = luminance(e) * cos_v;
     bool noisy;
     float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy, 2.0 * depth / (u_proj_scale.y * u_frame_size.y), noisy);
+    float facet = facet_shadow(nv, fn, l, sin_a);
 #if SPLIT
     o_shading = vec4(radiance, w);
-    // The depth's sign tells the denoiser which values to leave alone.
-    o_direct = vec4(vis, noisy ? depth : -depth, 0.0, 0.0);
+    // The depth's sign tells the denoiser which values to leave alone; the
+    // facet term, exact, waits for light_accumulate.glsl.
+    o_direct = vec4(vis, noisy ? depth : -depth, facet, 0.0);
 #else
     o_shading = vec4(radiance, w);
-    o_direct = vec4(radiance * vis, w * vis);
+    o_direct = vec4(radiance * (vis * facet), w * (vis * facet));
 #endif
 }
 #endif

@@ -25,6 +25,8 @@
 #default FACE_TAPS 1
 // 1: the blocker search gathers 2x2 texels per tap (cube and ortho maps)
 #default BLOCKER_GATHER 1
+// strips of facet_visibility()'s light-disk integral; 0: no facet term
+#default FACET_STRIPS 4
 
 uniform sampler2D u_shadow_map;
 uniform int u_map_res;
@@ -404,6 +406,66 @@ vec3 blockers(Receiver r, mat2 rot, float search, bool fast) {
     }
 #endif
     return acc;
+}
+
+// Share of the light's irradiance (weighted by the smooth normal ns) that
+// arrives from above the receiver's own triangle plane (face normal n): a
+// shadow ray below that plane enters the surface, so where the interpolated
+// normal sees more of the light than the flat triangle does (the terminator
+// of a tessellated curved surface) the triangle shadows its own pixel, as it
+// does in the references' ray casts. No shadow map can show this: a receiver
+// never occludes itself there. Both cosines are linear across the light's
+// disk (angular radius asin(sin_a)); FACET_STRIPS strips of it, each
+// integrated in closed form up to the triangle's horizon
+// (rtcompare.gl.maths.facet_visibility is the same sum).
+#if FACET_STRIPS > 0
+// integral of max(0, alpha + beta v) over [v1, v2]
+float positive_linear(float alpha, float beta, float v1, float v2) {
+    if (beta == 0.0) return max(alpha, 0.0) * (v2 - v1);
+    float v0 = -alpha / beta;
+    float lo = beta > 0.0 ? max(v1, v0) : v1;
+    float hi = beta < 0.0 ? min(v2, v0) : v2;
+    return hi > lo ? alpha * (hi - lo) + 0.5 * beta * (hi * hi - lo * lo) : 0.0;
+}
+
+float facet_visibility(vec3 ns, vec3 n, vec3 l, float sin_a) {
+    float cg = dot(n, l);
+    if (cg >= sin_a) return 1.0;
+    if (cg <= -sin_a) return 0.0;
+    float cs = dot(ns, l);
+    vec3 e1 = normalize(abs(l.x) < 0.9 ? cross(l, vec3(1.0, 0.0, 0.0)) : cross(l, vec3(0.0, 1.0, 0.0)));
+    vec3 e2 = cross(l, e1);
+    float tan_a = sin_a * inversesqrt(max(1.0 - sin_a * sin_a, 1e-8));
+    vec2 g = tan_a * vec2(dot(n, e1), dot(n, e2));
+    float glen = max(length(g), 1e-12);
+    vec2 f = g / glen;                 // v: across the disk along the face normal
+    vec2 sg = tan_a * vec2(dot(ns, e1), dot(ns, e2));
+    float a_u = dot(sg, vec2(-f.y, f.x));
+    float b_v = dot(sg, f);
+    float t = -cg / glen;              // the triangle's horizon on v
+    float all_w = 0.0, lit_w = 0.0;
+    for (int k = 0; k < FACET_STRIPS; ++k) {
+        float th = PI * ((float(k) + 0.5) / float(FACET_STRIPS) - 0.5);
+        float u = sin(th), h = cos(th);
+        float alpha = cs + a_u * u;
+        all_w += h * positive_linear(alpha, b_v, -h, h);
+        lit_w += h * positive_linear(alpha, b_v, clamp(t, -h, h), h);
+    }
+    // No part above the smooth horizon: the sliver that is gets a whole
+    // answer (flat shading, cg = cs: lit).
+    return clamp(all_w > 0.0 ? lit_w / all_w : (cg >= cs ? 1.0 : 0.0), 0.0, 1.0);
+}
+#endif
+
+// facet_visibility() where the technique shadows at all (none shadows
+// nothing, not even the receiver's own triangle) and FACET_STRIPS > 0, else 1.
+// It is exact, not noise: the lighting pass keeps it out of the denoiser.
+float facet_shadow(vec3 ns, vec3 n, vec3 l, float sin_a) {
+#if TECHNIQUE != SHADOW_NONE && FACET_STRIPS > 0
+    return facet_visibility(ns, n, l, sin_a);
+#else
+    return 1.0;
+#endif
 }
 
 // Visibility of the light from a receiver at p with face normal n; sin_a is the

@@ -388,6 +388,83 @@ def blocker_search_kernel(kind: str, n: int) -> np.ndarray:
     return (k * np.linalg.norm(k, axis=1, keepdims=True)).astype(np.float32)
 
 
+def _positive_linear_integral(alpha, beta, v1, v2):
+    """∫ max(0, α + β v) dv over [v1, v2] (arrays broadcast)."""
+    safe = np.where(beta == 0.0, 1.0, beta)
+    v0 = -alpha / safe
+    lo = np.where(beta > 0.0, np.maximum(v1, v0), v1)
+    hi = np.where(beta < 0.0, np.minimum(v2, v0), v2)
+    lin = alpha * (hi - lo) + 0.5 * beta * (hi * hi - lo * lo)
+    flat = np.maximum(alpha, 0.0) * (v2 - v1)
+    return np.where(beta == 0.0, flat, np.where(hi > lo, lin, 0.0))
+
+
+def facet_visibility(shading_normal, face_normal, to_light, sin_a, strips: int = 8) -> np.ndarray:
+    """Share of a light's irradiance that reaches a receiver from above its own triangle's plane.
+
+    The irradiance is weighted by the smooth (interpolated) normal, as the
+    references weight it, while a shadow ray leaving below the flat triangle's
+    plane enters the surface: near the terminator of a tessellated curved
+    surface the triangle shadows its own pixel. ``facet_visibility()`` in
+    shaders/shadow_lookup.glsl computes the same integral.
+
+    Parameters
+    ----------
+    shading_normal, face_normal, to_light : (..., 3) float
+        Unit vectors, world space.
+    sin_a : float or (...) float
+        Sine of the light's angular radius.
+    strips : int
+        Strips of the light's disk, each integrated exactly across the
+        triangle's horizon.
+
+    Returns
+    -------
+    (...) float64 in [0, 1]
+        1 where the light is wholly above the triangle's plane, 0 where it is
+        wholly below, else ∫ max(0, nₛ·d)·[n_f·d > 0] / ∫ max(0, nₛ·d) over
+        the light's disk, d = l + tan(a)·(u ê + v f̂) with f̂ along the face
+        normal's part across the disk.
+
+    Notes
+    -----
+    Both cosines are linear on the disk. Along each strip (fixed u) the
+    integral is closed-form, up to the triangle's horizon v = −n_f·l / |g|;
+    the strips are placed at u = sin θ for θ evenly spaced in (−π/2, π/2), so
+    that the sum over u is a smooth midpoint rule. A flat-shaded receiver
+    (nₛ = n_f) is exactly 1: both integrals stop at the same v.
+    """
+    ns = np.asarray(shading_normal, dtype=np.float64)
+    nf = np.asarray(face_normal, dtype=np.float64)
+    l = np.asarray(to_light, dtype=np.float64)
+    sa = np.asarray(sin_a, dtype=np.float64)
+    ref = np.where(np.abs(l[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    e1 = np.cross(l, ref)
+    e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
+    e2 = np.cross(l, e1)
+    tan_a = sa / np.sqrt(np.maximum(1.0 - sa * sa, 1e-8))
+    dot = lambda a, b: np.sum(a * b, axis=-1)
+    cg, cs = dot(nf, l), dot(ns, l)
+    gx, gy = tan_a * dot(nf, e1), tan_a * dot(nf, e2)
+    glen = np.maximum(np.hypot(gx, gy), 1e-12)
+    fx, fy = gx / glen, gy / glen  # f: across the disk along the face normal
+    sx, sy = tan_a * dot(ns, e1), tan_a * dot(ns, e2)
+    a_u = sx * -fy + sy * fx  # the smooth cosine's slope along u (perpendicular to f)
+    b_v = sx * fx + sy * fy   # ... and along v (f)
+    t = -cg / glen            # the triangle's horizon on v
+    all_w = np.zeros(np.broadcast(cg, cs).shape)
+    lit_w = np.zeros_like(all_w)
+    for k in range(strips):
+        th = -0.5 * math.pi + (k + 0.5) * math.pi / strips
+        u, h = math.sin(th), math.cos(th)
+        alpha = cs + a_u * u
+        all_w = all_w + h * _positive_linear_integral(alpha, b_v, -h, h)
+        lit_w = lit_w + h * _positive_linear_integral(alpha, b_v, np.clip(t, -h, h), h)
+    # no part above the smooth horizon: a whole answer for the sliver that is
+    frac = np.where(all_w > 0.0, lit_w / np.where(all_w > 0.0, all_w, 1.0), (cg >= cs).astype(np.float64))
+    return np.clip(np.where(cg >= sa, 1.0, np.where(cg <= -sa, 0.0, frac)), 0.0, 1.0)
+
+
 def widened_alpha(roughness, angular_radius, *, roughness_floor: float = 0.02):
     """GGX-style α = roughness² widened by half a light's angular radius, capped at 1.
 

@@ -363,9 +363,10 @@ class Renderer:
         f["l_shading"] = ctx.texture((w, h), 4, dtype="f4")
         f["l_direct"] = ctx.texture((w, h), 4, dtype="f4")
         f["fbo_l"] = ctx.framebuffer([f["l_shading"], f["l_direct"]])
-        # one light at a time, for the shadow denoiser: (radiance, w) and (V, depth)
+        # one light at a time, for the shadow denoiser: (radiance, w) and (V, ±depth, facet term)
         f["ls_light"] = ctx.texture((w, h), 4, dtype="f4")
-        for n in ("ls_vis", "ls_vis_tmp", "ls_vis_blur"):
+        f["ls_vis"] = ctx.texture((w, h), 4, dtype="f4")
+        for n in ("ls_vis_tmp", "ls_vis_blur"):
             f[n] = ctx.texture((w, h), 2, dtype="f4")
         f["fbo_ls"] = ctx.framebuffer([f["ls_light"], f["ls_vis"]])
         f["fbo_ls_vis_tmp"] = ctx.framebuffer([f["ls_vis_tmp"]])

@@ -95,6 +95,7 @@ def accumulate(r, w: int, h: int) -> None:
     prog = r.programs.get("light_accumulate.glsl")
     prog.bind_sampler("u_light", f["ls_light"], 0)
     prog.bind_sampler("u_visibility", f["ls_vis_blur"], 1)
+    prog.bind_sampler("u_facet", f["ls_vis"], 2)
     r._fullscreen(prog)
     ctx.disable(moderngl.BLEND)
 
@@ -143,6 +144,7 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         SPLIT=int(split),
         FACE_TAPS=int(FACE_TAPS),
         BLOCKER_GATHER=int(BLOCKER_GATHER),
+        FACET_STRIPS=sh.facet_strips,
     )
     r._set_camera(prog, r._cam_uniforms)
     for unit, name in enumerate(("depth", "normal", "kd", "f0", "vnormal")):
