@@ -269,11 +269,15 @@ class AOSettings:
         grid's AO bleed across creases (crevices ssao_blur 0.9631 vs 0.9644).
     gtao_slices : int
         GTAO: screen-space slice directions per pixel (each searched both ways).
+        3 (with 12 steps): a quarter fewer samples than 4, every score within
+        0.002 SSIM and 0.15 dB of 4 slices' and above its thresholds (fewer
+        samples fell under them in PSNR: 3 × 9 by up to 1.4 dB on
+        contact_shadows, 4 × 10 by 0.6 dB).
     gtao_steps : int
         GTAO: depth-buffer samples per side of a slice, out to ``radius``.
-        12 at ``gtao_downsample`` 2 (3/8 of the samples per pixel of 8 at
-        full size): with two layers material_grid scored 0.9620 SSIM (16:
-        0.9632, 8: 0.9597) and distant_sun 37.5 dB PSNR (8: 37.1).
+        12 at ``gtao_downsample`` 2: with two layers material_grid scored
+        0.9620 SSIM (16: 0.9632, 8: 0.9597) and distant_sun 37.5 dB PSNR
+        (8: 37.1).
     gtao_downsample : {1, 2}
         GTAO: pixels per AO texel along each axis. 2 computes GTAO once per
         2x2 block (a quarter of the cost), blurs it at that size and brings it
@@ -294,8 +298,8 @@ class AOSettings:
     gtao_layers : {1, 2}
         GTAO: depth layers an occluder sample knows. 1: the visible surface
         and the nearest back surface behind it (its thickness). 2: also the
-        nearest camera-facing surface behind that back surface (one more
-        geometry pass), taken ``effective_thickness`` deep, so that what a
+        nearest camera-facing surface behind that back surface (found in the
+        same geometry pass), taken ``effective_thickness`` deep, so that what a
         sphere or a panel hides (the ground under it) still occludes:
         material_grid 0.945 → 0.963 SSIM, McUsd 0.963 → 0.968, crevices
         0.970 → 0.975 (distant_sun 0.9906 → 0.9888).
@@ -310,7 +314,7 @@ class AOSettings:
     blur_radius: int = 2
     blur_depth_sigma: float = 0.03
     noise_size: int = 3
-    gtao_slices: int = 4
+    gtao_slices: int = 3
     gtao_steps: int = 12
     gtao_downsample: int = 2
     gtao_layers: int = 2

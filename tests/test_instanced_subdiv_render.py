@@ -105,10 +105,11 @@ def test_instanced_gl_matches_the_baked_scene(tmp_path):
         assert np.abs(a[name] - b[name]).max() < 2e-3, name
     # GTAO: instanced and baked copies give the same AO, and its back-depth pass (thickness of
     # each occluder) sees the copies: it once drew every copy at the prototype's place, leaving
-    # no back surface at all here (0 pixels against 72).
+    # no back surface at all here (0 pixels against 72; at full size, ao.gtao_downsample = 1,
+    # where the pass draws every pixel).
     from rtcompare.gl import Renderer
 
-    gtao = settings.replace(**{"ao.technique": "gtao"})
+    gtao = settings.replace(**{"ao.technique": "gtao", "ao.gtao_downsample": 1})
     ga = render_gl(scene, gtao, SIZE, SIZE).aovs["ao"]
     gb = render_gl(baked(scene), gtao, SIZE, SIZE).aovs["ao"]
     assert np.abs(ga - gb).max() < 2e-2 and np.abs(ga - gb).mean() < 1e-3
@@ -116,7 +117,8 @@ def test_instanced_gl_matches_the_baked_scene(tmp_path):
     def back_depth(s):
         with Renderer(s) as r:
             r.render(gtao, SIZE, SIZE)
-            return np.frombuffer(r._frame["back_depth"].read(), np.float32).copy()
+            inv = np.frombuffer(r._frame["back_depth"].read(), np.float32).reshape(-1, 2)[:, 0]
+            return np.where(inv > 0, 1.0 / np.where(inv > 0, inv, 1.0), 0.0)  # view depth, 0 = none
 
     ba, bb = back_depth(scene), back_depth(baked(scene))
     assert (bb > 0).sum() > 0 and (ba > 0).sum() == (bb > 0).sum() and np.abs(ba - bb).max() < 1e-4

@@ -374,9 +374,6 @@ class Renderer:
         for n in ("ao_raw", "ao_tmp", "ao_blur"):
             f[n] = ctx.texture((w, h), 2, dtype="f4")  # (AO, view depth)
             f["fbo_" + n] = ctx.framebuffer([f[n]])
-        f["back_depth"] = ctx.texture((w, h), 1, dtype="f4")
-        f["back_zbuffer"] = ctx.depth_renderbuffer((w, h))
-        f["fbo_back"] = ctx.framebuffer([f["back_depth"]], f["back_zbuffer"])
         f["ao_depth"] = ctx.texture((w, h), 2, dtype="f4")  # (view depth, thickness) for GTAO
         f["fbo_ao_depth"] = ctx.framebuffer([f["ao_depth"]])
         f["color"] = ctx.texture((w, h), 4, dtype="f4")

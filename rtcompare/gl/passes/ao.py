@@ -1,9 +1,10 @@
 """The ambient-occlusion passes (``shaders/back_depth.glsl``, ``ao_depth.glsl``, ``ssao.glsl``, ``gtao.glsl``, ``ao_blur.glsl``).
 
 ``back_depth`` (GTAO only) reads the uploaded vertex groups and ``g_depth``, writes
-``back_depth`` (the nearest back-facing surface behind each pixel) and, at
-``ao.gtao_layers = 2``, ``back2_depth`` (the nearest camera-facing surface behind
-that), then packs them with ``g_depth`` / ``g_vnormal`` into ``ao_depth3`` =
+``back_depth`` in one geometry pass: the nearest back-facing surface behind each
+pixel and the nearest camera-facing one (the second layer, used at
+``ao.gtao_layers = 2``), on the AO grid (``back_depth_h`` at half size), then packs them with
+``g_depth`` / ``g_vnormal`` into ``ao_depth3`` (or ``ao_depth_h``) =
 (view depth, occluder thickness, second-layer depth).
 ``ssao`` reads ``g_depth``, ``g_vnormal``, the noise tile (and ``ao_depth`` for
 GTAO) and writes ``ao_raw`` = (AO, view depth): cosine-weighted hemisphere
@@ -71,20 +72,47 @@ def _half_targets(r, w: int, h: int) -> None:
 
 
 def _layer_targets(r, w: int, h: int) -> None:
-    """Create the full-size second-layer targets (``back2_depth``, ``ao_depth3``) in the renderer's frame on first use."""
+    """Create the full-size packed target ``ao_depth3`` in the renderer's frame on first use."""
     import moderngl
 
     f = r._frame
     if "ao_depth3" in f:
         return
-    for n, comps in (("back2_depth", 1), ("ao_depth3", 3)):
-        tex = r.ctx.texture((w, h), comps, dtype="f4")
-        tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        tex.repeat_x = tex.repeat_y = False
-        f[n] = tex
-    f["back2_zbuffer"] = r.ctx.depth_renderbuffer((w, h))
-    f["fbo_back2"] = r.ctx.framebuffer([f["back2_depth"]], f["back2_zbuffer"])
-    f["fbo_ao_depth3"] = r.ctx.framebuffer([f["ao_depth3"]])
+    tex = r.ctx.texture((w, h), 3, dtype="f4")
+    tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+    tex.repeat_x = tex.repeat_y = False
+    f["ao_depth3"] = tex
+    f["fbo_ao_depth3"] = r.ctx.framebuffer([tex])
+
+
+def _back_targets(r, size: tuple[int, int], suffix: str) -> None:
+    """Create the back-surface target ``back_depth<suffix>`` of ``size`` on first use."""
+    import moderngl
+
+    f = r._frame
+    if "fbo_back" + suffix in f:
+        return
+    tex = r.ctx.texture(size, 2, dtype="f4")
+    tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+    tex.repeat_x = tex.repeat_y = False
+    f["back_depth" + suffix] = tex
+    f["fbo_back" + suffix] = r.ctx.framebuffer([tex])
+
+
+def half_grid_clip(w: int, h: int) -> np.ndarray:
+    """(4, 4) clip-space map that centres half-size texel a on full pixel 2a.
+
+    Rendered at ``_half_size`` with this in front of the view-projection,
+    texel a of a pass sees the scene point at the centre of full-resolution
+    pixel 2a, the pixel ``ao_depth.glsl`` packs for that texel; without it
+    the texel would see the 2x2 block's centre, half a pixel off.
+    """
+    m = np.eye(4)
+    for axis, (full, half) in enumerate(zip((w, h), _half_size(w, h))):
+        a = full / (2.0 * half)
+        m[axis, axis] = a
+        m[axis, 3] = a + 0.5 / half - 1.0
+    return m
 
 
 def _upsample(r, ao, src: str, dst: str, w: int, h: int) -> None:
@@ -101,59 +129,57 @@ def _upsample(r, ao, src: str, dst: str, w: int, h: int) -> None:
 
 
 def back_depth(r, ao, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tuple) -> None:
-    """GTAO's back-face depth and the packed (depth, thickness) target ``ao_depth``; ``ao`` is ``settings.ao``."""
+    """GTAO's back-face depth and the packed (depth, thickness) target ``ao_depth``; ``ao`` is ``settings.ao``.
+
+    The back surfaces are rendered on the AO grid: at ``gtao_downsample`` 2
+    only the pixel ``ao_depth.glsl`` packs per 2x2 block is ever read, so
+    they are drawn at half size (:func:`half_grid_clip`), a quarter of the
+    fragments.
+    """
     import moderngl
 
     ctx = r.ctx
     f = r._frame
-    fbo = f["fbo_back"]
+    scale = _scale(ao)
+    if scale == 2:
+        size, suffix = _half_size(w, h), "_h"
+        vp = half_grid_clip(w, h) @ np.asarray(view_proj, dtype=np.float64)
+    else:
+        size, suffix = (w, h), ""
+        vp = np.asarray(view_proj, dtype=np.float64)
+    _back_targets(r, size, suffix)
+    fbo = f["fbo_back" + suffix]
     fbo.use()
-    fbo.viewport = (0, 0, w, h)
-    fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-    ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-    # Meshes wind CCW around their geometric normal (the Scene
-    # contract): culling front faces leaves the back faces to
-    # the shader, which still tests the smooth normal.
+    fbo.viewport = (0, 0, *size)
+    fbo.clear(0.0, 0.0, 0.0, 0.0)
+    # One pass, both layers: no culling (the shader sorts the faces by
+    # winding and smooth normal), no depth test; MAX blending of 1 / depth
+    # keeps each channel's nearest surface.
+    ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
     ctx.front_face = "ccw"
-    ctx.cull_face = "front"
+    ctx.enable(moderngl.BLEND)
+    ctx.blend_func = moderngl.ONE, moderngl.ONE
+    ctx.blend_equation = moderngl.MAX
     for g in r._groups:
         # Instanced groups need the per-copy transforms in the vertex stage.
-        prog = r.programs.get("back_depth.glsl", INSTANCED=int(g.inst is not None))
-        prog.set("u_view_proj", view_proj)
+        prog = r.programs.get("back_depth.glsl", INSTANCED=int(g.inst is not None), FRONT_SCALE=scale)
+        prog.set("u_view_proj", vp)
         prog.set("u_view", view)
         prog["u_eye"] = eye
         prog.bind_sampler("g_depth", f["g_depth"], 0)
         r._draw(r._vao(g, prog), g, view_proj)
-    _layer_targets(r, w, h)
-    if ao.gtao_layers == 2:
-        # The second layer: the nearest camera-facing surface behind each
-        # pixel's back surface (what lies behind a sphere: the ground).
-        fbo = f["fbo_back2"]
-        fbo.use()
-        fbo.viewport = (0, 0, w, h)
-        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        ctx.cull_face = "back"
-        for g in r._groups:
-            prog = r.programs.get("back_depth.glsl", INSTANCED=int(g.inst is not None), LAYER=2)
-            prog.set("u_view_proj", view_proj)
-            prog.set("u_view", view)
-            prog["u_eye"] = eye
-            prog.bind_sampler("g_depth", f["back_depth"], 0)
-            r._draw(r._vao(g, prog), g, view_proj)
-    ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-    ctx.cull_face = "back"
-    scale = _scale(ao)
+    ctx.blend_equation = moderngl.FUNC_ADD
+    ctx.disable(moderngl.BLEND)
     if scale == 2:
         _half_targets(r, w, h)
-        fbo, size = f["fbo_ao_depth_h"], _half_size(w, h)
+        fbo, out = f["fbo_ao_depth_h"], _half_size(w, h)
     else:
-        fbo, size = f["fbo_ao_depth3"], (w, h)
+        _layer_targets(r, w, h)
+        fbo, out = f["fbo_ao_depth3"], (w, h)
     fbo.use()
-    fbo.viewport = (0, 0, *size)
+    fbo.viewport = (0, 0, *out)
     prog = r.programs.get("ao_depth.glsl", GTAO_SCALE=scale, LAYERS=ao.gtao_layers)
-    textures = [("g_depth", f["g_depth"]), ("g_vnormal", f["g_vnormal"]), ("g_back_depth", f["back_depth"])]
-    if ao.gtao_layers == 2:
-        textures.append(("g_back2_depth", f["back2_depth"]))
+    textures = [("g_depth", f["g_depth"]), ("g_vnormal", f["g_vnormal"]), ("g_back_depth", f["back_depth" + suffix])]
     for unit, (name, tex) in enumerate(textures):
         prog.bind_sampler(name, tex, unit)
     prog["u_thickness"] = ao.effective_thickness
