@@ -134,3 +134,20 @@ def test_second_layer_brings_material_grid_closer_to_its_reference(ctx):
     e1, e2 = np.abs(a1 - ref)[mask].mean(), np.abs(a2 - ref)[mask].mean()
     assert e2 < 0.8 * e1, f"mean |GTAO - reference|: one layer {e1:.4f}, two {e2:.4f}"
     assert (a2[mask] <= a1[mask] + 1e-6).all()
+
+
+@pytest.mark.parametrize("w,h", [(512, 512), (37, 20)])
+def test_half_grid_clip_puts_full_pixel_2a_at_the_centre_of_texel_a(w, h):
+    from rtcompare.gl.passes.ao import _half_size, half_grid_clip
+
+    m = half_grid_clip(w, h)
+    hw, hh = _half_size(w, h)
+    a = np.arange(hw)
+    b = np.arange(hh)
+    # NDC of full pixel 2a's centre, carried through the map, lands on texel a's centre
+    x = (2 * a + 0.5) / w * 2.0 - 1.0
+    y = (2 * b + 0.5) / h * 2.0 - 1.0
+    clip_x = m[0, 0] * x + m[0, 3]
+    clip_y = m[1, 1] * y + m[1, 3]
+    np.testing.assert_allclose((clip_x + 1.0) / 2.0 * hw, a + 0.5, atol=1e-9)
+    np.testing.assert_allclose((clip_y + 1.0) / 2.0 * hh, b + 0.5, atol=1e-9)
