@@ -136,7 +136,7 @@ SEARCH_SPACES: dict[tuple[str, str], tuple[Param, ...]] = {
         _c("shadows.resolution", 512, 1024, 2048),
     ),
     ("ao", "ssao"): (
-        _i("ao.samples", 8, 64, log=True),
+        _i("ao.raw_samples", 16, 192, log=True),
         _i("ao.steps", 1, 8),
         _f("ao.bias", 0.0, 0.05),
         _f("ao.thickness", 0.0, 1.0),

@@ -231,12 +231,17 @@ class AOSettings:
         then the same depth-aware blur as ``ssao_blur`` (``blur_radius``,
         ``blur_depth_sigma``) over its ``noise_size`` rotation tile.
     samples : int
-        Hemisphere kernel size: cosine-distributed ray directions per pixel.
-        48 by default at ``ssao_downsample`` 2 (3/8 of the ray marches of 32
-        at full size): against the references ``ssao_blur`` then scored at or
-        above the full-size 32 in SSIM on 7 of the 8 scenes (McUsd 0.9559 vs
-        0.9563, PSNR within 0.06 dB everywhere); raw ``ssao`` (one kernel for all
-        pixels) needs at least 32 to beat no AO on crevices and relief.
+        Hemisphere kernel size of ``ssao_blur``: cosine-distributed ray
+        directions per pixel. 48 by default at ``ssao_downsample`` 2 (3/8 of
+        the ray marches of 32 at full size): against the references
+        ``ssao_blur`` then scored at or above the full-size 32 in SSIM on 7 of
+        the 8 scenes (McUsd 0.9559 vs 0.9563, PSNR within 0.06 dB everywhere).
+    raw_samples : int
+        The same for raw ``ssao``, whose one kernel for all pixels leaves
+        shifted copies of each occluder's halo (banding) that no blur
+        removes, so it needs more directions. 96: above no AO in SSIM on
+        every scene (contact_shadows 0.9570 vs 0.9490; at 48, 0.9348; at 64,
+        0.9467), for about twice the ssao pass of 48.
     steps : int
         Depth-buffer tests along each direction's ray (up to ``radius``; the
         last at ``radius``). 3 by default: 2 left PSNR 3–6 dB lower against
@@ -307,6 +312,7 @@ class AOSettings:
 
     technique: str = "ssao_blur"
     samples: int = 48
+    raw_samples: int = 96
     steps: int = 3
     radius: float = 0.5
     bias: float = 0.01
@@ -329,6 +335,7 @@ class AOSettings:
     def validate(self, prefix: str = "ao") -> None:
         _check(self.technique in AO_TECHNIQUES, f"{prefix}.technique", f"must be one of {', '.join(AO_TECHNIQUES)} (got {self.technique!r})")
         _check(1 <= self.samples <= 512, f"{prefix}.samples", f"must be in [1, 512] (got {self.samples})")
+        _check(isinstance(self.raw_samples, int) and 1 <= self.raw_samples <= 512, f"{prefix}.raw_samples", f"must be an integer in [1, 512] (got {self.raw_samples})")
         _check(1 <= self.steps <= 64, f"{prefix}.steps", f"must be in [1, 64] (got {self.steps})")
         _check(self.radius > 0.0 and math.isfinite(self.radius), f"{prefix}.radius", f"must be a positive number of metres (got {self.radius})")
         _check(self.bias >= 0.0, f"{prefix}.bias", f"must be >= 0 (got {self.bias})")

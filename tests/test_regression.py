@@ -155,8 +155,8 @@ def test_more_pcss_filter_taps_never_lower_ssim_beyond_noise(session):
 @pytest.mark.parametrize("scene_name", ["crevices", "relief"])
 def test_ssao_more_samples_and_blur_help(session, scene_name):
     """64 SSAO samples score at least as well as 8; at 8 samples the blur beats raw SSAO."""
-    s8 = _score(session, scene_name, "ao", "ssao", RenderSettings().replace(**{"ao.samples": 8}))
-    s64 = _score(session, scene_name, "ao", "ssao", RenderSettings().replace(**{"ao.samples": 64}))
+    s8 = _score(session, scene_name, "ao", "ssao", RenderSettings().replace(**{"ao.raw_samples": 8}))
+    s64 = _score(session, scene_name, "ao", "ssao", RenderSettings().replace(**{"ao.raw_samples": 64}))
     b8 = _score(session, scene_name, "ao", "ssao_blur", RenderSettings().replace(**{"ao.samples": 8}))
     assert s64.ssim >= s8.ssim, f"{scene_name}: ssao 64 samples SSIM {s64.ssim:.4f} < 8 samples {s8.ssim:.4f}"
     assert b8.ssim > s8.ssim, f"{scene_name}: at 8 samples ssao_blur {b8.ssim:.4f} should beat ssao {s8.ssim:.4f}"

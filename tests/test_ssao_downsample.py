@@ -83,3 +83,19 @@ def test_half_size_follows_the_full_size_crease_curve(ctx):
 def test_ssao_downsample_is_validated():
     with pytest.raises(SettingsError, match="ao.ssao_downsample"):
         AOSettings(ssao_downsample=3).validate()
+
+
+def test_raw_ssao_uses_its_own_kernel_size():
+    # raw ssao marches ao.raw_samples directions, ssao_blur ao.samples
+    from gl_helpers import box
+
+    require_gl()
+    sc = scene([ground(4.0), box("/b", 0.6, (0.0, 0.3, 0.0))], [lambert()], [], camera((0.0, 2.0, 2.0), (0.0, 0.0, 0.0)))
+    with Renderer(sc) as r:
+        def ao(technique, **kw):
+            s = RenderSettings().replace(**{"ao.technique": technique, **kw})
+            return r.render(s, 64, 64, aovs=["ao"]).aovs["ao"]
+        assert not np.array_equal(ao("ssao", **{"ao.raw_samples": 8}), ao("ssao", **{"ao.raw_samples": 96}))
+        np.testing.assert_array_equal(ao("ssao", **{"ao.samples": 8}), ao("ssao", **{"ao.samples": 96}))
+        np.testing.assert_array_equal(ao("ssao_blur", **{"ao.raw_samples": 8}), ao("ssao_blur", **{"ao.raw_samples": 96}))
+        assert not np.array_equal(ao("ssao_blur", **{"ao.samples": 8}), ao("ssao_blur", **{"ao.samples": 96}))

@@ -197,8 +197,9 @@ def occlusion(r, ao, w: int, h: int, view: np.ndarray) -> None:
         prog = r.programs.get("gtao.glsl", GTAO_SLICES=ao.gtao_slices, GTAO_STEPS=ao.gtao_steps, GTAO_SCALE=scale, LAYERS=ao.gtao_layers)
         prog.bind_sampler("u_depth_thickness", f["ao_depth_h" if scale == 2 else "ao_depth3"], 3)
     else:
-        prog = r.programs.get("ssao.glsl", AO_SAMPLES=ao.samples, AO_STEPS=ao.steps, AO_SCALE=scale)
-        prog.set_array("u_kernel", r._kernel("hemisphere", ao.samples))
+        n = ao.raw_samples if ao.technique == "ssao" else ao.samples
+        prog = r.programs.get("ssao.glsl", AO_SAMPLES=n, AO_STEPS=ao.steps, AO_SCALE=scale)
+        prog.set_array("u_kernel", r._kernel("hemisphere", n))
     if scale == 2:
         fbo, size = f["fbo_ao_raw_h"], _half_size(w, h)
     else:
