@@ -76,6 +76,10 @@ class ShadowSettings:
         neighbouring texel's centre, meets the adjoining face).
     slope_bias : float
         Extra bias × tan(angle between normal and light), in texels.
+    max_slope : float
+        Cap on that tan in the cube/perspective taps of hard shadows and PCF
+        (PCSS has its own, ``pcss.max_slope``). 50: capped at 3 as PCSS is,
+        PCF lost up to 0.0025 SSIM (crevices) while gaining on relief.
     normal_offset : float
         Receiver offset along the normal, in texels, for hard shadows and PCF
         (PCSS has its own, ``pcss.normal_offset``). Each texel of it erases
@@ -122,6 +126,7 @@ class ShadowSettings:
     perspective_fov: float = 120.0
     depth_bias: float = 1.0
     slope_bias: float = 2.0
+    max_slope: float = 50.0
     normal_offset: float = 0.75
     denoise_radius: int = 2
     denoise_depth_sigma: float = 0.05
@@ -135,6 +140,7 @@ class ShadowSettings:
         _check(16 <= self.resolution <= 16384, f"{prefix}.resolution", f"must be in [16, 16384] (got {self.resolution})")
         _check(self.sphere_map in SPHERE_SHADOW_MAPS, f"{prefix}.sphere_map", f"must be one of {', '.join(SPHERE_SHADOW_MAPS)}")
         _check(0.0 < self.perspective_fov < 179.0, f"{prefix}.perspective_fov", "must be in (0, 179) degrees")
+        _check(self.max_slope > 0.0 and math.isfinite(self.max_slope), f"{prefix}.max_slope", f"must be a positive number (got {self.max_slope})")
         for k in ("depth_bias", "slope_bias", "normal_offset"):
             _check(getattr(self, k) >= 0.0, f"{prefix}.{k}", f"must be >= 0 (got {getattr(self, k)})")
         _check(isinstance(self.facet_strips, int) and 0 <= self.facet_strips <= 64, f"{prefix}.facet_strips", f"must be an integer in [0, 64] (got {self.facet_strips})")
@@ -193,6 +199,15 @@ class PCSSSettings:
         Half a texel: the 1° sun of distant_sun and McUsd casts penumbrae
         narrower than a texel, which a whole-texel floor blurred (hard shadows
         then beat PCSS there).
+    max_slope : float
+        PCSS's cap on the tan of the slope bias (``shadows.max_slope`` is hard
+        shadows' and PCF's). 3 (72°): under grazing light the uncapped bias
+        (tan 5.7 on relief's ripples, 11 texels) hid every shadow a ridge
+        casts on the next; at 3 relief's PCSS shadows scored 0.9428 SSIM /
+        25.4 dB (uncapped: 0.9303 / 21.3; cap 2: 0.9417, 6: 0.9330) and no
+        other scene moved by more than 0.0003, where a lower
+        ``shadows.slope_bias`` (0.5) gained on relief but lost 0.005 on
+        crevices.
     normal_offset : float
         PCSS's receiver offset along the normal, in texels (``shadows.normal_offset``
         is hard shadows' and PCF's). 0: PCSS's blocker search tests each texel's
@@ -208,6 +223,7 @@ class PCSSSettings:
     light_size_scale: float = 1.0
     max_radius: float = 64.0
     min_radius: float = 0.5
+    max_slope: float = 3.0
     normal_offset: float = 0.0
 
     def validate(self, prefix: str = "pcss") -> None:
@@ -216,6 +232,7 @@ class PCSSSettings:
         _check(self.light_size_scale > 0.0, f"{prefix}.light_size_scale", f"must be > 0 (got {self.light_size_scale})")
         _check(self.min_radius >= 0.0, f"{prefix}.min_radius", f"must be >= 0 (got {self.min_radius})")
         _check(self.max_radius > self.min_radius, f"{prefix}.max_radius", "must be > pcss.min_radius")
+        _check(self.max_slope > 0.0 and math.isfinite(self.max_slope), f"{prefix}.max_slope", f"must be a positive number (got {self.max_slope})")
         _check(self.normal_offset >= 0.0, f"{prefix}.normal_offset", f"must be >= 0 texels (got {self.normal_offset})")
 
 

@@ -20,7 +20,6 @@
 #default TECHNIQUE SHADOW_PCSS
 #default BLOCKER_TAPS 16
 #default FILTER_TAPS 32
-#default MAX_SLOPE 50.0
 // 0: every cube tap chooses its face (the general path tap_face() must agree with)
 #default FACE_TAPS 1
 // 1: the blocker search gathers 2x2 texels per tap (cube and ortho maps)
@@ -43,6 +42,7 @@ uniform float u_map_extent;    // ortho: side of the map, metres
 uniform float u_texel;         // tangent units (cube/perspective) or metres (ortho) per texel
 uniform float u_depth_bias;    // texels
 uniform float u_slope_bias;    // texels x tan(theta)
+uniform float u_max_slope;     // cap on that tan(theta) (shadows.max_slope)
 uniform float u_normal_offset; // texels
 uniform float u_light_size;    // PCSS: light radius, metres (cube/perspective) or tan(half angle) (ortho)
 uniform float u_search_near;   // PCSS: nearest geometry to the light, metres
@@ -179,7 +179,7 @@ vec2 plane_tap(Receiver r, float nd, float stored) {
     // receiver's own distance; one that meets it far away is capped.
     if (nd < -0.02) t = min(r.k / nd, 4.0 * r.dist);
     float c = max(-nd, 0.02);
-    float tan_theta = min(sqrt(max(1.0 - c * c, 0.0)) / c, MAX_SLOPE);
+    float tan_theta = min(sqrt(max(1.0 - c * c, 0.0)) / c, u_max_slope);
     float bias = u_texel * t * (u_depth_bias + u_slope_bias * tan_theta);
     // A ray that meets the receiver's plane from behind (the part of the
     // light it comes from is below the receiver's horizon): what it meets

@@ -104,3 +104,33 @@ def test_gathered_blocker_search_agrees_with_the_one_texel_search(ctx, monkeypat
     assert np.mean(a[umbra] == 0.0) > 0.97
     pen = ~lit & ~umbra
     assert np.abs(a[pen] - b[pen]).mean() < 0.1
+
+
+def test_pcss_slope_cap_keeps_a_low_ridges_shadow_under_grazing_light(ctx, monkeypatch):
+    # A 1.5 cm ridge on the ground, a sphere light 8° above the horizon: the
+    # ground 1-5 cm behind the ridge is in its umbra (the ridge hides every
+    # elevation up to 20° there). The slope bias at that incidence (tan 7)
+    # reaches past the ridge unless capped (pcss.max_slope).
+    import math
+
+    el = math.radians(8.0)
+    ridge = box("/ridge", 1.0, (0.0, 0.0075, 0.0), 0, sx=0.02, sy=0.015, sz=1.5)
+    light = SphereLight("/l", (-3.0 * math.cos(el), 3.0 * math.sin(el), 0.0), 0.1, (300.0, 300.0, 300.0))
+    sc = scene([ground(3.0, segments=4), ridge], [lambert()], [light], camera((0.1, 1.2, 0.0001), (0.1, 0.0, 0.0), fov=20.0))
+
+    def band(cap):
+        res = _visibility(sc, _settings("pcss", **{"pcss.max_slope": cap}), monkeypatch)
+        p = world_positions(sc.camera, res.aovs["depth"])
+        v = res.aovs["visibility"][:, :, 0]
+        m = (res.aovs["mask"][:, :, 0] > 0) & (np.abs(p[:, :, 1]) < 1e-3) & (np.abs(p[:, :, 2]) < 0.1)
+        near = m & (p[:, :, 0] > 0.02) & (p[:, :, 0] < 0.06)
+        far = m & (p[:, :, 0] > 0.2)
+        assert near.sum() > 300 and far.sum() > 1000
+        assert np.all(v[far] == 1.0), "the open ground beyond the shadow is lit"
+        return float(v[near].mean())
+
+    # measured: 0.605 capped at 3 (the default), 1.0 uncapped (the umbra is
+    # 0: the cap recovers part of it, not all)
+    capped, uncapped = band(3.0), band(50.0)
+    assert uncapped > 0.95
+    assert capped < 0.7, f"the ridge's umbra reads {capped:.3f}"

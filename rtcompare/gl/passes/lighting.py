@@ -194,6 +194,7 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         prog["u_texel"] = float(smap["texel"])
         prog["u_depth_bias"] = sh.depth_bias
         prog["u_slope_bias"] = sh.slope_bias
+        prog["u_max_slope"] = settings.pcss.max_slope if technique == "pcss" else sh.max_slope
         prog["u_normal_offset"] = settings.pcss.normal_offset if technique == "pcss" else sh.normal_offset
         prog["u_light_size"] = float(light_size)
         prog["u_search_near"] = float(smap["search_near"])
