@@ -62,6 +62,14 @@ class ShadowSettings:
         Shadow-map size in texels (per cube face for sphere lights). 1024 by
         default: six 2048² faces cost llvmpipe more than the whole 60 ms frame
         budget, and PCSS filters over the penumbra anyway.
+    distant_resolution : int
+        The same for the one orthographic map of a distant light. 1536: its
+        1° sun's penumbrae are narrower than a 1024 texel over the scene's
+        19 m, so the map's stair steps were most of the error (PCSS
+        distant_sun 0.9795 → 0.9893 SSIM, McUsd 0.9900 → 0.9940; 1280:
+        0.9855 / 0.9917, 1792: 0.9878 / 0.9941, 2048: 0.9853 / 0.9922), for
+        about 5 ms more per redraw at 512² (one map, where a sphere light
+        draws six faces).
     sphere_map : {"cube", "perspective"}
         Omnidirectional cube map, or one perspective map aimed at the scene's
         centre with ``perspective_fov``.
@@ -122,6 +130,7 @@ class ShadowSettings:
 
     technique: str = "pcss"
     resolution: int = 1024
+    distant_resolution: int = 1536
     sphere_map: str = "cube"
     perspective_fov: float = 120.0
     depth_bias: float = 1.0
@@ -138,6 +147,7 @@ class ShadowSettings:
     def validate(self, prefix: str = "shadows") -> None:
         _check(self.technique in SHADOW_TECHNIQUES, f"{prefix}.technique", f"must be one of {', '.join(SHADOW_TECHNIQUES)} (got {self.technique!r})")
         _check(16 <= self.resolution <= 16384, f"{prefix}.resolution", f"must be in [16, 16384] (got {self.resolution})")
+        _check(16 <= self.distant_resolution <= 16384, f"{prefix}.distant_resolution", f"must be in [16, 16384] (got {self.distant_resolution})")
         _check(self.sphere_map in SPHERE_SHADOW_MAPS, f"{prefix}.sphere_map", f"must be one of {', '.join(SPHERE_SHADOW_MAPS)}")
         _check(0.0 < self.perspective_fov < 179.0, f"{prefix}.perspective_fov", "must be in (0, 179) degrees")
         _check(self.max_slope > 0.0 and math.isfinite(self.max_slope), f"{prefix}.max_slope", f"must be a positive number (got {self.max_slope})")

@@ -33,6 +33,10 @@ def test_shadow_map_kind_key_and_light_radius():
     persp = s.replace(**{"shadows.sphere_map": "perspective"})
     assert shadow_maps.shadow_key(bulb, persp) == ("perspective", s.shadows.resolution, s.shadows.perspective_fov)
     assert shadow_maps.shadow_key(bulb, s)[2] is None
+    # a distant light's one map has its own size, a sphere light's cube faces the shared one
+    odd = s.replace(**{"shadows.distant_resolution": 640, "shadows.resolution": 512})
+    assert shadow_maps.shadow_key(sun, odd)[:2] == ("ortho", 640)
+    assert shadow_maps.shadow_key(bulb, odd)[:2] == ("cube", 512)
     assert shadow_maps.light_radius(bulb) == pytest.approx(0.1)
     assert shadow_maps.light_radius(sun) == 0.0
 

@@ -41,10 +41,15 @@ def map_kind(light, settings: RenderSettings) -> str:
     return "perspective" if settings.shadows.sphere_map == "perspective" else "cube"
 
 
+def map_resolution(kind: str, settings: RenderSettings) -> int:
+    """Texels per side of a map of ``kind``: ``shadows.distant_resolution`` for ortho maps, else ``shadows.resolution``."""
+    return settings.shadows.distant_resolution if kind == "ortho" else settings.shadows.resolution
+
+
 def shadow_key(light, settings: RenderSettings) -> tuple:
     """What a light's map contents depend on: (kind, resolution, field of view or None)."""
     kind = map_kind(light, settings)
-    return (kind, settings.shadows.resolution, settings.shadows.perspective_fov if kind == "perspective" else None)
+    return (kind, map_resolution(kind, settings), settings.shadows.perspective_fov if kind == "perspective" else None)
 
 
 def light_radius(light) -> float:
@@ -111,7 +116,7 @@ def _render_map(r, index: int, light, settings: RenderSettings) -> dict:
 
     ctx = r.ctx
     kind = map_kind(light, settings)
-    res = settings.shadows.resolution
+    res = map_resolution(kind, settings)
     sm = _ensure(r, index, kind, res)
     fbo = sm.fbo
     fbo.use()
