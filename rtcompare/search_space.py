@@ -123,6 +123,8 @@ SEARCH_SPACES: dict[tuple[str, str], tuple[Param, ...]] = {
         *_BIASES[:2],
         _f("pcss.normal_offset", 0.0, 4.0),  # shadows.normal_offset is hard's and pcf's
         _f("pcss.max_slope", 1.0, 50.0, log=True),  # shadows.max_slope likewise
+        _i("pcss.contact_rays", 0, 8),
+        _f("pcss.contact_length", 0.1, 2.0, log=True),
         *_DENOISE,
         _f("shadows.denoise_sharp_pixels", 0.0, 6.0),  # read by PCSS only
     ),

@@ -218,6 +218,28 @@ class PCSSSettings:
         other scene moved by more than 0.0003, where a lower
         ``shadows.slope_bias`` (0.5) gained on relief but lost 0.005 on
         crevices.
+    contact_rays : int
+        Screen-space contact shadows in PCSS's penumbrae (0 = off): rays from
+        the receiver to this many points of the light's disk, marched
+        ``contact_steps`` steps over ``contact_length`` metres through the
+        depth buffer; a step is blocked behind a visible surface and in front
+        of that surface's back (the GTAO back-depth pass, drawn once per frame
+        for both; ``contact_thickness`` where there is no back, at most
+        ``contact_length``), and the visibility is the lesser of the filter's
+        and the rays'. The shadow map holds only what the light sees: beside
+        the foot of a box or a board, the side that hides the light from the
+        receiver is not in it, the average blocker is the far rim, and the
+        filter's wide kernel reads the lit ground past the outline. Off by
+        default (they cost 11-16 ms of lighting plus the back-depth pass per
+        512² frame); the ``pcss_contact`` technique row turns on 4 (× 8
+        steps over 0.7 m): box_on_plane 0.9759 → 0.9804 SSIM, material_grid
+        0.9762 → 0.9850, contact_shadows 0.9660 → 0.9712, no scene lower by
+        more than 0.0001 (McUsd). Marching every lit pixel, not only the
+        penumbrae, scored lower (false occlusion on grazed faces) for 5× the
+        lighting time; 8 rays × 12 steps scored the same.
+    contact_steps : int
+    contact_length : float, metres
+    contact_thickness : float, metres
     normal_offset : float
         PCSS's receiver offset along the normal, in texels (``shadows.normal_offset``
         is hard shadows' and PCF's). 0: PCSS's blocker search tests each texel's
@@ -234,6 +256,10 @@ class PCSSSettings:
     max_radius: float = 64.0
     min_radius: float = 0.5
     max_slope: float = 3.0
+    contact_rays: int = 0
+    contact_steps: int = 8
+    contact_length: float = 0.7
+    contact_thickness: float = 0.03
     normal_offset: float = 0.0
 
     def validate(self, prefix: str = "pcss") -> None:
@@ -243,6 +269,10 @@ class PCSSSettings:
         _check(self.min_radius >= 0.0, f"{prefix}.min_radius", f"must be >= 0 (got {self.min_radius})")
         _check(self.max_radius > self.min_radius, f"{prefix}.max_radius", "must be > pcss.min_radius")
         _check(self.max_slope > 0.0 and math.isfinite(self.max_slope), f"{prefix}.max_slope", f"must be a positive number (got {self.max_slope})")
+        _check(isinstance(self.contact_rays, int) and 0 <= self.contact_rays <= 64, f"{prefix}.contact_rays", f"must be an integer in [0, 64] (got {self.contact_rays})")
+        _check(isinstance(self.contact_steps, int) and 1 <= self.contact_steps <= 64, f"{prefix}.contact_steps", f"must be an integer in [1, 64] (got {self.contact_steps})")
+        _check(self.contact_length > 0.0 and math.isfinite(self.contact_length), f"{prefix}.contact_length", f"must be a positive number of metres (got {self.contact_length})")
+        _check(self.contact_thickness > 0.0 and math.isfinite(self.contact_thickness), f"{prefix}.contact_thickness", f"must be a positive number of metres (got {self.contact_thickness})")
         _check(self.normal_offset >= 0.0, f"{prefix}.normal_offset", f"must be >= 0 texels (got {self.normal_offset})")
 
 

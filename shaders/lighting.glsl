@@ -9,6 +9,9 @@
 // Units (DESIGN.md, "Radiometry"): sphere light I = L pi r^2 and E = I cos / d^2
 // (cos smoothed across the horizon while the light's disk straddles it);
 // disk/rect lights as points of intensity L A cos(theta_light); distant light E cos.
+// V = shadow_visibility() (the shadow map), the lesser of it and
+// contact_visibility() (screen-space rays, PCSS penumbrae only), times
+// facet_shadow() (the receiver's own triangle).
 // BRDF (SHADING_MODEL): blinn_phong: kd / pi + F (n + 8) / (8 pi) (N.H)^n, n from
 // roughness (maths.blinn_phong_exponent); ggx: Burley's diffuse + Cook-Torrance
 // F D G / (4 N.L N.V) with the GGX D and separable Smith G (maths.ggx_* ; the
@@ -19,6 +22,10 @@
 #default LIGHT_KIND LIGHT_SPHERE
 #default FRESNEL 1
 #default SHADING_MODEL SHADING_BLINN_PHONG
+// PCSS only: rays to CONTACT_RAYS points of the light's disk marched
+// CONTACT_STEPS steps through the depth buffer (pcss.contact_*); 0 = off.
+#default CONTACT_RAYS 0
+#default CONTACT_STEPS 8
 // SPLIT 1: write (radiance, w) and (V, ±view depth) unblended, so that V can be
 // denoised (ao_blur.glsl; depth < 0: V is exact, leave it) before
 // light_accumulate.glsl adds the light in.
@@ -53,6 +60,73 @@ float horizon_cos(float c, float s) {
     if (c <= -s) return 0.0;
     return (c + s) * (c + s) / (4.0 * s);
 }
+
+#if CONTACT_RAYS > 0
+uniform mat4 u_view_from_world;
+uniform float u_contact_length;     // metres marched towards the light
+uniform float u_contact_thickness;  // how far behind the depth buffer counts as solid, metres
+uniform vec2 u_contact_taps[CONTACT_RAYS];  // points of the unit disk (maths.vogel_disk)
+uniform sampler2D g_back;           // half-size (1 / back depth, 1 / second layer), back_depth.glsl
+
+// Screen-space contact shadow: the share of CONTACT_RAYS rays from p towards
+// the light's disk (angular radius asin(sin_a)) that pass behind a visible
+// surface (by less than u_contact_thickness) within u_contact_length. It
+// sees what the shadow map cannot: an occluder hidden from the light (the
+// shadowed side of a box beside the receiver, the far slope of a ridge).
+float contact_visibility(vec3 p, vec3 fn, vec3 l, float sin_a, vec2 px) {
+    vec3 e1 = normalize(abs(l.x) < 0.9 ? cross(l, vec3(1.0, 0.0, 0.0)) : cross(l, vec3(0.0, 1.0, 0.0)));
+    vec3 e2 = cross(l, e1);
+    float tan_a = sin_a * inversesqrt(max(1.0 - sin_a * sin_a, 1e-8));
+    float a = 6.28318530718 * ign(px + 17.0);
+    float c = cos(a), sn = sin(a);
+    float jitter = ign(px.yx + 5.0);
+    vec3 pv = (u_view_from_world * vec4(p, 1.0)).xyz;
+    mat3 rot = mat3(u_view_from_world);
+    vec3 nv = rot * fn;
+    float plane_k = dot(nv, pv);
+    vec2 half_size = 0.5 * u_frame_size;
+    float pixel = 2.0 / (u_proj_scale.y * u_frame_size.y);  // pixel size per unit depth
+    float blocked = 0.0;
+    for (int k = 0; k < CONTACT_RAYS; ++k) {
+        vec2 o = mat2(c, sn, -sn, c) * u_contact_taps[k];
+        vec3 d = normalize(l + tan_a * (o.x * e1 + o.y * e2));
+        if (dot(d, fn) <= 0.0) continue;  // below the triangle: facet_visibility()'s part
+        vec3 dv = rot * d;
+        // start a pixel's width off the surface, along the ray
+        vec3 origin = pv + dv * (2.0 * pixel * -pv.z);
+        for (int j = 0; j < CONTACT_STEPS; ++j) {
+            float t = u_contact_length * (float(j) + jitter) / float(CONTACT_STEPS);
+            vec3 q = origin + dv * t;
+            if (q.z >= 0.0) break;
+            vec2 frag = (q.xy * u_proj_scale / -q.z + 1.0) * half_size;
+            if (any(lessThan(frag, vec2(0.0))) || any(greaterThanEqual(frag, u_frame_size))) break;
+            ivec2 tq = ivec2(frag);
+            float zq = texelFetch(g_depth, tq, 0).r;
+            if (zq <= 0.0) continue;
+            // The receiver's own plane, met along that pixel's view ray, is
+            // no occluder (its depth there can differ from the ray point's
+            // by much more than a pixel's footprint on a grazed face).
+            vec3 ray = view_position(vec2(tq) + 0.5, 1.0);
+            float rn = dot(nv, ray);
+            if (abs(rn) > 1e-6 && abs(zq - plane_k / rn) < 4.0 * pixel * zq) continue;
+            float behind = -q.z - zq;
+            // Solid from the visible surface to its back (a pole is thin, a
+            // box deep); u_contact_thickness where no back was found. A
+            // pixel's depth step on a grazed surface is no occluder.
+            float ib = texelFetch(g_back, ivec2(frag) / 2, 0).r;
+            float zb = ib > 0.0 ? 1.0 / ib : 0.0;
+            // (at most the ray's length: a back found much deeper belongs to
+            // something else, e.g. a solid whose back faces are wound the
+            // wrong way)
+            float depth_solid = zb > zq ? min(zb - zq, u_contact_length) : u_contact_thickness;
+            // an alpha-tested sheet (a leaf) is thin whatever lies behind it
+            if (depth_solid > u_contact_thickness && behind > u_contact_thickness && texelFetch(g_vnormal, tq, 0).w > 0.5) depth_solid = u_contact_thickness;
+            if (behind > 2.0 * pixel * zq && behind < depth_solid) { blocked += 1.0; break; }
+        }
+    }
+    return 1.0 - blocked / float(CONTACT_RAYS);
+}
+#endif
 
 layout(location = 0) out vec4 o_shading;
 layout(location = 1) out vec4 o_direct;
@@ -149,6 +223,13 @@ void main() {
     bool noisy;
     float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy, 2.0 * depth / (u_proj_scale.y * u_frame_size.y), noisy);
     float facet = facet_shadow(nv, fn, l, sin_a);
+#if CONTACT_RAYS > 0
+    // only in PCSS's penumbrae: where its planar-blocker estimate is least sure
+    if (vis > 0.0 && vis < 1.0) {
+        float vc = contact_visibility(p, fn, l, sin_a, gl_FragCoord.xy);
+        if (vc < vis) { vis = vc; noisy = true; }
+    }
+#endif
 #if SPLIT
     o_shading = vec4(radiance, w);
     // The depth's sign tells the denoiser which values to leave alone; the

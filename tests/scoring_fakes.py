@@ -7,7 +7,7 @@ GLResult`` (``aovs``, ``timings``, ``warnings``) and the store has
 aov=)``. The pictures are analytic, so that the right ordering of techniques is
 known: the "truth" has a contact-hardening soft shadow (penumbra widening with
 distance from a contact line) and a smooth occlusion field; the fake GL
-techniques approximate them increasingly well (none < hard < pcf < pcss,
+techniques approximate them increasingly well (none < hard < pcf < pcss < pcss_contact,
 none < ssao < ssao_blur < gtao, blinn_phong < ggx).
 """
 
@@ -64,6 +64,9 @@ def visibility(h: int, w: int, technique: str = "truth") -> np.ndarray:
         vis = _smoothstep(0.5 - width / 2, 0.5 + width / 2, u)
     elif technique == "pcss":
         width = width_true * 1.1  # slightly overestimated penumbra
+        vis = _smoothstep(0.5 - width / 2, 0.5 + width / 2, u)
+    elif technique == "pcss_contact":
+        width = width_true * 1.04  # its contact rays trim the overestimate
         vis = _smoothstep(0.5 - width / 2, 0.5 + width / 2, u)
     else:
         vis = _smoothstep(0.5 - width_true / 2, 0.5 + width_true / 2, u)
@@ -182,7 +185,10 @@ class FakeRenderer:
         assert self.open, "render() outside the context manager"
         self.renders.append(settings.digest())
         h, w = height, width
-        vis = visibility(h, w, settings.shadows.technique)
+        technique = settings.shadows.technique
+        if technique == "pcss" and settings.pcss.contact_rays > 0:
+            technique = "pcss_contact"
+        vis = visibility(h, w, technique)
         ao = ambient_occlusion(h, w, settings.ao.technique, seed=1)
         sh = shading(h, w, 0.98 if settings.shading.model == "ggx" else 0.95)  # ggx nearer the truth
         direct = sh * vis
@@ -203,3 +209,16 @@ class FakeRenderer:
             "mask": geometry_mask(h, w),
         }
         return FakeGLResult(aovs, {"gbuffer": 1.0, "shadow": 2.0, "lighting": 1.5, "ssao": 0.7, "total": 5.2}, self.warnings)
+
+
+def _counts() -> tuple[int, int]:
+    from rtcompare.effects import EFFECTS
+    from rtcompare.scoring import plan
+    from rtcompare.settings import RenderSettings
+
+    pairs = [(e, t) for e in EFFECTS for t in e.techniques]
+    return len(pairs), len({j.digest for j in plan(pairs, RenderSettings())})
+
+
+#: (effect, technique) pairs a scene is scored on, and the distinct settings they render with
+PAIRS_PER_SCENE, RENDERS_PER_SCENE = _counts()

@@ -42,7 +42,7 @@ def test_synthetic_report_in_chromium(synthetic_report, tmp_path):
     _assert_page_ok(index, min_images=5)  # one bar chart per effect
     assert index.title.startswith("rtcompare report")
     scene = check_page(out / "scenes" / "alpha.html", screenshot=tmp_path / "alpha.png")
-    _assert_page_ok(scene, min_images=4 * 25)
+    _assert_page_ok(scene, min_images=4 * F.PAIRS_PER_SCENE)
     for shot in (index.screenshot, scene.screenshot):
         with Image.open(shot) as im:
             assert im.width == 1600 and im.height > 1000
@@ -150,11 +150,11 @@ def test_real_report_one_scene_in_chromium(tmp_path):
         pytest.fail(f"committed references for {name} are not ok: {missing} (rtcompare references build {name})")
     out = tmp_path / "real"
     data = build_report([name], out, progress=False)
-    assert len(data.scores) == 25
+    assert len(data.scores) == F.PAIRS_PER_SCENE
     index = check_page(out / "index.html", screenshot=tmp_path / "real-index.png")
     _assert_page_ok(index, min_images=5)
     page = check_page(out / "scenes" / f"{name}.html", screenshot=tmp_path / "real-scene.png")
-    _assert_page_ok(page, min_images=4 * 25)
+    _assert_page_ok(page, min_images=4 * F.PAIRS_PER_SCENE)
     from rtcompare.report.viewer_check import check_viewer
 
     viewer = check_viewer(out / "scenes" / f"{name}.html")

@@ -22,11 +22,18 @@ def test_table_matches_design():
 
 def test_techniques_per_effect():
     names = {e.name: e.technique_names for e in EFFECTS}
-    assert names["shadows"] == ("none", "hard", "pcf", "pcss")
+    assert names["shadows"] == ("none", "hard", "pcf", "pcss", "pcss_contact")
     assert names["ao"] == ("none", "ssao", "ssao_blur", "gtao")
-    assert names["direct"] == ("default", "none", "hard", "pcf", "pcss", "blinn_phong", "ggx")
-    assert names["full"] == ("default", "none", "hard", "pcf", "pcss", "blinn_phong", "ggx")
+    assert names["direct"] == ("default", "none", "hard", "pcf", "pcss", "pcss_contact", "blinn_phong", "ggx")
+    assert names["full"] == ("default", "none", "hard", "pcf", "pcss", "pcss_contact", "blinn_phong", "ggx")
     assert names["shading"] == ("default", "blinn_phong", "ggx")
+
+
+def test_pcss_contact_is_pcss_with_its_contact_rays():
+    profile = RenderSettings().replace(**{"shadows.technique": "hard", "pcss.filter_taps": 8})
+    s = get_effect("shadows").settings_for("pcss_contact", profile)
+    assert s.shadows.technique == "pcss" and s.pcss.contact_rays > 0 and s.pcss.filter_taps == 8
+    assert get_effect("shadows").settings_for("pcss", profile).pcss.contact_rays == 0  # plain PCSS marches none
 
 
 def test_technique_settings_change_only_their_key():

@@ -55,7 +55,7 @@ def test_one_renderer_per_scene_each_settings_rendered_once(report):
     _, data, renderers = report
     assert [r.scene.name for r in renderers] == ["alpha", "b&<c>"]  # not the skipped one
     for r in renderers:
-        assert len(r.renders) == 8 == len(set(r.renders))
+        assert len(r.renders) == F.RENDERS_PER_SCENE == len(set(r.renders))
         assert not r.open
 
 
@@ -80,9 +80,9 @@ def test_scene_page_images(report):
     html = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
     srcs = _img_srcs(html)
     # per scored technique: GL, reference, error map, SSIM map (+ 2 colour bars per effect),
-    # and a ꟻLIP map for each technique of the display-space effects (3 + 7 + 7)
-    assert len([s for s in srcs if "colorbar" not in s]) == 4 * 25 + 17
-    assert len([s for s in srcs if "/flip_" in s]) == 17
+    # and a ꟻLIP map for each technique of the display-space effects (3 + 8 + 8)
+    assert len([s for s in srcs if "colorbar" not in s]) == 4 * F.PAIRS_PER_SCENE + 2 * F.RENDERS_PER_SCENE + 1
+    assert len([s for s in srcs if "/flip_" in s]) == 19
     assert not any("/flip_shadows" in s or "/flip_ao" in s for s in srcs)
     with Image.open((out / "scenes" / next(s for s in srcs if "colorbar" not in s)).resolve()) as im:
         assert im.size == (SIZE, SIZE)
@@ -108,7 +108,7 @@ def test_best_technique_marked(report):
     out, data, _ = report
     sc = data.scenes[0]
     shadows = next(s for s in sc.effects if s.effect.name == "shadows")
-    assert [r.technique for r in shadows.rows if r.best] == ["pcss"]
+    assert [r.technique for r in shadows.rows if r.best] == ["pcss_contact"]
     ao = next(s for s in sc.effects if s.effect.name == "ao")
     assert [r.technique for r in ao.rows if r.best] == ["gtao"]
     shading = next(s for s in sc.effects if s.effect.name == "shading")
@@ -148,7 +148,7 @@ def test_report_json(report):
     out, data, _ = report
     d = json.loads((out / "report.json").read_text(encoding="utf-8"))
     assert d["format"] == "rtcompare-report/1"
-    assert len(d["scores"]) == 2 * 25
+    assert len(d["scores"]) == 2 * F.PAIRS_PER_SCENE
     s = next(x for x in d["scores"] if x["scene"] == "alpha" and x["effect"] == "shadows" and x["technique"] == "pcss")
     assert set(s) >= {"ssim", "psnr", "floor_ssim", "floor_psnr", "settings_digest", "gl_timings_ms", "reference_cost"}
     assert s["floor_psnr"] == 48.0 and s["gl_timings_ms"]["total"] == pytest.approx(5.2)
@@ -156,14 +156,14 @@ def test_report_json(report):
     ghost = next(x for x in d["scenes"] if x["name"] == "ghost")
     assert "missing" in ghost["skipped"]
     alpha = next(x for x in d["scenes"] if x["name"] == "alpha")
-    assert len(alpha["renders"]) == 8 and alpha["references"][0]["cost"]["spp"] == 256
+    assert len(alpha["renders"]) == F.RENDERS_PER_SCENE and alpha["references"][0]["cost"]["spp"] == 256
     assert any(EVIL in w for w in alpha["warnings"])
 
 
 def test_summary_markdown(report):
     out, _, _ = report
     md = (out / "summary.md").read_text(encoding="utf-8")
-    assert "## shadows" in md and "| scene | none | hard | pcf | pcss | reference floor | SSIM ceiling |" in md
+    assert "## shadows" in md and "| scene | none | hard | pcf | pcss | pcss_contact | reference floor | SSIM ceiling |" in md
     row = next(line for line in md.splitlines() if line.startswith("| alpha |") and "**" in line and line.count("|") == 8)
     assert row.split("|")[5].strip().startswith("**")  # pcss column bold
     assert "ghost" in md and "## Skipped (1): this report is partial" in md
@@ -178,11 +178,11 @@ def test_stale_reference_skips_its_pairs_and_renders_only_what_is_left(tmp_path)
     assert [(sk.scene, sk.effect, sk.technique, sk.status) for sk in data.skipped] == [("beta", "ao", t, "stale") for t in ("none", "ssao", "ssao_blur", "gtao")]
     assert {sk.command for sk in data.skipped} == {"rtcompare references build beta --aov ao"}
     assert all("references/beta/ao.exr: reference is stale" in sk.reason and "rebuild" not in sk.reason for sk in data.skipped)
-    assert len([s for s in data.scores if s.scene == "alpha"]) == 25
-    assert len([s for s in data.scores if s.scene == "beta"]) == 21
+    assert len([s for s in data.scores if s.scene == "alpha"]) == F.PAIRS_PER_SCENE
+    assert len([s for s in data.scores if s.scene == "beta"]) == F.PAIRS_PER_SCENE - 4
     alpha, beta = F.FakeRenderer.instances
-    assert len(alpha.renders) == 8
-    assert len(beta.renders) == 5  # the ao/none, ao/ssao and ao/gtao renders serve nothing else: not rendered
+    assert len(alpha.renders) == F.RENDERS_PER_SCENE
+    assert len(beta.renders) == F.RENDERS_PER_SCENE - 3  # the ao/none, ao/ssao and ao/gtao renders serve nothing else: not rendered
     assert (tmp_path / "r" / "scenes" / "beta.html").is_file()
     assert not (tmp_path / "r" / "img" / "beta" / "ref_ao.png").exists()
     assert (tmp_path / "r" / "img" / "alpha" / "ref_ao.png").is_file()
@@ -212,7 +212,7 @@ def test_score_cli_table_and_json(fake_parts, capsys):
     text = capsys.readouterr().out
     lines = text.splitlines()
     assert lines[1].split()[:4] == ["effect", "technique", "SSIM", "PSNR"]
-    assert [ln.split()[1] for ln in lines[2:]] == ["none", "hard", "pcf", "pcss"]
+    assert [ln.split()[1] for ln in lines[2:]] == ["none", "hard", "pcf", "pcss", "pcss_contact"]
     assert "48.00" in lines[2]  # the noise floor beside the score
     assert cli.main(["score", "alpha", "--technique", "ssao", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
@@ -249,21 +249,21 @@ def test_score_cli_stale_reference_is_skipped_not_fatal(fake_parts, capsys):
     assert cli.main(["score", "stale_one", "--effect", "shadows"]) == 1
     cap = capsys.readouterr()
     rows = cap.out.splitlines()[2:]
-    assert [r.split()[:3] for r in rows] == [["shadows", t, "skipped"] for t in ("none", "hard", "pcf", "pcss")]
+    assert [r.split()[:3] for r in rows] == [["shadows", t, "skipped"] for t in ("none", "hard", "pcf", "pcss", "pcss_contact")]
     err = cap.err.strip().splitlines()
-    assert len(err) == 2  # one line for the four pairs sharing the stale reference, then the count
-    assert err[0].startswith("rtcompare: skipped stale_one shadows/none, shadows/hard, shadows/pcf, shadows/pcss: ")
+    assert len(err) == 2  # one line for the five pairs sharing the stale reference, then the count
+    assert err[0].startswith("rtcompare: skipped stale_one shadows/none, shadows/hard, shadows/pcf, shadows/pcss, shadows/pcss_contact: ")
     assert err[0].endswith("; rebuild it with: rtcompare references build stale_one --aov visibility")
-    assert err[1].startswith("rtcompare: 4 (scene, effect, technique) skipped, 0 scored")
+    assert err[1].startswith("rtcompare: 5 (scene, effect, technique) skipped, 0 scored")
     assert F.FakeRenderer.instances == []  # nothing left to score: no GL context made
     # the other effects of the same scene are scored; only the stale one is skipped
     assert cli.main(["score", "stale_one", "--json"]) == 1
     cap = capsys.readouterr()
     d = json.loads(cap.out)
-    assert len(d["scores"]) == 21 and {s["effect"] for s in d["scores"]} == {"shading", "direct", "ao", "full"}
-    assert [(x["effect"], x["technique"], x["status"]) for x in d["skipped"]] == [("shadows", t, "stale") for t in ("none", "hard", "pcf", "pcss")]
+    assert len(d["scores"]) == F.PAIRS_PER_SCENE - 5 and {s["effect"] for s in d["scores"]} == {"shading", "direct", "ao", "full"}
+    assert [(x["effect"], x["technique"], x["status"]) for x in d["skipped"]] == [("shadows", t, "stale") for t in ("none", "hard", "pcf", "pcss", "pcss_contact")]
     assert all(x["command"] == "rtcompare references build stale_one --aov visibility" for x in d["skipped"])
-    assert "rtcompare: 4 (scene, effect, technique) skipped, 21 scored" in cap.err
+    assert f"rtcompare: 5 (scene, effect, technique) skipped, {F.PAIRS_PER_SCENE - 5} scored" in cap.err
 
 
 def test_rerun_removes_pictures_of_the_previous_report(tmp_path):

@@ -79,12 +79,12 @@ def test_report_with_the_real_renderer(scene, tmp_path):
     assert all(gl_info.values())
     data = build_report([SceneSpec("box_on_plane")], tmp_path / "r", profile, store=store, load_scene=lambda n: scene, renderer_factory=Renderer, progress=False)
     by = {(s.effect, s.technique): s for s in data.scores}
-    assert len(by) == 25
+    assert len(by) == F.PAIRS_PER_SCENE
     assert by[("shadows", "pcss")].ssim == pytest.approx(1.0, abs=1e-9)
     # a different technique renders differently from the reference taken with pcss
     assert by[("shadows", "none")].ssim < by[("shadows", "pcss")].ssim
     sc = data.scenes[0]
-    assert len(sc.renders) == 8 and all("total" in r.timings for r in sc.renders)
+    assert len(sc.renders) == F.RENDERS_PER_SCENE and all("total" in r.timings for r in sc.renders)
     assert (tmp_path / "r" / "scenes" / "box_on_plane.html").is_file()
     # which GL ran: in report.json and in the index page's header
     d = json.loads((tmp_path / "r" / "report.json").read_text(encoding="utf-8"))
@@ -111,7 +111,7 @@ def test_score_a_stage_with_no_light_with_the_real_renderer(monkeypatch, capsys)
     assert cli.main(["score", "dark", "--json"]) == 1
     cap = capsys.readouterr()
     d = json.loads(cap.out)
-    assert [(x["effect"], x["status"], x["command"]) for x in d["skipped"]] == [("shadows", scoring.EMPTY_MASK, "")] * 4
-    assert len(d["scores"]) == 21
+    assert [(x["effect"], x["status"], x["command"]) for x in d["skipped"]] == [("shadows", scoring.EMPTY_MASK, "")] * 5
+    assert len(d["scores"]) == F.PAIRS_PER_SCENE - 5
     assert d["gl"] == gl_info
-    assert "no pixel to score" in cap.err and "4 (scene, effect, technique) skipped, 21 scored" in cap.err
+    assert "no pixel to score" in cap.err and f"5 (scene, effect, technique) skipped, {F.PAIRS_PER_SCENE - 5} scored" in cap.err

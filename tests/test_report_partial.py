@@ -28,7 +28,7 @@ from rtcompare.scoring import EMPTY_MASK, EMPTY_MASK_REASON, Skipped, check_refe
 REPO = Path(__file__).resolve().parents[1]
 SCENES = ("box_on_plane", "crevices")
 AO_TECHS = ("none", "ssao", "ssao_blur", "gtao")
-SHADOW_TECHS = ("default", "none", "hard", "pcf", "pcss")
+SHADOW_TECHS = ("default", "none", "hard", "pcf", "pcss", "pcss_contact")
 MODELS = ("blinn_phong", "ggx")
 
 
@@ -100,7 +100,7 @@ def test_clean_report_exits_0_with_gl_and_reference_backend(clean_store, fake_gl
     assert code == 0, cap.err
     d = json.loads((tmp_path / "r" / "report.json").read_text(encoding="utf-8"))
     assert d["skipped"] == [] and d["partial"] is False
-    assert len(d["scores"]) == 50
+    assert len(d["scores"]) == 2 * F.PAIRS_PER_SCENE
     assert d["gl"] == F.FakeRenderer.gl_info
     manifests = [json.loads((clean_store / n / "manifest.json").read_text(encoding="utf-8")) for n in SCENES]
     want = {(m["variant"], m["mitsuba_version"]) for m in manifests}
@@ -143,8 +143,8 @@ def test_partial_report(broken_store, fake_gl, tmp_path, capsys):
 
     # everything else was scored, and only the renders something still needed were made
     scored = {(s["scene"], s["effect"], s["technique"]) for s in d["scores"]}
-    assert len(scored) == 50 - 14 and not scored & set(by)
-    assert [len(r.renders) for r in F.FakeRenderer.instances] == [8, 5]
+    assert len(scored) == 2 * F.PAIRS_PER_SCENE - 15 and not scored & set(by)
+    assert [len(r.renders) for r in F.FakeRenderer.instances] == [F.RENDERS_PER_SCENE, F.RENDERS_PER_SCENE - 3]
     for name in SCENES:
         assert (out / "scenes" / f"{name}.html").is_file()
     assert not (out / "img" / "crevices" / "ref_direct.png").exists()
@@ -154,22 +154,22 @@ def test_partial_report(broken_store, fake_gl, tmp_path, capsys):
     index = (out / "index.html").read_text(encoding="utf-8")
     esc = root.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace("'", "&#39;")
     assert "<&'>" not in index and f"{esc}/box_on_plane/shading.exr" in index
-    assert "Skipped (14)" in index
-    assert index.count('<td class="skip"') == 14  # the summary cells say skipped
+    assert "Skipped (15)" in index
+    assert index.count('<td class="skip"') == 15  # the summary cells say skipped
     # Commands are split into <span> words (so a line breaks between words only).
     text = re.sub(r"</?span>", "", index)
     assert "rtcompare references build crevices --aov direct --force" in text
     page = (out / "scenes" / "crevices.html").read_text(encoding="utf-8")
-    assert page.count('<tr class="skip">') == 11 and "<&'>" not in page
+    assert page.count('<tr class="skip">') == 12 and "<&'>" not in page
 
     # stderr: one line per (scene, reason), then the count
     err = [ln for ln in cap.err.splitlines() if ln.startswith("rtcompare: ")]
     assert len(err) == 4, cap.err
     assert err[0].startswith("rtcompare: skipped box_on_plane shading/default, shading/blinn_phong, shading/ggx: ") and err[0].endswith(sh["command"])
-    assert err[1].startswith("rtcompare: skipped crevices direct/default, direct/none, direct/hard, direct/pcf, direct/pcss, direct/blinn_phong, direct/ggx: ")
-    assert err[3] == "rtcompare: 14 (scene, effect, technique) skipped, 36 scored: the report is partial (exit status 1)"
+    assert err[1].startswith("rtcompare: skipped crevices direct/default, direct/none, direct/hard, direct/pcf, direct/pcss, direct/pcss_contact, direct/blinn_phong, direct/ggx: ")
+    assert err[3] == f"rtcompare: 15 (scene, effect, technique) skipped, {2 * F.PAIRS_PER_SCENE - 15} scored: the report is partial (exit status 1)"
     md = (out / "summary.md").read_text(encoding="utf-8")
-    assert "## Skipped (14): this report is partial" in md
+    assert "## Skipped (15): this report is partial" in md
 
 
 def test_scene_file_that_does_not_load_is_skipped_others_kept(clean_store, fake_gl, tmp_path, capsys):
@@ -182,9 +182,9 @@ def test_scene_file_that_does_not_load_is_skipped_others_kept(clean_store, fake_
     d = json.loads((out / "report.json").read_text(encoding="utf-8"))
     assert [(x["scene"], x["effect"], x["technique"], x["status"], x["command"]) for x in d["skipped"]] == [("broken", None, None, "scene_error", "")]
     assert str(broken) in d["skipped"][0]["reason"]
-    assert len(d["scores"]) == 25 and {s["scene"] for s in d["scores"]} == {"box_on_plane"}
+    assert len(d["scores"]) == F.PAIRS_PER_SCENE and {s["scene"] for s in d["scores"]} == {"box_on_plane"}
     assert "rtcompare: skipped broken all effects: " in cap.err
-    assert "0 (scene, effect, technique) skipped, 1 whole scene(s) skipped, 25 scored" in cap.err
+    assert f"0 (scene, effect, technique) skipped, 1 whole scene(s) skipped, {F.PAIRS_PER_SCENE} scored" in cap.err
     # a name that is neither a built-in scene nor a file is bad input: exit 2, nothing written
     code = cli.main(["report", "box_on_plane", "no_such_scene", "--references", str(clean_store), "--out", str(tmp_path / "r2"), "--no-progress"])
     err = capsys.readouterr().err.strip()
@@ -218,24 +218,24 @@ def test_score_on_a_stage_with_no_light_skips_the_empty_effects(monkeypatch, cap
     cap = capsys.readouterr()
     d = json.loads(cap.out)
     assert [(x["effect"], x["technique"], x["status"], x["reason"], x["command"]) for x in d["skipped"]] == [
-        ("shadows", t, EMPTY_MASK, EMPTY_MASK_REASON, "") for t in ("none", "hard", "pcf", "pcss")
+        ("shadows", t, EMPTY_MASK, EMPTY_MASK_REASON, "") for t in ("none", "hard", "pcf", "pcss", "pcss_contact")
     ]
-    assert len(d["scores"]) == 21 and "shadows" not in {s["effect"] for s in d["scores"]}
+    assert len(d["scores"]) == F.PAIRS_PER_SCENE - 5 and "shadows" not in {s["effect"] for s in d["scores"]}
     assert d["gl"] == F.FakeRenderer.gl_info
-    assert f"rtcompare: skipped dark shadows/none, shadows/hard, shadows/pcf, shadows/pcss: {EMPTY_MASK_REASON}\n" in cap.err
+    assert f"rtcompare: skipped dark shadows/none, shadows/hard, shadows/pcf, shadows/pcss, shadows/pcss_contact: {EMPTY_MASK_REASON}\n" in cap.err
     assert "rebuild" not in cap.err  # no reference to rebuild for an empty mask
     # the table says so too
     assert cli.main(["score", "dark", "--effect", "shadows"]) == 1
     rows = capsys.readouterr().out.splitlines()[2:]
-    assert [r.split()[1:4] for r in rows] == [[t, "skipped", "–"] for t in ("none", "hard", "pcf", "pcss")]
+    assert [r.split()[1:4] for r in rows] == [[t, "skipped", "–"] for t in ("none", "hard", "pcf", "pcss", "pcss_contact")]
 
 
 def test_report_on_a_stage_with_no_light(tmp_path):
     data = build_report(["dark"], tmp_path / "r", store=DarkStore((40, 40)), load_scene=_dark_scene, renderer_factory=F.FakeRenderer, progress=False)
-    assert [(sk.effect, sk.technique, sk.status) for sk in data.skipped] == [("shadows", t, EMPTY_MASK) for t in ("none", "hard", "pcf", "pcss")]
-    assert len(data.scores) == 21
+    assert [(sk.effect, sk.technique, sk.status) for sk in data.skipped] == [("shadows", t, EMPTY_MASK) for t in ("none", "hard", "pcf", "pcss", "pcss_contact")]
+    assert len(data.scores) == F.PAIRS_PER_SCENE - 5
     page = (tmp_path / "r" / "scenes" / "dark.html").read_text(encoding="utf-8")
-    assert page.count(f"skipped: {EMPTY_MASK_REASON}") == 4
+    assert page.count(f"skipped: {EMPTY_MASK_REASON}") == 5
 
 
 # --------------------------------------------------------------------------- the store's error attributes
@@ -270,7 +270,7 @@ def test_a_file_that_fails_to_load_is_corrupt_and_needs_force():
     scene = F.make_scene("alpha")
     with F.FakeRenderer(scene) as r:
         scores, skipped = scoring.SceneScorer(scene, r, Store((40, 40))).score_available(scoring.select(), scoring.RenderSettings())
-    assert [(sk.effect, sk.status) for sk in skipped] == [("full", "corrupt")] * 7
+    assert [(sk.effect, sk.status) for sk in skipped] == [("full", "corrupt")] * 8
     assert skipped[0].command == "rtcompare references build alpha --aov color --force"
     assert skipped[0].reason == "references/alpha/color.exr: truncated EXR"
-    assert len(scores) == 18
+    assert len(scores) == F.PAIRS_PER_SCENE - 8

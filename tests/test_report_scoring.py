@@ -158,7 +158,7 @@ def test_low_noise_floor_is_flagged(store):
 
 
 def test_select_pairs():
-    assert len(select()) == sum(len(e.techniques) for e in EFFECTS) == 25
+    assert len(select()) == sum(len(e.techniques) for e in EFFECTS) == F.PAIRS_PER_SCENE == 28
     assert [(e.name, t.name) for e, t in select(technique="pcf")] == [("shadows", "pcf"), ("direct", "pcf"), ("full", "pcf")]
     assert [(e.name, t.name) for e, t in select("ao", "ssao")] == [("ao", "ssao")]
     with pytest.raises(EffectError, match="no technique 'pcf'"):
@@ -171,8 +171,8 @@ def test_plan_renders_each_distinct_settings_once():
     jobs = plan(select(), RenderSettings())
     # shadows none/hard/pcf/pcss + ao none/ssao/gtao + shading ggx; ao ssao_blur, every
     # "default" and "blinn_phong" are the pcss render
-    assert len(jobs) == 8
-    assert len({j.digest for j in jobs}) == 8
+    assert len(jobs) == F.RENDERS_PER_SCENE == 9
+    assert len({j.digest for j in jobs}) == F.RENDERS_PER_SCENE
     pcss = next(j for j in jobs if j.settings.shadows.technique == "pcss" and j.settings.ao.technique == "ssao_blur")
     served = {(e.name, t.name) for e, t in pcss.pairs}
     assert {("shadows", "pcss"), ("direct", "pcss"), ("full", "pcss"), ("direct", "default"), ("full", "default"), ("shading", "default"), ("ao", "ssao_blur"),
@@ -190,7 +190,7 @@ def test_scene_scorer_renders_once_per_settings_and_orders_techniques(store, sce
     renderer = F.FakeRenderer(scene)
     with renderer:
         scores = SceneScorer(scene, renderer, store).score_pairs(select(), RenderSettings())
-    assert len(renderer.renders) == 8 == len(set(renderer.renders))
+    assert len(renderer.renders) == F.RENDERS_PER_SCENE == len(set(renderer.renders))
     assert len(store.loads) == len(set(store.loads)) == 5  # each reference AOV loaded once
     by = {(s.effect, s.technique): s for s in scores}
     assert [(s.effect, s.technique) for s in scores] == [(e.name, t.name) for e, t in select()]

@@ -614,6 +614,11 @@ class Renderer:
                         maps[i] = shadow_maps.render(self, i, light, settings)
 
         # 3. lighting (shadowed lights through the denoiser, when on, one at a time)
+        self._back_drawn = set()
+        if lighting.contact_shadows(settings) and maps:
+            # PCSS's contact shadows know each occluder's back (shared with GTAO's)
+            with timed("back_depth"):
+                ao_passes.back_surfaces(self, 2, w, h, view, view_proj, eye)
         denoise = lighting.denoised(settings)
         if "lighting" in needs:
             with timed("lighting"):

@@ -128,25 +128,29 @@ def _upsample(r, ao, src: str, dst: str, w: int, h: int) -> None:
     r._fullscreen(prog)
 
 
-def back_depth(r, ao, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tuple) -> None:
-    """GTAO's back-face depth and the packed (depth, thickness) target ``ao_depth``; ``ao`` is ``settings.ao``.
+def back_surfaces(r, scale: int, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tuple) -> str:
+    """Draw the back-surface target on the grid of ``scale`` (1 or 2) once per frame; its frame name.
 
-    The back surfaces are rendered on the AO grid: at ``gtao_downsample`` 2
-    only the pixel ``ao_depth.glsl`` packs per 2x2 block is ever read, so
-    they are drawn at half size (:func:`half_grid_clip`), a quarter of the
-    fragments.
+    ``back_depth`` (full size) or ``back_depth_h`` (half size): (1 / depth of
+    the nearest back-facing surface behind each pixel's visible one, 1 /
+    depth of the nearest camera-facing one), 0 = none. At half size only the
+    pixel ``ao_depth.glsl`` packs per 2x2 block is drawn (:func:`half_grid_clip`),
+    a quarter of the fragments. GTAO and PCSS's contact shadows share it:
+    a second call in the same frame (``r._back_drawn``) draws nothing.
     """
     import moderngl
 
     ctx = r.ctx
     f = r._frame
-    scale = _scale(ao)
     if scale == 2:
         size, suffix = _half_size(w, h), "_h"
         vp = half_grid_clip(w, h) @ np.asarray(view_proj, dtype=np.float64)
     else:
         size, suffix = (w, h), ""
         vp = np.asarray(view_proj, dtype=np.float64)
+    name = "back_depth" + suffix
+    if name in r._back_drawn:
+        return name
     _back_targets(r, size, suffix)
     fbo = f["fbo_back" + suffix]
     fbo.use()
@@ -170,6 +174,15 @@ def back_depth(r, ao, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, e
         r._draw(r._vao(g, prog), g, view_proj)
     ctx.blend_equation = moderngl.FUNC_ADD
     ctx.disable(moderngl.BLEND)
+    r._back_drawn.add(name)
+    return name
+
+
+def back_depth(r, ao, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tuple) -> None:
+    """GTAO's back surfaces (:func:`back_surfaces`) and the packed (depth, thickness) target ``ao_depth``; ``ao`` is ``settings.ao``."""
+    f = r._frame
+    scale = _scale(ao)
+    back = back_surfaces(r, scale, w, h, view, view_proj, eye)
     if scale == 2:
         _half_targets(r, w, h)
         fbo, out = f["fbo_ao_depth_h"], _half_size(w, h)
@@ -179,7 +192,7 @@ def back_depth(r, ao, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, e
     fbo.use()
     fbo.viewport = (0, 0, *out)
     prog = r.programs.get("ao_depth.glsl", GTAO_SCALE=scale, LAYERS=ao.gtao_layers)
-    textures = [("g_depth", f["g_depth"]), ("g_vnormal", f["g_vnormal"]), ("g_back_depth", f["back_depth" + suffix])]
+    textures = [("g_depth", f["g_depth"]), ("g_vnormal", f["g_vnormal"]), ("g_back_depth", f[back])]
     for unit, (name, tex) in enumerate(textures):
         prog.bind_sampler(name, tex, unit)
     prog["u_thickness"] = ao.effective_thickness

@@ -33,6 +33,11 @@ FACE_TAPS = True
 BLOCKER_GATHER = True
 
 
+def contact_shadows(settings: RenderSettings) -> bool:
+    """Whether PCSS marches its contact-shadow rays (``pcss.contact_rays`` > 0), which read ``back_depth_h``."""
+    return settings.shadows.technique == "pcss" and settings.pcss.contact_rays > 0
+
+
 def denoised(settings: RenderSettings) -> bool:
     """Whether shadowed lights go through the split / denoise / accumulate path."""
     return settings.shadows.technique in ("pcf", "pcss") and settings.shadows.denoise_radius > 0
@@ -145,6 +150,8 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         FACE_TAPS=int(FACE_TAPS),
         BLOCKER_GATHER=int(BLOCKER_GATHER),
         FACET_STRIPS=sh.facet_strips,
+        CONTACT_RAYS=settings.pcss.contact_rays if technique == "pcss" else 0,
+        CONTACT_STEPS=settings.pcss.contact_steps,
     )
     r._set_camera(prog, r._cam_uniforms)
     for unit, name in enumerate(("depth", "normal", "kd", "f0", "vnormal")):
@@ -207,4 +214,10 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
             prog.set_array("u_filter_taps", r._kernel(sh.kernel, filter_taps))
         if technique == "pcss":
             prog.set_array("u_blocker_taps", r._kernel("blocker:" + sh.kernel, blocker_taps))
+            if settings.pcss.contact_rays > 0:
+                prog.set_array("u_contact_taps", r._kernel("rotated_disk", settings.pcss.contact_rays))
+                prog.set("u_view_from_world", np.linalg.inv(np.asarray(r._cam_uniforms["u_world_from_view"], dtype=np.float64)))
+                prog["u_contact_length"] = settings.pcss.contact_length
+                prog["u_contact_thickness"] = settings.pcss.contact_thickness
+                prog.bind_sampler("g_back", r._frame["back_depth_h"], 7)
     r._fullscreen(prog)
