@@ -258,3 +258,10 @@ def space_table(effect: str | None = None, technique: str | None = None) -> str:
     for k, why in NOT_TUNABLE.items():
         lines.append(f"  {k:30s} {why}")
     return "\n".join(lines)
+
+
+# pcss_contact: the PCSS space with the contact rays' own knobs (their count is the row's)
+SEARCH_SPACES[("shadows", "pcss_contact")] = tuple(p for p in SEARCH_SPACES[("shadows", "pcss")] if p.key != "pcss.contact_rays") + (
+    _i("pcss.contact_steps", 4, 16),
+    _f("pcss.contact_thickness", 0.01, 0.2, log=True),
+)
