@@ -71,12 +71,21 @@ def built(tmp_path_factory):
     return usd, root
 
 
+def _default_sigint() -> None:
+    # A shell without job control starts `cmd &` with SIGINT ignored, and an
+    # ignored SIGINT is inherited across exec: Python then installs no
+    # KeyboardInterrupt handler and the build never sees the signal (this test
+    # failed so whenever the suite was started as a background job). Ctrl-C
+    # reaches a build from a terminal, which is what this emulates.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _long_build(usd: Path, root: Path, *extra: str) -> subprocess.Popen:
     # 64² at 400k spp takes minutes: it is always mid-render when signalled.
     return subprocess.Popen(
         _cli("references", "build", str(usd), "--root", str(root), "--width", "16", "--height", "16",
              "--aov", "ao", "--spp", "4000000", "--force", *extra),
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(), preexec_fn=_default_sigint,
     )
 
 
