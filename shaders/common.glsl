@@ -22,6 +22,23 @@ vec3 world_position(vec2 frag, float depth) {
     return (u_world_from_view * vec4(view_position(frag, depth), 1.0)).xyz;
 }
 
+// The pixel a view-space point projects to (gl_FragCoord units); false when
+// the point is behind the camera or off the frame. Marches through the depth
+// buffer (ssao.glsl, lighting.glsl's contact rays) stop there.
+bool view_to_frag(vec3 q, out vec2 frag) {
+    frag = vec2(-1.0);
+    if (q.z >= 0.0) return false;
+    frag = (q.xy * u_proj_scale / -q.z + 1.0) * (0.5 * u_frame_size);
+    return all(greaterThanEqual(frag, vec2(0.0))) && all(lessThan(frag, u_frame_size));
+}
+
+// Two unit vectors spanning the plane across a light's direction l (the
+// light's disk seen from the receiver), for sampling that disk.
+void disk_frame(vec3 l, out vec3 e1, out vec3 e2) {
+    e1 = normalize(abs(l.x) < 0.9 ? cross(l, vec3(1.0, 0.0, 0.0)) : cross(l, vec3(0.0, 1.0, 0.0)));
+    e2 = cross(l, e1);
+}
+
 // An orthonormal basis around a unit vector (Duff et al. 2017).
 void basis(vec3 n, out vec3 t, out vec3 b) {
     float s = n.z >= 0.0 ? 1.0 : -1.0;

@@ -74,8 +74,8 @@ uniform sampler2D g_back;           // half-size (1 / back depth, 1 / second lay
 // sees what the shadow map cannot: an occluder hidden from the light (the
 // shadowed side of a box beside the receiver, the far slope of a ridge).
 float contact_visibility(vec3 p, vec3 fn, vec3 l, float sin_a, vec2 px) {
-    vec3 e1 = normalize(abs(l.x) < 0.9 ? cross(l, vec3(1.0, 0.0, 0.0)) : cross(l, vec3(0.0, 1.0, 0.0)));
-    vec3 e2 = cross(l, e1);
+    vec3 e1, e2;
+    disk_frame(l, e1, e2);
     float tan_a = sin_a * inversesqrt(max(1.0 - sin_a * sin_a, 1e-8));
     float a = 6.28318530718 * ign(px + 17.0);
     float c = cos(a), sn = sin(a);
@@ -84,7 +84,6 @@ float contact_visibility(vec3 p, vec3 fn, vec3 l, float sin_a, vec2 px) {
     mat3 rot = mat3(u_view_from_world);
     vec3 nv = rot * fn;
     float plane_k = dot(nv, pv);
-    vec2 half_size = 0.5 * u_frame_size;
     float pixel = 2.0 / (u_proj_scale.y * u_frame_size.y);  // pixel size per unit depth
     float blocked = 0.0;
     for (int k = 0; k < CONTACT_RAYS; ++k) {
@@ -97,9 +96,8 @@ float contact_visibility(vec3 p, vec3 fn, vec3 l, float sin_a, vec2 px) {
         for (int j = 0; j < CONTACT_STEPS; ++j) {
             float t = u_contact_length * (float(j) + jitter) / float(CONTACT_STEPS);
             vec3 q = origin + dv * t;
-            if (q.z >= 0.0) break;
-            vec2 frag = (q.xy * u_proj_scale / -q.z + 1.0) * half_size;
-            if (any(lessThan(frag, vec2(0.0))) || any(greaterThanEqual(frag, u_frame_size))) break;
+            vec2 frag;
+            if (!view_to_frag(q, frag)) break;
             ivec2 tq = ivec2(frag);
             float zq = texelFetch(g_depth, tq, 0).r;
             if (zq <= 0.0) continue;

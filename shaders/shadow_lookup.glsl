@@ -433,8 +433,8 @@ float facet_visibility(vec3 ns, vec3 n, vec3 l, float sin_a) {
     if (cg >= sin_a) return 1.0;
     if (cg <= -sin_a) return 0.0;
     float cs = dot(ns, l);
-    vec3 e1 = normalize(abs(l.x) < 0.9 ? cross(l, vec3(1.0, 0.0, 0.0)) : cross(l, vec3(0.0, 1.0, 0.0)));
-    vec3 e2 = cross(l, e1);
+    vec3 e1, e2;
+    disk_frame(l, e1, e2);
     float tan_a = sin_a * inversesqrt(max(1.0 - sin_a * sin_a, 1e-8));
     vec2 g = tan_a * vec2(dot(n, e1), dot(n, e2));
     float glen = max(length(g), 1e-12);

@@ -45,7 +45,6 @@ void main() {
     vec3 rt = c * t + s * b;
     vec3 rb = -s * t + c * b;
     vec3 origin = p + n * u_bias;
-    vec2 half_size = 0.5 * u_frame_size;
     float open = 0.0;
     for (int i = 0; i < AO_SAMPLES; ++i) {
         vec3 k = u_kernel[i];
@@ -58,9 +57,8 @@ void main() {
             // the estimate has no falloff; earlier steps catch thin occluders.
             float dist = j == AO_STEPS - 1 ? u_radius : u_radius * (float(j) + 1.0 - noise.g) / float(AO_STEPS);
             vec3 q = origin + dir * dist;
-            if (q.z >= 0.0) break;
-            vec2 frag = (q.xy * u_proj_scale / -q.z + 1.0) * half_size;
-            if (any(lessThan(frag, vec2(0.0))) || any(greaterThanEqual(frag, u_frame_size))) break;
+            vec2 frag;
+            if (!view_to_frag(q, frag)) break;
             ivec2 tp = ivec2(frag);
             float zq = texelFetch(g_depth, tp, 0).r;
             if (zq <= 0.0) continue;
