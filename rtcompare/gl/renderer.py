@@ -312,6 +312,7 @@ class Renderer:
         self._shadow_maps: dict[int, ShadowMap] = {}
         self._frame_size = None
         self._frame: dict[str, object] = {}
+        self._back_drawn: set[str] = set()  # back-surface targets drawn this frame (passes.ao.back_surfaces)
         self._noise_key = None
         self._noise_tex = None
         self._kernel_cache: dict = {}
@@ -374,8 +375,6 @@ class Renderer:
         for n in ("ao_raw", "ao_tmp", "ao_blur"):
             f[n] = ctx.texture((w, h), 2, dtype="f4")  # (AO, view depth)
             f["fbo_" + n] = ctx.framebuffer([f[n]])
-        f["ao_depth"] = ctx.texture((w, h), 2, dtype="f4")  # (view depth, thickness) for GTAO
-        f["fbo_ao_depth"] = ctx.framebuffer([f["ao_depth"]])
         f["color"] = ctx.texture((w, h), 4, dtype="f4")
         f["fbo_color"] = ctx.framebuffer([f["color"]])
         import moderngl
@@ -573,6 +572,7 @@ class Renderer:
         proj = cam.projection_matrix(w, h)
         view_proj = proj @ view
         eye = tuple(float(x) for x in cam.position)
+        self._view = view  # view-from-world, for passes that march in view space
         self._cam_uniforms = {"u_world_from_view": cam.world_from_camera, "u_proj_scale": (float(proj[0, 0]), float(proj[1, 1])),
                               "u_frame_size": (float(w), float(h))}
         timings = {p: 0.0 for p in PASS_NAMES}

@@ -55,48 +55,28 @@ def _half_size(w: int, h: int) -> tuple[int, int]:
     return (w + 1) // 2, (h + 1) // 2
 
 
+def _target(r, name: str, size: tuple[int, int], comps: int) -> None:
+    """Frame texture ``name`` (float32, nearest, clamped) and its framebuffer ``fbo_<name>``, made on first use.
+
+    They live in the renderer's per-size frame, so a resize releases them.
+    """
+    import moderngl
+
+    f = r._frame
+    if name in f:
+        return
+    tex = r.ctx.texture(size, comps, dtype="f4")
+    tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+    tex.repeat_x = tex.repeat_y = False
+    f[name] = tex
+    f["fbo_" + name] = r.ctx.framebuffer([tex])
+
+
 def _half_targets(r, w: int, h: int) -> None:
     """Create the half-size GTAO targets in the renderer's frame on first use."""
-    import moderngl
-
-    f = r._frame
-    if "ao_depth_h" in f:
-        return
     size = _half_size(w, h)
     for n in ("ao_depth_h", "ao_raw_h", "ao_tmp_h", "ao_blur_h"):
-        tex = r.ctx.texture(size, 3 if n == "ao_depth_h" else 2, dtype="f4")
-        tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        tex.repeat_x = tex.repeat_y = False
-        f[n] = tex
-        f["fbo_" + n] = r.ctx.framebuffer([tex])
-
-
-def _layer_targets(r, w: int, h: int) -> None:
-    """Create the full-size packed target ``ao_depth3`` in the renderer's frame on first use."""
-    import moderngl
-
-    f = r._frame
-    if "ao_depth3" in f:
-        return
-    tex = r.ctx.texture((w, h), 3, dtype="f4")
-    tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-    tex.repeat_x = tex.repeat_y = False
-    f["ao_depth3"] = tex
-    f["fbo_ao_depth3"] = r.ctx.framebuffer([tex])
-
-
-def _back_targets(r, size: tuple[int, int], suffix: str) -> None:
-    """Create the back-surface target ``back_depth<suffix>`` of ``size`` on first use."""
-    import moderngl
-
-    f = r._frame
-    if "fbo_back" + suffix in f:
-        return
-    tex = r.ctx.texture(size, 2, dtype="f4")
-    tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-    tex.repeat_x = tex.repeat_y = False
-    f["back_depth" + suffix] = tex
-    f["fbo_back" + suffix] = r.ctx.framebuffer([tex])
+        _target(r, n, size, 3 if n == "ao_depth_h" else 2)
 
 
 def half_grid_clip(w: int, h: int) -> np.ndarray:
@@ -151,8 +131,8 @@ def back_surfaces(r, scale: int, w: int, h: int, view: np.ndarray, view_proj: np
     name = "back_depth" + suffix
     if name in r._back_drawn:
         return name
-    _back_targets(r, size, suffix)
-    fbo = f["fbo_back" + suffix]
+    _target(r, name, size, 2)
+    fbo = f["fbo_" + name]
     fbo.use()
     fbo.viewport = (0, 0, *size)
     fbo.clear(0.0, 0.0, 0.0, 0.0)
@@ -187,7 +167,7 @@ def back_depth(r, ao, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, e
         _half_targets(r, w, h)
         fbo, out = f["fbo_ao_depth_h"], _half_size(w, h)
     else:
-        _layer_targets(r, w, h)
+        _target(r, "ao_depth3", (w, h), 3)
         fbo, out = f["fbo_ao_depth3"], (w, h)
     fbo.use()
     fbo.viewport = (0, 0, *out)

@@ -216,7 +216,7 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
             prog.set_array("u_blocker_taps", r._kernel("blocker:" + sh.kernel, blocker_taps))
             if settings.pcss.contact_rays > 0:
                 prog.set_array("u_contact_taps", r._kernel("rotated_disk", settings.pcss.contact_rays))
-                prog.set("u_view_from_world", np.linalg.inv(np.asarray(r._cam_uniforms["u_world_from_view"], dtype=np.float64)))
+                prog.set("u_view_from_world", np.asarray(r._view, dtype=np.float64))
                 prog["u_contact_length"] = settings.pcss.contact_length
                 prog["u_contact_thickness"] = settings.pcss.contact_thickness
                 prog.bind_sampler("g_back", r._frame["back_depth_h"], 7)
