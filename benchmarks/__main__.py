@@ -10,7 +10,7 @@ every figure was measured (PASS or MISS), 1 when one could not be, 2 for bad opt
 Figures (``--only`` picks some; the modes differ in sizes and repeats):
 
     gl                 GL frame per pass and whole: box_on_plane, McUsd, the 54k bench scene, 512² and 256²
-    gl_techniques      AO techniques' and shading models' own passes, ratio to the default (full)
+    gl_techniques      AO, shading and shadow techniques' own passes, ratio to the default (full)
     tune               a tuning trial at 256² (render + score), per study and scene
     metrics            SSIM / PSNR / ꟻLIP per 512² image
     reference_samples  reference samples/s per estimator, against Mitsuba's direct and raw ray casts

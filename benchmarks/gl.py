@@ -24,8 +24,8 @@ from .common import Recorder, Row, median, missing_shared_scene
 #: The scene built in memory when ``bench`` is asked for (see :func:`bench_scene`).
 BENCH_SCENE = "bench"
 #: Passes each effect's techniques change, and the technique the others are compared with.
-TECHNIQUE_PASSES = {"ao": ("back_depth", "ssao", "ao_blur"), "shading": ("lighting",)}
-TECHNIQUE_BASELINE = {"ao": "ssao_blur", "shading": "blinn_phong"}
+TECHNIQUE_PASSES = {"ao": ("back_depth", "ssao", "ao_blur"), "shading": ("lighting",), "shadows": ("back_depth", "lighting", "shadow_denoise")}
+TECHNIQUE_BASELINE = {"ao": "ssao_blur", "shading": "blinn_phong", "shadows": "pcss"}
 BUDGET_FOR_SIZE = {512: "gl_frame_512", 256: "gl_frame_256"}
 
 
@@ -157,7 +157,7 @@ def run(opts, rec: Recorder) -> None:
 
 
 def technique_costs(renderer, settings, size: int, frames: int, rec: Recorder) -> None:
-    """Median GPU ms of the passes each ``ao`` / ``shading`` technique changes, frames interleaved.
+    """Median GPU ms of the passes each ``ao`` / ``shading`` / ``shadows`` technique changes, frames interleaved.
 
     One row per technique, with its ratio to :data:`TECHNIQUE_BASELINE`.
     """
