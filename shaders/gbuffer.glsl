@@ -95,6 +95,13 @@ void main() {
             vec3 b = (v_tan.w * side) * cross(n, t);
             vec3 m = tex(u_tex_normal, v_uv, SLOT_NORMAL).xyz;
             ns = normalize(t * m.x + b * m.y + n * m.z);
+            // A perturbed normal that faces away from the viewer while the
+            // smooth one faces it is mirrored about the smooth normal (its
+            // tangential part negated), as the references' normalmap does
+            // (Mitsuba's flip_invalid_normals, after Schuessler et al. 2017;
+            // rtcompare.gl.maths.flip_invalid_normal).
+            vec3 to_eye = u_eye - v_pos;
+            if (dot(to_eye, n) * dot(to_eye, ns) <= 0.0) ns = normalize(2.0 * dot(ns, n) * n - ns);
         }
     }
     vec3 base = has_tex(SLOT_DIFFUSE) ? tex(u_tex_diffuse, v_uv, SLOT_DIFFUSE).rgb : u_diffuse;

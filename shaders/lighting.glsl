@@ -61,6 +61,29 @@ float horizon_cos(float c, float s) {
     return (c + s) * (c + s) / (4.0 * s);
 }
 
+// Microfacet shadowing of a normal-mapped surface's light (Conty Estevez,
+// Lecocq and Stein 2019, "A Microfacet-Based Shadowing Function to Solve the
+// Bump Terminator Problem"), as the references' normalmap applies it: the
+// tilt of the shading normal ns from the smooth normal nv sets a roughness,
+// alpha^2 = min(tan^2(tilt) / 8, 1), and the light at angle theta_l from nv
+// is shadowed by 2 / (1 + sqrt(1 + alpha^2 tan^2 theta_l)), times the share
+// of the light's disk (angular radius asin(sin_a), linear across it) above
+// nv's horizon, below which the references' normal map lights nothing.
+// 1 without a normal map (ns = nv). rtcompare.gl.maths.normal_map_shadowing
+// is the same function.
+float terminator(vec3 ns, vec3 nv, vec3 l, float sin_a) {
+    // the G-buffer stores the same normal twice where there is no normal map
+    if (all(equal(ns, nv))) return 1.0;
+    vec3 b = normalize(nv);
+    float cp = clamp(dot(normalize(ns), b), -1.0, 1.0);
+    float cl = dot(b, l);
+    float above = sin_a > 1e-4 ? clamp((cl + sin_a) / (2.0 * sin_a), 0.0, 1.0) : (cl > 0.0 ? 1.0 : 0.0);
+    float tan2_p = (1.0 - cp * cp) / max(cp * cp, 1e-12);
+    float alpha2 = min(0.125 * tan2_p, 1.0);
+    float c2 = max(cl * cl, 1e-12);
+    return above * 2.0 / (1.0 + sqrt(1.0 + alpha2 * (1.0 - c2) / c2));
+}
+
 #if CONTACT_RAYS > 0
 uniform mat4 u_view_from_world;
 uniform float u_contact_length;     // metres marched towards the light
@@ -168,7 +191,10 @@ void main() {
         cos_i = horizon_cos(dot(n, l), sin_a);
         cos_v = horizon_cos(dot(nv, l), sin_a);
     }
-    if ((cos_i <= 0.0 && cos_v <= 0.0) || max(e.r, max(e.g, e.b)) <= 0.0) discard;
+    // No weight (w below) and no light: with the smooth normal turned away
+    // even a normal map tilted towards the light gets none (terminator()).
+    // Such pixels stay out of the shadow denoiser too.
+    if (cos_v <= 0.0 || max(e.r, max(e.g, e.b)) <= 0.0) discard;
     vec3 irr = e * cos_i;
 
     vec3 v = normalize(u_eye - p);
@@ -216,7 +242,7 @@ void main() {
 #endif
     vec3 brdf = kd_r.rgb / PI + fres * ((expo + 8.0) / (8.0 * PI) * pow(ndh, expo));
 #endif
-    vec3 radiance = brdf * irr;
+    vec3 radiance = brdf * irr * terminator(n, nv, l, sin_a);
     float w = luminance(e) * cos_v;
     bool noisy;
     float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy, 2.0 * depth / (u_proj_scale.y * u_frame_size.y), noisy);

@@ -304,3 +304,35 @@ def test_crease_ao_closed_form():
         blocked = (x > 0) & (dist / np.maximum(x, 1e-12) < 0.5)
         assert maths.crease_ao(dist, 0.5) == pytest.approx(1.0 - blocked.mean(), abs=3e-3)
     assert z.min() >= 0.0
+
+
+def test_flip_invalid_normal_mirrors_only_normals_facing_away():
+    n = np.array([0.0, 0.0, 1.0])
+    eye = np.array([0.0, -1.0, 1.0])  # 45° from the normal, on the -y side
+    towards = maths.flip_invalid_normal([0.0, -0.6, 0.8], n, eye)
+    np.testing.assert_allclose(towards, [0.0, -0.6, 0.8])  # faces the eye: kept
+    away = maths.flip_invalid_normal([0.0, 0.8, 0.6], n, eye)  # dot with the eye direction < 0
+    np.testing.assert_allclose(away, [0.0, -0.8, 0.6], atol=1e-12)  # tangential part negated
+    assert np.dot(away, eye) > 0.0
+
+
+def test_normal_map_shadowing_limits():
+    z = np.array([0.0, 0.0, 1.0])
+    l = np.array([math.sin(1.2), 0.0, math.cos(1.2)])
+    # no normal map: exactly 1 whatever the light
+    assert maths.normal_map_shadowing(z, z, l) == 1.0
+    # the closed form at a known point: tilt 60° (tan² = 3, α² = 3/8), light at 1.2 rad
+    ns = np.array([math.sin(math.pi / 3), 0.0, 0.5])
+    expect = 2.0 / (1.0 + math.sqrt(1.0 + 0.375 * math.tan(1.2) ** 2))
+    assert maths.normal_map_shadowing(ns, z, l) == pytest.approx(expect, rel=1e-12)
+    # the light overhead is never shadowed; a light under the smooth horizon lights nothing
+    assert maths.normal_map_shadowing(ns, z, z) == pytest.approx(1.0)
+    assert maths.normal_map_shadowing(ns, z, [math.sin(1.7), 0.0, math.cos(1.7)]) == 0.0
+    # a light disk straddling the horizon: linear share above it
+    sin_a = 0.2
+    half = maths.normal_map_shadowing(ns, z, [1.0, 0.0, 0.0], sin_a=sin_a)
+    assert 0.0 < half < 0.5
+    # monotone: the larger the tilt, the darker the grazing light
+    tilts = np.radians([5.0, 20.0, 40.0, 60.0, 80.0])
+    g = [maths.normal_map_shadowing(np.array([math.sin(t), 0.0, math.cos(t)]), z, l) for t in tilts]
+    assert all(a > b for a, b in zip(g, g[1:])) and g[0] > 0.998

@@ -26,7 +26,7 @@ import pytest
 
 from rtcompare import metrics
 from rtcompare.color import DisplayParams
-from rtcompare.gl import render_gl
+from rtcompare.gl import maths, render_gl
 from rtcompare.reference import render_reference
 from rtcompare.scene import load_scene
 from rtcompare.scene import model as M
@@ -173,6 +173,71 @@ def test_normal_map_frames_agree(mirror_u):
     assert psnr >= MIN_PSNR, f"GL vs reference shading with a normal map ({'mirrored' if mirror_u else 'plain'} uvs): {psnr:.1f} dB"
 
 
+def _steep_normals(n: int = 32, tilt_deg: float = 65.0) -> M.Texture:
+    """Tangent-space normals tilted by ``tilt_deg`` towards ±u and ±v in turn, cell by cell."""
+    y, x = np.mgrid[0:n, 0:n]
+    s, c = math.sin(math.radians(tilt_deg)), math.cos(math.radians(tilt_deg))
+    cell = (x // 4 + 2 * (y // 4)) % 4
+    t = np.zeros((n, n, 3), np.float32)
+    t[..., 0] = np.select([cell == 0, cell == 1], [s, -s], 0.0)
+    t[..., 1] = np.select([cell == 2, cell == 3], [s, -s], 0.0)
+    t[..., 2] = c
+    return M.Texture(t)
+
+
+def test_steep_normal_map_agrees():
+    """Normals tilted 65° on a plane seen at 50°: some face away from the viewer, which both
+    sides mirror about the smooth normal, and every tilted one is darkened by the bump-terminator
+    shadowing of the references' ``normalmap`` (Mitsuba 3.7.1+; ``maths.flip_invalid_normal``,
+    ``maths.normal_map_shadowing``). Before GL did either it scored 18 dB on the usd-wg asset."""
+    tex = M.Texture(np.full((4, 4, 3), 0.7, np.float32))
+    scene = plane_scene(tex, normal=_steep_normals(), tilt_deg=50.0)
+    psnr, a, b, mask = gl_vs_reference(scene)
+    assert psnr >= MIN_PSNR, f"steep normal map: GL vs reference shading {psnr:.1f} dB (max |Δ| {np.abs(a - b)[mask].max():.3f})"
+
+
+@pytest.mark.parametrize("tilt_deg", [30.0, 70.0])
+def test_normal_map_maths_match_mitsuba_normalmap(tilt_deg):
+    """``maths.flip_invalid_normal`` and ``maths.normal_map_shadowing`` against Mitsuba's own
+    ``normalmap`` over a diffuse BSDF, direction by direction: its ``eval`` is
+    ρ/π · max(0, ns'·ωo) · G with ns' the (flipped) perturbed normal and G the shadowing term."""
+    import drjit as dr
+
+    from rtcompare.reference.backend import init_mitsuba
+
+    init_mitsuba()
+    import mitsuba as mi
+
+    rng = np.random.default_rng(3)
+    t = math.radians(tilt_deg)
+    for phi in (0.0, 2.0, 4.0):
+        ns = np.array([math.sin(t) * math.cos(phi), math.sin(t) * math.sin(phi), math.cos(t)])
+        enc = np.ascontiguousarray(np.broadcast_to((ns * 0.5 + 0.5).astype(np.float32), (2, 2, 3)))
+        bsdf = mi.load_dict({
+            "type": "normalmap",
+            "normalmap": {"type": "bitmap", "bitmap": mi.Bitmap(enc), "raw": True, "filter_type": "nearest"},
+            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [1.0, 1.0, 1.0]}},
+        })
+        k = 256
+        wi = rng.normal(size=(k, 3))
+        wi[:, 2] = np.abs(wi[:, 2]) + 0.05
+        wi /= np.linalg.norm(wi, axis=1, keepdims=True)
+        wo = rng.normal(size=(k, 3))
+        wo[:, 2] = np.abs(wo[:, 2]) + 0.05
+        wo /= np.linalg.norm(wo, axis=1, keepdims=True)
+        si = dr.zeros(mi.SurfaceInteraction3f, k)
+        si.uv = mi.Point2f(np.full(k, 0.5), np.full(k, 0.5))
+        si.sh_frame = mi.Frame3f(mi.Normal3f(np.zeros(k), np.zeros(k), np.ones(k)))
+        si.n = mi.Normal3f(np.zeros(k), np.zeros(k), np.ones(k))
+        si.wi = mi.Vector3f(*wi.T)
+        got = np.asarray(bsdf.eval(mi.BSDFContext(), si, mi.Vector3f(*wo.T)))[0]
+        z = np.broadcast_to([0.0, 0.0, 1.0], (k, 3))
+        nsf = maths.flip_invalid_normal(np.broadcast_to(ns, (k, 3)), z, wi)
+        want = np.maximum(np.sum(nsf * wo, axis=1), 0.0) / math.pi * maths.normal_map_shadowing(nsf, z, wo)
+        assert (np.sum(np.broadcast_to(ns, (k, 3)) * wi, axis=1) < 0).any() or tilt_deg < 45.0  # steep: some flips
+        np.testing.assert_allclose(got, want, atol=2e-6, err_msg=f"tilt {tilt_deg}°, azimuth {phi}")
+
+
 # ------------------------------------------------------------------ usd-wg test assets (by path)
 
 WG = {
@@ -182,15 +247,8 @@ WG = {
 }
 
 
-WG_XFAIL = {
-    "NormalsTextureBiasAndScale": "its steep normal maps (tilts up to 69°) on rotated faces tilt some normals away from "
-    "the viewer: GL shades those 0 while Mitsuba's principled evaluates them as seen from behind (bright rims), and "
-    "their neighbours still differ (37.5 dB without those 8 % of pixels)",
-}
-
-
 @pytest.mark.shared
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=WG_XFAIL[n])) if n in WG_XFAIL else n for n in sorted(WG)])
+@pytest.mark.parametrize("name", sorted(WG))
 def test_usd_wg_texture_assets_gl_matches_reference(shared_scenes, name):
     """The USD working group's texture assets, with their geometry, uvs, textures, wrap
     modes, transforms and normal maps, under the exact BSDF and a headlight."""

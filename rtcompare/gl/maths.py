@@ -465,6 +465,74 @@ def facet_visibility(shading_normal, face_normal, to_light, sin_a, strips: int =
     return np.clip(np.where(cg >= sa, 1.0, np.where(cg <= -sa, 0.0, frac)), 0.0, 1.0)
 
 
+def flip_invalid_normal(shading_normal, smooth_normal, to_eye) -> np.ndarray:
+    """A normal-mapped shading normal, mirrored about the smooth normal where it faces away from the eye.
+
+    The references' ``normalmap`` (Mitsuba 3.7.1 and later,
+    ``flip_invalid_normals``, after Schüssler et al. 2017) negates the
+    tangential part of a perturbed normal when it and the smooth normal lie on
+    different sides of the view direction; ``gbuffer.glsl`` does the same.
+
+    Parameters
+    ----------
+    shading_normal, smooth_normal : (..., 3) float
+        Unit vectors, world space: the normal-mapped and the interpolated normal.
+    to_eye : (..., 3) float
+        From the surface point towards the eye (any length).
+
+    Returns
+    -------
+    (..., 3) float64
+        The shading normal, unit length.
+    """
+    ns = np.asarray(shading_normal, dtype=np.float64)
+    n = np.asarray(smooth_normal, dtype=np.float64)
+    e = np.asarray(to_eye, dtype=np.float64)
+    flip = (np.sum(e * n, axis=-1) * np.sum(e * ns, axis=-1) <= 0.0)[..., None]
+    mirrored = 2.0 * np.sum(ns * n, axis=-1, keepdims=True) * n - ns
+    out = np.where(flip, mirrored, ns)
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def normal_map_shadowing(shading_normal, smooth_normal, to_light, sin_a=0.0) -> np.ndarray:
+    """The bump-terminator shadowing factor of a normal-mapped surface, in [0, 1].
+
+    Conty Estevez, Lecocq and Stein 2019 ("A Microfacet-Based Shadowing
+    Function to Solve the Bump Terminator Problem", Ray Tracing Gems ch. 12),
+    as the references' ``normalmap`` applies it (``use_shadowing_function``):
+    the tilt θ_p of the shading normal from the smooth one sets a roughness
+    α² = min(tan²θ_p / 8, 1), and a light at θ_l from the smooth normal is
+    shadowed by G = 2 / (1 + √(1 + α² tan²θ_l)). Times the share of the
+    light's disk (angular radius asin(sin_a), linear across it) above the
+    smooth normal's horizon: below it the references' normal map lights
+    nothing. ``terminator()`` in ``lighting.glsl`` is the same function.
+
+    Parameters
+    ----------
+    shading_normal, smooth_normal, to_light : (..., 3) float
+        Unit vectors, world space.
+    sin_a : float or (...) float
+        Sine of the light's angular radius (0: a point or a direction).
+
+    Returns
+    -------
+    (...) float64
+        1 where the shading normal is the smooth one (no normal map).
+    """
+    ns = np.asarray(shading_normal, dtype=np.float64)
+    n = np.asarray(smooth_normal, dtype=np.float64)
+    l = np.asarray(to_light, dtype=np.float64)
+    sin_a = np.asarray(sin_a, dtype=np.float64)
+    cp = np.clip(np.sum(ns * n, axis=-1), -1.0, 1.0)
+    cl = np.sum(n * l, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        above = np.where(sin_a > 1e-4, np.clip((cl + sin_a) / (2.0 * np.maximum(sin_a, 1e-4)), 0.0, 1.0), (cl > 0.0).astype(np.float64))
+    alpha2 = np.minimum(0.125 * (1.0 - cp * cp) / np.maximum(cp * cp, 1e-12), 1.0)
+    c2 = np.maximum(cl * cl, 1e-12)
+    g = 2.0 / (1.0 + np.sqrt(1.0 + alpha2 * (1.0 - c2) / c2))
+    return np.where(np.all(ns == n, axis=-1), 1.0, above * g)
+
+
 def widened_alpha(roughness, angular_radius, *, roughness_floor: float = 0.02):
     """GGX-style α = roughness² widened by half a light's angular radius, capped at 1.
 
