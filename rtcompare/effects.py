@@ -141,15 +141,18 @@ _AO_LABELS = {"none": "no AO", "ssao": "SSAO", "ssao_blur": "SSAO + bilateral bl
 _MODEL_LABELS = {"blinn_phong": "Blinn-Phong", "ggx": "GGX / Cook-Torrance"}
 
 
-#: PCSS with its screen-space contact shadows (``pcss.contact_rays``), a row of its own: they
-#: cost 11-16 ms of lighting and the back-depth pass per 512² frame, which plain PCSS (the
-#: default) does not pay.
+#: PCSS with its screen-space shadows, a row of its own: contact rays in its penumbrae
+#: (``pcss.contact_rays``) and the horizon towards the light on grazed receivers
+#: (``pcss.horizon_steps``). They cost lighting time and the back-depth pass per frame,
+#: which plain PCSS (the default) does not pay.
 CONTACT_RAYS = 4
+HORIZON_STEPS = 8
 
 
 def _shadow_techniques() -> tuple[Technique, ...]:
     plain = tuple(Technique(t, (("shadows.technique", t),), _SHADOW_LABELS.get(t, t)) for t in SHADOW_TECHNIQUES)
-    contact = Technique("pcss_contact", (("shadows.technique", "pcss"), ("pcss.contact_rays", CONTACT_RAYS)), "PCSS + contact shadows")
+    contact = Technique("pcss_contact", (("shadows.technique", "pcss"), ("pcss.contact_rays", CONTACT_RAYS), ("pcss.horizon_steps", HORIZON_STEPS)),
+                        "PCSS + screen-space contact shadows")
     return plain + (contact,)
 
 

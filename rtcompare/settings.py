@@ -240,6 +240,30 @@ class PCSSSettings:
     contact_steps : int
     contact_length : float, metres
     contact_thickness : float, metres
+    horizon_steps : int
+        Screen-space horizon shadows on receivers the light grazes (0 = off):
+        where the light's incidence exceeds ``horizon_incidence`` degrees the
+        shadow map's texels stretch along the light by 1 / cos of it (4.8× on
+        relief's wall, 1.8 cm per texel) and the slope bias grows, so ridges and
+        grooves of a few millimetres cast nothing in the map, while the camera's
+        depth buffer still resolves them (4 mm per pixel there). This many depth
+        samples along the light's direction, out to ``horizon_length`` metres,
+        give the highest horizon towards the light, and the visibility is the
+        lesser of the filter's and the share of the light's disk above that
+        horizon (``maths.disk_share_above``). It needs the back-depth pass (a
+        sample the ray passes behind is no horizon), so it is off by default;
+        the ``pcss_contact`` technique row turns on 8 (with its contact rays):
+        relief 0.9440 → 0.9610 SSIM, every other scene within 0.0001. On every
+        lit receiver (no incidence gate) relief rose less (0.9541) and
+        contact_shadows fell (0.9712 → 0.9654: thin pens taken as ridges); a
+        gate at 66° instead of 72.5° cost contact_shadows 0.0026.
+    horizon_length : float, metres
+        How far towards the light the horizon is searched. 0.15: relief 0.9610
+        (0.1: 0.9588, 0.25: 0.9624 but contact_shadows lower by 0.0023 at a 69°
+        gate).
+    horizon_incidence : float, degrees
+        The light's incidence (from the face normal) beyond which the horizon
+        is searched. 72.5 (cos 0.3).
     normal_offset : float
         PCSS's receiver offset along the normal, in texels (``shadows.normal_offset``
         is hard shadows' and PCF's). 0: PCSS's blocker search tests each texel's
@@ -260,6 +284,9 @@ class PCSSSettings:
     contact_steps: int = 8
     contact_length: float = 0.7
     contact_thickness: float = 0.03
+    horizon_steps: int = 0
+    horizon_length: float = 0.15
+    horizon_incidence: float = 72.5
     normal_offset: float = 0.0
 
     def validate(self, prefix: str = "pcss") -> None:
@@ -273,6 +300,9 @@ class PCSSSettings:
         _check(isinstance(self.contact_steps, int) and 1 <= self.contact_steps <= 64, f"{prefix}.contact_steps", f"must be an integer in [1, 64] (got {self.contact_steps})")
         _check(self.contact_length > 0.0 and math.isfinite(self.contact_length), f"{prefix}.contact_length", f"must be a positive number of metres (got {self.contact_length})")
         _check(self.contact_thickness > 0.0 and math.isfinite(self.contact_thickness), f"{prefix}.contact_thickness", f"must be a positive number of metres (got {self.contact_thickness})")
+        _check(isinstance(self.horizon_steps, int) and 0 <= self.horizon_steps <= 64, f"{prefix}.horizon_steps", f"must be an integer in [0, 64] (got {self.horizon_steps})")
+        _check(self.horizon_length > 0.0 and math.isfinite(self.horizon_length), f"{prefix}.horizon_length", f"must be a positive number of metres (got {self.horizon_length})")
+        _check(0.0 <= self.horizon_incidence <= 90.0, f"{prefix}.horizon_incidence", f"must be in [0, 90] degrees (got {self.horizon_incidence})")
         _check(self.normal_offset >= 0.0, f"{prefix}.normal_offset", f"must be >= 0 texels (got {self.normal_offset})")
 
 

@@ -10,8 +10,9 @@
 // (cos smoothed across the horizon while the light's disk straddles it);
 // disk/rect lights as points of intensity L A cos(theta_light); distant light E cos.
 // V = shadow_visibility() (the shadow map), the lesser of it and
-// contact_visibility() (screen-space rays, PCSS penumbrae only), times
-// facet_shadow() (the receiver's own triangle).
+// contact_visibility() (screen-space rays, PCSS penumbrae only) and
+// horizon_visibility() (the screen-space horizon, PCSS on grazed receivers
+// only), times facet_shadow() (the receiver's own triangle).
 // BRDF (SHADING_MODEL): blinn_phong: kd / pi + F (n + 8) / (8 pi) (N.H)^n, n from
 // roughness (maths.blinn_phong_exponent); ggx: Burley's diffuse + Cook-Torrance
 // F D G / (4 N.L N.V) with the GGX D and separable Smith G (maths.ggx_* ; the
@@ -26,6 +27,9 @@
 // CONTACT_STEPS steps through the depth buffer (pcss.contact_*); 0 = off.
 #default CONTACT_RAYS 0
 #default CONTACT_STEPS 8
+// PCSS only: the screen-space horizon towards the light, HORIZON_STEPS depth
+// samples on receivers the light grazes (pcss.horizon_*); 0 = off.
+#default HORIZON_STEPS 0
 // SPLIT 1: write (radiance, w) and (V, ±view depth) unblended, so that V can be
 // denoised (ao_blur.glsl; depth < 0: V is exact, leave it) before
 // light_accumulate.glsl adds the light in.
@@ -84,12 +88,30 @@ float terminator(vec3 ns, vec3 nv, vec3 l, float sin_a) {
     return above * 2.0 / (1.0 + sqrt(1.0 + alpha2 * (1.0 - c2) / c2));
 }
 
-#if CONTACT_RAYS > 0
+#if CONTACT_RAYS > 0 || HORIZON_STEPS > 0
 uniform mat4 u_view_from_world;
 uniform float u_contact_length;     // metres marched towards the light
 uniform float u_contact_thickness;  // how far behind the depth buffer counts as solid, metres
-uniform vec2 u_contact_taps[CONTACT_RAYS];  // points of the unit disk (maths.vogel_disk)
 uniform sampler2D g_back;           // half-size (1 / back depth, 1 / second layer), back_depth.glsl
+
+// How far behind the visible surface at pixel tq (view depth zq) the depth
+// buffer counts as solid, for a marched point `behind` metres behind it: to
+// that surface's back (a pole is thin, a box deep); u_contact_thickness where
+// no back was found; at most u_contact_length (a back found much deeper
+// belongs to something else, e.g. a solid whose back faces are wound the
+// wrong way); and an alpha-tested sheet (a leaf) is thin whatever lies
+// behind it.
+float solid_depth(ivec2 tq, float zq, float behind) {
+    float ib = texelFetch(g_back, tq / 2, 0).r;
+    float zb = ib > 0.0 ? 1.0 / ib : 0.0;
+    float d = zb > zq ? min(zb - zq, u_contact_length) : u_contact_thickness;
+    if (d > u_contact_thickness && behind > u_contact_thickness && texelFetch(g_vnormal, tq, 0).w > 0.5) d = u_contact_thickness;
+    return d;
+}
+#endif
+
+#if CONTACT_RAYS > 0
+uniform vec2 u_contact_taps[CONTACT_RAYS];  // points of the unit disk (maths.vogel_disk)
 
 // Screen-space contact shadow: the share of CONTACT_RAYS rays from p towards
 // the light's disk (angular radius asin(sin_a)) that pass behind a visible
@@ -131,21 +153,66 @@ float contact_visibility(vec3 p, vec3 fn, vec3 l, float sin_a, vec2 px) {
             float rn = dot(nv, ray);
             if (abs(rn) > 1e-6 && abs(zq - plane_k / rn) < 4.0 * pixel * zq) continue;
             float behind = -q.z - zq;
-            // Solid from the visible surface to its back (a pole is thin, a
-            // box deep); u_contact_thickness where no back was found. A
-            // pixel's depth step on a grazed surface is no occluder.
-            float ib = texelFetch(g_back, ivec2(frag) / 2, 0).r;
-            float zb = ib > 0.0 ? 1.0 / ib : 0.0;
-            // (at most the ray's length: a back found much deeper belongs to
-            // something else, e.g. a solid whose back faces are wound the
-            // wrong way)
-            float depth_solid = zb > zq ? min(zb - zq, u_contact_length) : u_contact_thickness;
-            // an alpha-tested sheet (a leaf) is thin whatever lies behind it
-            if (depth_solid > u_contact_thickness && behind > u_contact_thickness && texelFetch(g_vnormal, tq, 0).w > 0.5) depth_solid = u_contact_thickness;
-            if (behind > 2.0 * pixel * zq && behind < depth_solid) { blocked += 1.0; break; }
+            // Blocked inside the solid; a pixel's depth step on a grazed
+            // surface is no occluder.
+            if (behind > 2.0 * pixel * zq && behind < solid_depth(tq, zq, behind)) { blocked += 1.0; break; }
         }
     }
     return 1.0 - blocked / float(CONTACT_RAYS);
+}
+#endif
+
+#if HORIZON_STEPS > 0
+uniform float u_horizon_length;  // metres searched towards the light
+uniform float u_horizon_cos;     // the term runs where dot(face normal, light) is below this
+
+// Where the light grazes the receiver its shadow-map texels stretch along the
+// light (by 1 / cos of the incidence) and the slope bias grows, so the map
+// loses occluders of a few millimetres (a ridge, a groove's edge) that the
+// camera's depth buffer still resolves. HORIZON_STEPS samples of the depth
+// buffer along the light's direction, out to u_horizon_length, give the
+// highest horizon towards the light: the largest angle above the light's
+// centre, in the plane of the light and the face normal, at which a sample
+// of the surface rises. The visibility is the share of the light's disk
+// (angular radius asin(sin_a)) above that horizon (disk_share_above();
+// rtcompare.gl.maths.disk_share_above). Samples on the receiver's own plane
+// (within a pixel's footprint) and samples the ray passes behind (beyond
+// solid_depth()) or well over are no horizon.
+float disk_share_above(float d, float a) {
+    float x = clamp(d / a, -1.0, 1.0);
+    return (acos(x) - x * sqrt(1.0 - x * x)) / PI;
+}
+
+float horizon_visibility(vec3 p, vec3 fn, vec3 l, float sin_a, vec2 px) {
+    float jitter = ign(px.yx + 11.0);
+    vec3 pv = (u_view_from_world * vec4(p, 1.0)).xyz;
+    mat3 rot = mat3(u_view_from_world);
+    vec3 dv = rot * l;
+    vec3 nv = rot * fn;
+    vec3 up = nv - dv * dot(nv, dv);  // across the light, towards the normal
+    float ul = length(up);
+    if (ul < 1e-4) return 1.0;
+    up /= ul;
+    float pixel = 2.0 / (u_proj_scale.y * u_frame_size.y);  // pixel size per unit depth
+    float alpha = asin(clamp(sin_a, 1e-4, 1.0));
+    float best = -1e9;
+    for (int j = 0; j < HORIZON_STEPS; ++j) {
+        // from a pixel's width off the surface
+        float t = u_horizon_length * (float(j) + jitter) / float(HORIZON_STEPS) + pixel * -pv.z;
+        vec3 q = pv + dv * t;
+        vec2 frag;
+        if (!view_to_frag(q, frag)) break;
+        ivec2 tq = ivec2(frag);
+        float zq = texelFetch(g_depth, tq, 0).r;
+        if (zq <= 0.0) continue;
+        vec3 d = view_position(vec2(tq) + 0.5, zq) - pv;
+        if (dot(d, nv) < pixel * zq) continue;
+        float behind = -q.z - zq;
+        if (behind > solid_depth(tq, zq, behind)) continue;
+        if (behind < -(2.0 * t * sin_a + 2.0 * pixel * zq)) continue;
+        best = max(best, atan(dot(d, up), dot(d, dv)));
+    }
+    return best <= -1e8 ? 1.0 : disk_share_above(best, alpha);
 }
 #endif
 
@@ -252,6 +319,13 @@ void main() {
     if (vis > 0.0 && vis < 1.0) {
         float vc = contact_visibility(p, fn, l, sin_a, gl_FragCoord.xy);
         if (vc < vis) { vis = vc; noisy = true; }
+    }
+#endif
+#if HORIZON_STEPS > 0
+    // only where the light grazes the receiver: where the map is least sharp
+    if (vis > 0.0 && dot(fn, l) < u_horizon_cos) {
+        float vh = horizon_visibility(p, fn, l, sin_a, gl_FragCoord.xy);
+        if (vh < vis) { vis = vh; noisy = true; }
     }
 #endif
 #if SPLIT

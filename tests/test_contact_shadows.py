@@ -12,6 +12,11 @@ back (the back-depth pass GTAO uses). Checked here:
 - nothing changes where PCSS is sure (lit or umbra): only penumbrae march;
 - a thin pole does not cast a solid screen-space slab (its back is near);
 - the settings are validated.
+
+The row's screen-space horizon (``pcss.horizon_steps``) runs only on
+receivers the light grazes, where the map's texels stretch along the light:
+there a 2 cm ridge's shadow, which the map's bias erases, appears; elsewhere
+nothing changes; relief's ripples and grooves get nearer their reference.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rtcompare.effects import CONTACT_RAYS
+from rtcompare.effects import CONTACT_RAYS, HORIZON_STEPS
 from rtcompare.scene import SphereLight
 from rtcompare.settings import RenderSettings, SettingsError
 
@@ -107,7 +112,76 @@ def test_a_thin_pole_is_not_a_screen_space_wall(ctx):
     np.testing.assert_allclose(on[front], off[front], atol=1e-6)
 
 
+@pytest.mark.gl
+def test_horizon_brings_relief_nearer_its_committed_reference(ctx):
+    # Under relief's 12° light the map misses the shadows of its 8 mm ripples
+    # and 1.5 cm grooves; the depth buffer resolves them.
+    from rtcompare.scoring import score_scene
+
+    s = RenderSettings()
+    on = score_scene("relief", "shadows", "pcss_contact", s, keep_maps=True)
+    # the row's contact rays without its horizon (the plain pcss row keeps these settings)
+    off = score_scene("relief", "shadows", "pcss", s.replace(**{"pcss.contact_rays": CONTACT_RAYS}), keep_maps=True)
+    a, b, ref = (np.asarray(x, dtype=np.float64)[..., 0] for x in (on.maps.image, off.maps.image, on.maps.reference))
+    changed = on.maps.mask & (np.abs(a - b) > 1e-6)
+    assert changed.sum() > 2000, f"{changed.sum()} pixels changed"
+    e_on, e_off = np.abs(a - ref)[changed].mean(), np.abs(b - ref)[changed].mean()
+    # measured: 0.0702 vs 0.0867 over 24,338 pixels; SSIM 0.9610 vs 0.9440
+    assert e_on < 0.9 * e_off, f"relief: changed pixels' error {e_on:.4f} with the horizon, {e_off:.4f} without"
+    assert on.ssim > off.ssim + 0.01, f"relief: SSIM {on.ssim:.4f} with the horizon, {off.ssim:.4f} without"
+    print(f"relief: changed {changed.sum()} px, error {e_on:.4f} vs {e_off:.4f}, SSIM {on.ssim:.4f} vs {off.ssim:.4f}")
+
+
+def _ridge_scene(elevation_deg):
+    # a 2 cm high, 1 m long ridge on the ground, lit along +x from `elevation_deg` above the ground
+    ridge = box("/ridge", 1.0, (0.0, 0.01, 0.0), 0, sx=0.04, sy=0.02, sz=1.0)
+    e = np.radians(elevation_deg)
+    d = 4.0
+    light = SphereLight("/l", (-d * np.cos(e), d * np.sin(e), 0.0), 0.05, (4000.0, 4000.0, 4000.0))
+    return scene([ground(4.0, segments=4), ridge], [lambert()], [light], camera((0.25, 0.7, 0.5), (0.2, 0.0, 0.0), fov=40.0))
+
+
+@pytest.mark.gl
+def test_horizon_finds_a_small_ridge_shadow_under_grazing_light(ctx):
+    # 6° above the ground: the ridge's shadow is 2 cm / tan 6° = 19 cm long.
+    from gl_helpers import world_positions
+    from rtcompare.gl import render_gl
+
+    sc = _ridge_scene(6.0)
+    on, mask = _vis(sc, 96, **{"pcss.horizon_steps": HORIZON_STEPS, "shadows.denoise_radius": 0})
+    off, _ = _vis(sc, 96, **{"pcss.horizon_steps": 0, "shadows.denoise_radius": 0})
+    depth = render_gl(sc, RenderSettings().replace(**{"ao.technique": "none"}), 96, 96).aovs["depth"]
+    p = world_positions(sc.camera, depth)
+    on_ground = mask & (np.abs(p[:, :, 1]) < 1e-3) & (np.abs(p[:, :, 2]) < 0.3)
+    near = on_ground & (p[:, :, 0] > 0.04) & (p[:, :, 0] < 0.12)  # well inside the shadow
+    far = on_ground & (p[:, :, 0] > 0.3)  # past its end
+    assert near.sum() > 30 and far.sum() > 30
+    # measured (96²): 0.003 with the horizon, 0.364 with PCSS alone (971 pixels)
+    assert on[near].mean() < 0.25, f"behind the ridge: visibility {on[near].mean():.3f} with the horizon (without: {off[near].mean():.3f})"
+    assert on[near].mean() < off[near].mean() - 0.1
+    np.testing.assert_allclose(on[far], off[far], atol=1e-6)
+    # the horizon only ever darkens
+    assert np.all(on[mask] <= off[mask] + 1e-6)
+
+
+@pytest.mark.gl
+def test_horizon_leaves_receivers_the_light_does_not_graze(ctx):
+    # 40° above the ground: no receiver of the ground is grazed, nothing changes there
+    from gl_helpers import world_positions
+    from rtcompare.gl import render_gl
+
+    sc = _ridge_scene(40.0)
+    on, mask = _vis(sc, 96, **{"pcss.horizon_steps": HORIZON_STEPS})
+    off, _ = _vis(sc, 96, **{"pcss.horizon_steps": 0})
+    depth = render_gl(sc, RenderSettings().replace(**{"ao.technique": "none"}), 96, 96).aovs["depth"]
+    p = world_positions(sc.camera, depth)
+    on_ground = mask & (np.abs(p[:, :, 1]) < 1e-3)
+    assert on_ground.sum() > 1000
+    np.testing.assert_array_equal(on[on_ground], off[on_ground])
+
+
 def test_contact_settings_are_validated():
-    for key, bad in (("pcss.contact_rays", -1), ("pcss.contact_steps", 0), ("pcss.contact_length", 0.0), ("pcss.contact_thickness", -0.1)):
+    for key, bad in (("pcss.contact_rays", -1), ("pcss.contact_steps", 0), ("pcss.contact_length", 0.0), ("pcss.contact_thickness", -0.1),
+                     ("pcss.horizon_steps", -1), ("pcss.horizon_steps", 65), ("pcss.horizon_length", 0.0), ("pcss.horizon_incidence", 95.0)):
         with pytest.raises(SettingsError, match=key.replace(".", r"\.")):
             RenderSettings().replace(**{key: bad}).validate()

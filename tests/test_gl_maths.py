@@ -336,3 +336,19 @@ def test_normal_map_shadowing_limits():
     tilts = np.radians([5.0, 20.0, 40.0, 60.0, 80.0])
     g = [maths.normal_map_shadowing(np.array([math.sin(t), 0.0, math.cos(t)]), z, l) for t in tilts]
     assert all(a > b for a, b in zip(g, g[1:])) and g[0] > 0.998
+
+
+def test_disk_share_above_is_the_circular_segment():
+    a = 0.05
+    assert maths.disk_share_above(0.0, a) == pytest.approx(0.5)
+    assert maths.disk_share_above(-a, a) == 1.0 and maths.disk_share_above(-3 * a, a) == 1.0
+    assert maths.disk_share_above(a, a) == pytest.approx(0.0, abs=1e-12) and maths.disk_share_above(2 * a, a) == 0.0
+    # symmetric: the share above +d is the share below -d
+    d = np.linspace(-a, a, 11)
+    np.testing.assert_allclose(maths.disk_share_above(d, a) + maths.disk_share_above(-d, a), 1.0, atol=1e-12)
+    # against sampling the disk uniformly
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-1.0, 1.0, (400_000, 2))
+    pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= 1.0] * a
+    for off in (-0.7 * a, -0.2 * a, 0.35 * a, 0.9 * a):
+        assert maths.disk_share_above(off, a) == pytest.approx((pts[:, 1] > off).mean(), abs=3e-3)

@@ -533,6 +533,27 @@ def normal_map_shadowing(shading_normal, smooth_normal, to_light, sin_a=0.0) -> 
     return np.where(np.all(ns == n, axis=-1), 1.0, above * g)
 
 
+def disk_share_above(offset, radius) -> np.ndarray:
+    """Share of a disk above a chord: the visible part of a light behind a straight horizon.
+
+    The light's disk has angular radius ``radius``; the horizon is a straight
+    line ``offset`` above its centre (negative: below), both in radians and
+    small enough that the disk is flat. ``disk_share_above()`` in
+    ``lighting.glsl`` (the screen-space horizon shadows) is the same
+    circular-segment area, (acos x − x √(1 − x²)) / π with x = offset / radius.
+
+    Parameters
+    ----------
+    offset, radius : float or (...) float, radians
+
+    Returns
+    -------
+    (...) float64 in [0, 1]: 1 with the horizon under the disk, ½ through its centre.
+    """
+    x = np.clip(np.asarray(offset, dtype=np.float64) / np.asarray(radius, dtype=np.float64), -1.0, 1.0)
+    return (np.arccos(x) - x * np.sqrt(1.0 - x * x)) / math.pi
+
+
 def widened_alpha(roughness, angular_radius, *, roughness_floor: float = 0.02):
     """GGX-style α = roughness² widened by half a light's angular radius, capped at 1.
 

@@ -34,8 +34,8 @@ BLOCKER_GATHER = True
 
 
 def contact_shadows(settings: RenderSettings) -> bool:
-    """Whether PCSS marches its contact-shadow rays (``pcss.contact_rays`` > 0), which read ``back_depth_h``."""
-    return settings.shadows.technique == "pcss" and settings.pcss.contact_rays > 0
+    """Whether PCSS marches the depth buffer (``pcss.contact_rays`` or ``pcss.horizon_steps`` > 0), which reads ``back_depth_h``."""
+    return settings.shadows.technique == "pcss" and (settings.pcss.contact_rays > 0 or settings.pcss.horizon_steps > 0)
 
 
 def denoised(settings: RenderSettings) -> bool:
@@ -152,6 +152,7 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         FACET_STRIPS=sh.facet_strips,
         CONTACT_RAYS=settings.pcss.contact_rays if technique == "pcss" else 0,
         CONTACT_STEPS=settings.pcss.contact_steps,
+        HORIZON_STEPS=settings.pcss.horizon_steps if technique == "pcss" else 0,
     )
     r._set_camera(prog, r._cam_uniforms)
     for unit, name in enumerate(("depth", "normal", "kd", "f0", "vnormal")):
@@ -214,10 +215,15 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
             prog.set_array("u_filter_taps", r._kernel(sh.kernel, filter_taps))
         if technique == "pcss":
             prog.set_array("u_blocker_taps", r._kernel("blocker:" + sh.kernel, blocker_taps))
-            if settings.pcss.contact_rays > 0:
-                prog.set_array("u_contact_taps", r._kernel("rotated_disk", settings.pcss.contact_rays))
+            pc = settings.pcss
+            if pc.contact_rays > 0 or pc.horizon_steps > 0:
                 prog.set("u_view_from_world", np.asarray(r._view, dtype=np.float64))
-                prog["u_contact_length"] = settings.pcss.contact_length
-                prog["u_contact_thickness"] = settings.pcss.contact_thickness
+                prog["u_contact_length"] = pc.contact_length
+                prog["u_contact_thickness"] = pc.contact_thickness
                 prog.bind_sampler("g_back", r._frame["back_depth_h"], 7)
+            if pc.contact_rays > 0:
+                prog.set_array("u_contact_taps", r._kernel("rotated_disk", pc.contact_rays))
+            if pc.horizon_steps > 0:
+                prog["u_horizon_length"] = pc.horizon_length
+                prog["u_horizon_cos"] = math.cos(math.radians(pc.horizon_incidence))
     r._fullscreen(prog)
