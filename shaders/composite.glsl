@@ -1,8 +1,11 @@
 // Pass 5: final linear colour = direct + emission + ambient, where the ambient
 // term is the dome's (or a constant) radiance La reflected by a uniform
-// environment: La (kd + F0) AO (the normalised lobe integrates to about F0).
+// environment: La rho AO, rho = kd D + F0 A + B the shading model's BRDF
+// integrated over the dome at this pixel's N.V and roughness
+// (rtcompare.gl.maths.ambient_brdf_table: Fresnel makes a grazing view reflect
+// more of the dome, and a rough metal's lobe less than F0).
 // MULTIBOUNCE 1 (ao.multibounce): AO brightened by the light that bounces between
-// occluders, Jimenez et al. 2016's cubic fit in the albedo kd + F0
+// occluders, Jimenez et al. 2016's cubic fit in the albedo rho
 // (rtcompare.gl.maths.multibounce_ao; its coefficients are shared constants).
 // Pixels without geometry show the dome. Display encoding happens in Python
 // through rtcompare.color.to_display, the one transfer both renderers use.
@@ -22,6 +25,9 @@ uniform sampler2D g_depth;
 uniform sampler2D g_kd;
 uniform sampler2D g_f0;
 uniform sampler2D g_emission;
+uniform sampler2D g_normal;        // (shading normal, -)
+uniform sampler2D u_ambient_brdf;  // (A, B, D) over (N.V, roughness), texel centres on 0 and 1
+uniform vec3 u_eye;
 uniform sampler2D u_direct;
 uniform sampler2D u_ao;
 uniform sampler2D u_dome;          // lat-long, rows flipped on upload (DOME_TEXTURE 1)
@@ -57,8 +63,14 @@ void main() {
 #endif
         return;
     }
-    vec3 kd = texelFetch(g_kd, px, 0).rgb;
+    vec4 kd_r = texelFetch(g_kd, px, 0);
+    vec3 kd = kd_r.rgb;
     vec3 f0 = texelFetch(g_f0, px, 0).rgb;
+    vec3 n = texelFetch(g_normal, px, 0).xyz;
+    vec3 v = normalize(u_eye - world_position(gl_FragCoord.xy, texelFetch(g_depth, px, 0).r));
+    float cells = float(textureSize(u_ambient_brdf, 0).x);
+    vec2 st = (vec2(clamp(dot(n, v), 0.0, 1.0), clamp(kd_r.a, 0.0, 1.0)) * (cells - 1.0) + 0.5) / cells;
+    vec3 abd = texture(u_ambient_brdf, st).rgb;
 #if HAS_AO
     float ao = texelFetch(u_ao, px, 0).r;
 #else
@@ -68,7 +80,7 @@ void main() {
 #if EMISSION
     c += texelFetch(g_emission, px, 0).rgb;
 #endif
-    vec3 rho = kd + f0;
+    vec3 rho = kd * abd.b + f0 * abd.r + abd.g;
 #if HAS_AO && MULTIBOUNCE
     vec3 a = MB_A_SLOPE * rho + MB_A_OFFSET, b = MB_B_SLOPE * rho + MB_B_OFFSET, k = MB_C_SLOPE * rho + MB_C_OFFSET;
     vec3 occlusion = max(vec3(ao), ((a * ao + b) * ao + k) * ao);

@@ -14,6 +14,9 @@
 #default INSTANCED 0
 // 1: the group carries per-vertex colours (Mesh.colors) that multiply the base colour.
 #default VERTEX_COLORS 0
+// 1 (shading.model "ggx"): kd is the principled BSDF's diffuse albedo, base colour x
+// (1 - metallic), not the spec/gloss conversion's base x (1 - F0) x (1 - metallic).
+#default PRINCIPLED_DIFFUSE 0
 
 uniform mat4 u_view_proj;
 uniform mat4 u_view;
@@ -116,6 +119,9 @@ void main() {
     if (u_specular_workflow != 0) {
         f0 = has_tex(SLOT_SPECULAR) ? tex(u_tex_specular, v_uv, SLOT_SPECULAR).rgb : u_specular;
         kd = base * (1.0 - max(f0.r, max(f0.g, f0.b)));
+#if PRINCIPLED_DIFFUSE
+        kd = base;
+#endif
         metallic = 0.0;
     } else {
         // glTF metal/rough -> spec/gloss (rtcompare.gl.maths.metal_rough_to_spec_gloss);
@@ -123,6 +129,9 @@ void main() {
         f0 = mix(vec3(u_dielectric_f0), base, metallic);
         vec3 diffuse = base * (1.0 - u_dielectric_f0) * (1.0 - metallic) / max(1.0 - max(f0.r, max(f0.g, f0.b)), SPEC_GLOSS_EPS);
         kd = diffuse * (1.0 - max(f0.r, max(f0.g, f0.b)));
+#if PRINCIPLED_DIFFUSE
+        kd = base * (1.0 - metallic);
+#endif
     }
     float view_depth = -(u_view * vec4(v_pos, 1.0)).z;
     o_depth = view_depth;

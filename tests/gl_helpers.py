@@ -54,3 +54,22 @@ def world_positions(cam: Camera, depth: np.ndarray) -> np.ndarray:
     d = depth[:, :, 0].astype(np.float64)
     pc = np.stack([x * d, y * d, -d, np.ones_like(d)], axis=-1)
     return (pc @ cam.world_from_camera.T)[:, :, :3]
+
+
+def ambient_albedo(nv, rough, kd, f0):
+    """kd·D + F0·A + B of ``maths.ambient_brdf_table`` (the composite's ambient albedo) at N·V
+    ``nv`` (array) and roughness ``rough`` (scalar), bilinear between the table's entries as the
+    composite's texture reads it."""
+    from rtcompare.gl import maths
+
+    t = maths.ambient_brdf_table("ggx").astype(np.float64)
+    k = t.shape[0] - 1
+    x, y = np.clip(np.asarray(nv, dtype=np.float64), 0.0, 1.0) * k, float(rough) * k
+    i0, j0 = np.minimum(np.floor(x).astype(int), k - 1), min(int(math.floor(y)), k - 1)
+    fx, fy = (x - i0)[..., None], y - j0
+
+    def row(j):
+        return t[i0, j] * (1.0 - fx) + t[i0 + 1, j] * fx
+
+    a = row(j0) * (1.0 - fy) + row(j0 + 1) * fy
+    return kd * a[..., 2] + f0 * a[..., 0] + a[..., 1]

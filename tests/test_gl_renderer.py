@@ -12,7 +12,7 @@ from rtcompare.scene import DistantLight, DomeLight, Material, SphereLight, Text
 from rtcompare.scene import shapes
 from rtcompare.settings import RenderSettings
 
-from gl_helpers import box, camera, ground, lambert, require_gl, scene, world_positions
+from gl_helpers import ambient_albedo, box, camera, ground, lambert, require_gl, scene, world_positions
 
 pytestmark = pytest.mark.gl
 
@@ -152,17 +152,26 @@ def test_distant_light_irradiance(ctx):
 
 
 def test_dome_ambient_term(ctx):
-    # No emitter: color = La (kd + F0) AO, kd = 0.96 base for a dielectric
-    base = 0.5
-    sc = scene([ground(8.0)], [Material("/m", (base, base, base), roughness=0.7)], [DomeLight("/dome", (0.2, 0.4, 0.8))],
+    # No emitter: color = La ρ AO, ρ = kd·D + F0·A + B at each pixel's N·V (maths.ambient_brdf_table),
+    # kd = 0.96 base for a dielectric under Blinn-Phong (the spec/gloss conversion)
+    base, rough = 0.5, 0.7
+    sc = scene([ground(8.0)], [Material("/m", (base, base, base), roughness=rough)], [DomeLight("/dome", (0.2, 0.4, 0.8))],
                camera((0.0, 3.0, 0.01), (0.0, 0.0, 0.0), fov=60.0, up=(0.0, 0.0, -1.0)))
     res = render(ctx, sc, **{"ao.technique": "none"})
     mask = res.aovs["mask"][:, :, 0] > 0
-    expected = np.array([0.2, 0.4, 0.8]) * (0.96 * base + 0.04)
-    np.testing.assert_allclose(res.aovs["color"][mask], np.broadcast_to(expected, (mask.sum(), 3)), rtol=2e-3)
+    p = world_positions(sc.camera, res.aovs["depth"])
+    v = np.asarray(sc.camera.position) - p
+    nv = v[:, :, 1] / np.linalg.norm(v, axis=-1)
+    rho = ambient_albedo(nv, rough, 0.96 * base, 0.04)
+    expected = np.array([0.2, 0.4, 0.8]) * rho[mask][:, None]
+    np.testing.assert_allclose(res.aovs["color"][mask], expected, rtol=3e-3)
     s = RenderSettings().replace(**{"shading.ambient": "constant", "shading.ambient_color": (1.0, 0.0, 0.0), "ao.technique": "none"})
     res = render(ctx, sc, s)
-    np.testing.assert_allclose(res.aovs["color"][mask][:, 0], 0.96 * base + 0.04, rtol=2e-3)
+    np.testing.assert_allclose(res.aovs["color"][mask][:, 0], rho[mask], rtol=3e-3)
+    # GGX takes principled's diffuse albedo, base × (1 − metallic)
+    s = RenderSettings().replace(**{"ao.technique": "none", "shading.model": "ggx"})
+    res = render(ctx, sc, s)
+    np.testing.assert_allclose(res.aovs["color"][mask], np.array([0.2, 0.4, 0.8]) * ambient_albedo(nv, rough, base, 0.04)[mask][:, None], rtol=3e-3)
 
 
 def test_normal_map_tilts_the_shading_normal(ctx):

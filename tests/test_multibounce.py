@@ -14,7 +14,7 @@ from rtcompare.scene import SphereLight
 from rtcompare.scene import shapes
 from rtcompare.settings import AOSettings, RenderSettings
 
-from gl_helpers import camera, ground, lambert, require_gl, scene
+from gl_helpers import ambient_albedo, camera, ground, lambert, require_gl, scene, world_positions
 
 
 def test_fit_is_one_when_unoccluded_and_never_darker_than_single_bounce():
@@ -55,7 +55,12 @@ def test_composite_adds_exactly_the_bounced_light():
     mask = on.aovs["mask"][:, :, 0] > 0.5
     ao = on.aovs["ao"][:, :, 0]
     assert mask.mean() > 0.5 and (ao[mask] < 0.8).sum() > 50  # the crease is in view
-    expected = la * albedo * (maths.multibounce_ao(ao[..., None], albedo) - ao[..., None])
+    # ρ: the composite's ambient albedo at each pixel's N·V (lambert(): roughness 1, F0 = 0)
+    p = world_positions(cam, on.aovs["depth"])
+    v = np.asarray(cam.position) - p
+    nv = np.sum(on.aovs["normal"] * v, axis=-1) / np.linalg.norm(v, axis=-1)
+    rho = ambient_albedo(nv, 1.0, albedo, 0.0)[..., None]
+    expected = la * rho * (maths.multibounce_ao(ao[..., None], rho) - ao[..., None])
     diff = on.aovs["color"] - off.aovs["color"]
     np.testing.assert_allclose(diff[mask], expected[mask], atol=2e-4)
     assert diff[mask & (ao < 0.8)].min() > 0.01

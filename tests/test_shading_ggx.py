@@ -35,8 +35,8 @@ def test_ggx_plane_matches_the_closed_form(ctx, metallic, roughness):
         res = r.render(settings, 48, 48)
     mask = res.aovs["mask"][:, :, 0] > 0.5
     p = world_positions(cam, res.aovs["depth"])
-    diffuse, f0, _ = maths.metal_rough_to_spec_gloss(np.array(base), metallic, roughness)
-    kd = maths.effective_diffuse(diffuse, f0)
+    _, f0, _ = maths.metal_rough_to_spec_gloss(np.array(base), metallic, roughness)
+    kd = np.array(base) * (1.0 - metallic)  # GGX takes principled's diffuse albedo (gbuffer.glsl PRINCIPLED_DIFFUSE)
     n, l = np.array([0.0, 1.0, 0.0]), -d
     got = res.aovs["shading"]
     expected = np.zeros_like(got, dtype=np.float64)

@@ -646,6 +646,89 @@ def ggx_brdf(n, l, v, kd, f0, roughness, *, roughness_floor: float = 0.02, fresn
     return np.asarray(kd, dtype=np.float64) / math.pi * burley_diffuse(ndl, ndv, max(float(l @ h), 0.0), float(roughness)) + f * spec
 
 
+# --------------------------------------------------------------------------- ambient
+
+#: Cells of :func:`ambient_brdf_table` per axis (N·V and roughness).
+AMBIENT_TABLE_SIZE = 16
+
+
+def ambient_brdf_table(model: str, *, fresnel: bool = True, roughness_floor: float = 0.02, exponent_min: float = 1.0,
+                       exponent_max: float = 16384.0, size: int = AMBIENT_TABLE_SIZE, samples: int = 32) -> np.ndarray:
+    """The shading model's BRDF integrated over a uniform dome, per (N·V, roughness).
+
+    Under a uniform environment of radiance L the surface reflects
+    L · (kd · D + F0 · A + B): D the diffuse lobe's directional albedo (1 for
+    Lambert, Burley's for ``ggx``), A and B the specular lobe's with Schlick's
+    Fresnel split into its F0 scale and bias (Karis 2013's split-sum
+    environment BRDF; B = 0 without Fresnel). The composite pass reads it for
+    the ambient term, so that a grazing view reflects more of the dome, as in
+    the references, instead of the constant kd + F0 (the GGX lobes for either
+    shading model: see ``passes.composite.ambient_table``).
+
+    Parameters
+    ----------
+    model : {"blinn_phong", "ggx"}
+        ``shading.model``; the lobes are the lighting pass's (same exponent
+        mapping, floor and clamps).
+    size : int
+        Entries per axis: entry (i, j) holds N·V = i / (size − 1) and roughness
+        = j / (size − 1) (the composite reads the texture with its texel
+        centres on those values, bilinearly between them).
+    samples : int
+        Stratified samples per axis and entry (the specular lobe importance-sampled,
+        the diffuse one cosine-weighted).
+
+    Returns
+    -------
+    (size, size, 3) float32
+        [i_nv, j_roughness] = (A, B, D).
+    """
+    k = size
+    nv = np.maximum(np.linspace(0.0, 1.0, k), 1e-3)[:, None, None, None]
+    rough = np.linspace(0.0, 1.0, k)[None, :, None, None]
+    u = ((np.arange(samples) + 0.5) / samples)
+    u1, u2 = u[None, None, :, None], u[None, None, None, :]
+    sv = np.sqrt(1.0 - nv * nv)  # v = (sv, 0, nv)
+    r = np.maximum(rough, roughness_floor)
+    alpha = r * r
+    phi = 2.0 * math.pi * u2
+    # specular: half vectors drawn from the lobe's own distribution
+    if model == "ggx":
+        a2 = np.maximum(alpha, 1e-4) ** 2
+        ct = np.sqrt((1.0 - u1) / (1.0 + (a2 - 1.0) * u1))
+    elif model == "blinn_phong":
+        n = np.clip(2.0 / np.maximum(alpha * alpha, 1e-30) - 2.0, exponent_min, exponent_max)
+        ct = u1 ** (1.0 / (n + 1.0))  # pdf (n + 1)/(2π) cos^n θ_h
+    else:
+        raise ValueError(f"unknown shading model {model!r}")
+    st = np.sqrt(np.maximum(1.0 - ct * ct, 0.0))
+    hx, hy, hz = st * np.cos(phi), st * np.sin(phi), ct
+    vh = sv * hx + nv * hz
+    lz = 2.0 * vh * hz - nv  # l = 2 (v·h) h − v, its z
+    ok = (lz > 0.0) & (vh > 0.0)
+    if model == "ggx":
+        a = np.maximum(alpha, 1e-4)
+        g = smith_g1(np.maximum(lz, 1e-12), a) * smith_g1(nv, a)
+        w = np.where(ok, g * vh / (nv * ct), 0.0)  # f cos / pdf for D-sampled h
+    else:
+        w = np.where(ok, (n + 8.0) / (n + 1.0) * np.maximum(lz, 0.0) * vh, 0.0)
+    fw = (1.0 - np.clip(vh, 0.0, 1.0)) ** 5 if fresnel else np.zeros_like(vh)
+    spec_a = (w * (1.0 - fw)).mean(axis=(2, 3))
+    spec_b = (w * fw).mean(axis=(2, 3))
+    # diffuse: cosine-weighted light directions
+    if model == "ggx":
+        cl = np.sqrt(u1) * np.ones_like(u2)
+        sl = np.sqrt(1.0 - cl * cl)
+        lx = sl * np.cos(phi)
+        hxx, hzz = lx + sv, cl + nv
+        hn = np.sqrt(hxx * hxx + (sl * np.sin(phi)) ** 2 + hzz * hzz)
+        ldh = np.maximum((lx * hxx + (sl * np.sin(phi)) ** 2 + cl * hzz) / hn, 0.0)
+        diff = burley_diffuse(cl, nv, ldh, rough).mean(axis=(2, 3))  # kd/π · burley · cos / (cos/π)
+    else:
+        diff = np.ones((k, k))
+    return np.stack([spec_a, spec_b, diff], axis=-1).astype(np.float32)
+
+
 # --------------------------------------------------------------------------- GTAO
 
 

@@ -30,7 +30,8 @@ Passes (timed with GPU timer queries, ms), one module each in :mod:`rtcompare.gl
     SSAO rays, or GTAO's horizon slices (``gtao.glsl``); separable
     depth-aware blur for ``ssao_blur`` and ``gtao``.
 ``composite``
-    direct + emission + ambient × (kd + F0) × AO; the dome behind the geometry.
+    direct + emission + ambient × ρ × AO, ρ the BRDF's directional albedo at the
+    pixel's N·V and roughness (:func:`.maths.ambient_brdf_table`); the dome behind the geometry.
 ``readback``
     CPU time to read the AOVs back and build ``display`` (not a GPU pass).
 
@@ -200,6 +201,7 @@ class Renderer:
             objs += [g.vbo, g.ibo, *g.vaos.values()] + ([g.inst] if g.inst is not None else [])
         objs += list(getattr(self, "_textures", {}).values())
         objs += [getattr(self, n, None) for n in ("_white", "_noise_tex", "_dome_tex")]
+        objs += list(getattr(self, "_ambient_tables", {}).values())
         objs += list(getattr(self, "_empty_vaos", {}).values())
         for sm in getattr(self, "_shadow_maps", {}).values():
             objs += [sm.fbo, sm.texture, sm.depth]
@@ -286,6 +288,7 @@ class Renderer:
             for tex in mat.textures.values():
                 self._texture(tex)
         self._white = ctx.texture((1, 1), 4, np.ones(4, np.float32).tobytes(), dtype="f4")
+        self._ambient_tables: dict = {}  # composite.ambient_table, per shading model and lobe settings
         self._empty_vaos: dict[int, object] = {}
         dome = scene.dome
         self._dome_tex = None
@@ -594,7 +597,7 @@ class Renderer:
         # 1. G-buffer
         optional = gbuffer.optional_targets(self.scene, albedo="albedo" in names)
         with timed("gbuffer"):
-            gbuffer.render(self, w, h, view, view_proj, eye, optional)
+            gbuffer.render(self, w, h, view, view_proj, eye, optional, principled_diffuse=settings.shading.model == "ggx")
 
         # 2. shadow maps
         technique = settings.shadows.technique if "shadows" in needs else "none"

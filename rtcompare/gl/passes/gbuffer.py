@@ -46,7 +46,7 @@ def framebuffer(r, optional: tuple[str, ...]):
     return f[key]
 
 
-def render(r, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tuple, optional: tuple[str, ...] = ()) -> None:
+def render(r, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tuple, optional: tuple[str, ...] = (), principled_diffuse: bool = False) -> None:
     """Rasterise every group into the G-buffer.
 
     Parameters
@@ -60,6 +60,9 @@ def render(r, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tupl
         Camera position, world metres.
     optional : tuple of str
         Names of :data:`OPTIONAL_TARGETS` to draw too (:func:`optional_targets`).
+    principled_diffuse : bool
+        ``g_kd`` holds the principled BSDF's diffuse albedo, base × (1 − metallic)
+        (``shading.model = "ggx"``), instead of the spec/gloss conversion's.
     """
     import moderngl
 
@@ -73,7 +76,7 @@ def render(r, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tupl
     for g in r._groups:
         mat = r.scene.materials[g.material]
         prog = r.programs.get("gbuffer.glsl", TEX_FLAGS=r._tex_flags(mat), CUTOUT=int(mat.has_cutout), INSTANCED=int(g.inst is not None),
-                              VERTEX_COLORS=int(g.colors is not None), **locations)
+                              VERTEX_COLORS=int(g.colors is not None), PRINCIPLED_DIFFUSE=int(principled_diffuse), **locations)
         prog.set("u_view_proj", view_proj)
         prog.set("u_view", view)
         prog["u_eye"] = eye
