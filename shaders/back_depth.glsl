@@ -26,26 +26,28 @@ uniform vec3 u_eye;
 #if defined(VERTEX_SHADER)
 in vec3 in_position;
 in vec3 in_normal;
-out vec3 v_pos;
-out vec3 v_nrm;
+// (how far the smooth normal faces the eye, view depth): two varyings instead
+// of a position and a normal, since llvmpipe's set-up of this geometry-bound
+// pass pays per varying (54k triangles: 13.2 -> 12.1 ms at half size). The
+// depth is affine in the position, so interpolating it is exact.
+out vec2 v_facing_depth;
 #include "instancing.glsl"
 void main() {
-    v_pos = instance_position(in_position);
-    v_nrm = instance_normal(in_normal);
-    gl_Position = u_view_proj * vec4(v_pos, 1.0);
+    vec3 pos = instance_position(in_position);
+    v_facing_depth = vec2(dot(instance_normal(in_normal), u_eye - pos), -(u_view * vec4(pos, 1.0)).z);
+    gl_Position = u_view_proj * vec4(pos, 1.0);
 }
 #endif
 
 #if defined(FRAGMENT_SHADER)
 uniform sampler2D g_depth;
-in vec3 v_pos;
-in vec3 v_nrm;
+in vec2 v_facing_depth;
 out vec2 o_inv_depth;
 void main() {
-    bool faces = dot(v_nrm, u_eye - v_pos) > 0.0;
+    bool faces = v_facing_depth.x > 0.0;
     // gl_FrontFacing: counter-clockwise as drawn, i.e. the geometric normal faces the camera
     if (faces != gl_FrontFacing) discard;
-    float z = -(u_view * vec4(v_pos, 1.0)).z;
+    float z = v_facing_depth.y;
     float front = texelFetch(g_depth, ivec2(gl_FragCoord.xy) * FRONT_SCALE, 0).r;
     if (front <= 0.0 || z <= front * (1.0 + 1e-3)) discard;
     o_inv_depth = faces ? vec2(0.0, 1.0 / z) : vec2(1.0 / z, 0.0);
