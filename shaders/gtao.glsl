@@ -38,13 +38,6 @@
 #default LAYERS 1
 
 #if defined(FRAGMENT_SHADER)
-// acos to ~1e-3 rad without a transcendental call (XeGTAO's XeGTAO_FastACos).
-float fast_acos(float x) {
-    float a = abs(x);
-    float r = (-0.156583 * a + 0.5 * PI) * sqrt(max(1.0 - a, 0.0));
-    return x >= 0.0 ? r : PI - r;
-}
-
 uniform sampler2D g_depth;
 uniform sampler2D g_vnormal;
 uniform sampler2D u_depth_thickness; // (view depth, occluder thickness), ao_depth.glsl
@@ -58,14 +51,24 @@ uniform float u_thickness;     // depth of a second-layer occluder (its back is 
 
 out vec2 o_ao;
 
+// acos(c) - c sqrt(1 - c^2), twice the area of the unit disk's segment beyond
+// the chord at c: for c >= 0, x^(3/2) g(x) with x = 1 - c and g a cubic fitted
+// to 5e-5 (g(0) = 4 sqrt(2) / 3, g(1) = pi / 2), one square root; f(-c) = pi - f(c).
+float segment2(float c) {
+    float x = 1.0 - abs(c);
+    float r = x * sqrt(x) * (1.88565795 + x * (-0.28360203 + x * (-0.02209761 + x * -0.0091122)));
+    return c >= 0.0 ? r : PI - r;
+}
+
 // Cosine-weighted measure of the slice's arc from v (angle 0) to angle h,
 // for a normal at angle g in the slice: the paper's closed form
-// (cos g + 2 h sin g - cos(2 h - g)) / 4 (>= 0 on either side), from h's cosine c
-// (cos(2h - g) = (2c^2 - 1) cos g + 2 c sin h sin g). cs = (cos g, sin g).
+// (cos g + 2 h sin g - cos(2 h - g)) / 4 (>= 0 on either side), from h's cosine c:
+// with cos(2h - g) = (2c^2 - 1) cos g + 2 c sin h sin g it is
+// ((1 - c^2) cos g + sgn sin g (acos c - c sqrt(1 - c^2))) / 2. cs = (cos g, sin g).
+// (maths.gtao_arc is the closed form; segment2() replaced an acos approximation
+// that was 9e-3 off in this measure and cost a second square root.)
 float arc_c(float c, float sgn, vec2 cs) {
-    float h = sgn * fast_acos(c);
-    float sh = sgn * sqrt(max(1.0 - c * c, 0.0));
-    return 0.25 * (cs.x + 2.0 * h * cs.y - ((2.0 * c * c - 1.0) * cs.x + 2.0 * c * sh * cs.y));
+    return 0.5 * (cs.x * (1.0 - c * c) + sgn * cs.y * segment2(c));
 }
 
 // Occluded sectors of one side of the slice as a 32-bit mask over equal
