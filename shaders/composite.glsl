@@ -1,6 +1,6 @@
 // Pass 5: final linear colour = direct + emission + ambient, where the ambient
 // term is the dome's (or a constant) radiance La reflected by a uniform
-// environment: La rho AO, rho = kd D + F0 A + B the shading model's BRDF
+// environment: La rho AO, rho = kd D + F0 A + B the GGX / Burley lobes
 // integrated over the dome at this pixel's N.V and roughness
 // (rtcompare.gl.maths.ambient_brdf_table: Fresnel makes a grazing view reflect
 // more of the dome, and a rough metal's lobe less than F0).
@@ -52,7 +52,8 @@ vec3 dome(vec3 d) {
 
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
-    if (texelFetch(g_depth, px, 0).r <= 0.0) {
+    float depth = texelFetch(g_depth, px, 0).r;
+    if (depth <= 0.0) {
 #if DOME_TEXTURE
         vec2 ndc = gl_FragCoord.xy / u_size * 2.0 - 1.0;
         vec4 a = u_inv_view_proj * vec4(ndc, -1.0, 1.0);
@@ -67,7 +68,7 @@ void main() {
     vec3 kd = kd_r.rgb;
     vec3 f0 = texelFetch(g_f0, px, 0).rgb;
     vec3 n = texelFetch(g_normal, px, 0).xyz;
-    vec3 v = normalize(u_eye - world_position(gl_FragCoord.xy, texelFetch(g_depth, px, 0).r));
+    vec3 v = normalize(u_eye - world_position(gl_FragCoord.xy, depth));
     float cells = float(textureSize(u_ambient_brdf, 0).x);
     vec2 st = (vec2(clamp(dot(n, v), 0.0, 1.0), clamp(kd_r.a, 0.0, 1.0)) * (cells - 1.0) + 0.5) / cells;
     vec3 abd = texture(u_ambient_brdf, st).rgb;

@@ -118,19 +118,21 @@ void main() {
     vec3 kd;
     if (u_specular_workflow != 0) {
         f0 = has_tex(SLOT_SPECULAR) ? tex(u_tex_specular, v_uv, SLOT_SPECULAR).rgb : u_specular;
-        kd = base * (1.0 - max(f0.r, max(f0.g, f0.b)));
 #if PRINCIPLED_DIFFUSE
         kd = base;
+#else
+        kd = base * (1.0 - max(f0.r, max(f0.g, f0.b)));
 #endif
         metallic = 0.0;
     } else {
         // glTF metal/rough -> spec/gloss (rtcompare.gl.maths.metal_rough_to_spec_gloss);
         // the diffuse albedo of the spec/gloss model is diffuse * (1 - max(F0)).
         f0 = mix(vec3(u_dielectric_f0), base, metallic);
-        vec3 diffuse = base * (1.0 - u_dielectric_f0) * (1.0 - metallic) / max(1.0 - max(f0.r, max(f0.g, f0.b)), SPEC_GLOSS_EPS);
-        kd = diffuse * (1.0 - max(f0.r, max(f0.g, f0.b)));
 #if PRINCIPLED_DIFFUSE
         kd = base * (1.0 - metallic);
+#else
+        vec3 diffuse = base * (1.0 - u_dielectric_f0) * (1.0 - metallic) / max(1.0 - max(f0.r, max(f0.g, f0.b)), SPEC_GLOSS_EPS);
+        kd = diffuse * (1.0 - max(f0.r, max(f0.g, f0.b)));
 #endif
     }
     float view_depth = -(u_view * vec4(v_pos, 1.0)).z;

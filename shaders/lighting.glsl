@@ -89,6 +89,8 @@ float terminator(vec3 ns, vec3 nv, vec3 l, float sin_a) {
 }
 
 #if CONTACT_RAYS > 0 || HORIZON_STEPS > 0
+// Both marches get the receiver in view space (pv) and the pixel size per
+// unit view depth (pixel) from main(), computed once per fragment.
 uniform mat4 u_view_from_world;
 uniform float u_contact_length;     // metres marched towards the light
 uniform float u_contact_thickness;  // how far behind the depth buffer counts as solid, metres
@@ -118,18 +120,16 @@ uniform vec2 u_contact_taps[CONTACT_RAYS];  // points of the unit disk (maths.vo
 // surface (by less than u_contact_thickness) within u_contact_length. It
 // sees what the shadow map cannot: an occluder hidden from the light (the
 // shadowed side of a box beside the receiver, the far slope of a ridge).
-float contact_visibility(vec3 p, vec3 fn, vec3 l, float sin_a, vec2 px) {
+float contact_visibility(vec3 pv, float pixel, vec3 fn, vec3 l, float sin_a, vec2 px) {
     vec3 e1, e2;
     disk_frame(l, e1, e2);
     float tan_a = sin_a * inversesqrt(max(1.0 - sin_a * sin_a, 1e-8));
     float a = 6.28318530718 * ign(px + 17.0);
     float c = cos(a), sn = sin(a);
     float jitter = ign(px.yx + 5.0);
-    vec3 pv = (u_view_from_world * vec4(p, 1.0)).xyz;
     mat3 rot = mat3(u_view_from_world);
     vec3 nv = rot * fn;
     float plane_k = dot(nv, pv);
-    float pixel = 2.0 / (u_proj_scale.y * u_frame_size.y);  // pixel size per unit depth
     float blocked = 0.0;
     for (int k = 0; k < CONTACT_RAYS; ++k) {
         vec2 o = mat2(c, sn, -sn, c) * u_contact_taps[k];
@@ -183,9 +183,8 @@ float disk_share_above(float d, float a) {
     return (acos(x) - x * sqrt(1.0 - x * x)) / PI;
 }
 
-float horizon_visibility(vec3 p, vec3 fn, vec3 l, float sin_a, vec2 px) {
+float horizon_visibility(vec3 pv, float pixel, vec3 fn, vec3 l, float sin_a, vec2 px) {
     float jitter = ign(px.yx + 11.0);
-    vec3 pv = (u_view_from_world * vec4(p, 1.0)).xyz;
     mat3 rot = mat3(u_view_from_world);
     vec3 dv = rot * l;
     vec3 nv = rot * fn;
@@ -193,7 +192,6 @@ float horizon_visibility(vec3 p, vec3 fn, vec3 l, float sin_a, vec2 px) {
     float ul = length(up);
     if (ul < 1e-4) return 1.0;
     up /= ul;
-    float pixel = 2.0 / (u_proj_scale.y * u_frame_size.y);  // pixel size per unit depth
     float alpha = asin(clamp(sin_a, 1e-4, 1.0));
     float best = -1e9;
     for (int j = 0; j < HORIZON_STEPS; ++j) {
@@ -314,17 +312,21 @@ void main() {
     bool noisy;
     float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy, 2.0 * depth / (u_proj_scale.y * u_frame_size.y), noisy);
     float facet = facet_shadow(nv, fn, l, sin_a);
+#if CONTACT_RAYS > 0 || HORIZON_STEPS > 0
+    vec3 pv = (u_view_from_world * vec4(p, 1.0)).xyz;
+    float pixel = 2.0 / (u_proj_scale.y * u_frame_size.y);  // pixel size per unit depth
+#endif
 #if CONTACT_RAYS > 0
     // only in PCSS's penumbrae: where its planar-blocker estimate is least sure
     if (vis > 0.0 && vis < 1.0) {
-        float vc = contact_visibility(p, fn, l, sin_a, gl_FragCoord.xy);
+        float vc = contact_visibility(pv, pixel, fn, l, sin_a, gl_FragCoord.xy);
         if (vc < vis) { vis = vc; noisy = true; }
     }
 #endif
 #if HORIZON_STEPS > 0
     // only where the light grazes the receiver: where the map is least sharp
     if (vis > 0.0 && dot(fn, l) < u_horizon_cos) {
-        float vh = horizon_visibility(p, fn, l, sin_a, gl_FragCoord.xy);
+        float vh = horizon_visibility(pv, pixel, fn, l, sin_a, gl_FragCoord.xy);
         if (vh < vis) { vis = vh; noisy = true; }
     }
 #endif

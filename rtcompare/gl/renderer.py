@@ -288,7 +288,7 @@ class Renderer:
             for tex in mat.textures.values():
                 self._texture(tex)
         self._white = ctx.texture((1, 1), 4, np.ones(4, np.float32).tobytes(), dtype="f4")
-        self._ambient_tables: dict = {}  # composite.ambient_table, per shading model and lobe settings
+        self._ambient_tables: dict = {}  # composite.ambient_table, per (Fresnel, roughness floor)
         self._empty_vaos: dict[int, object] = {}
         dome = scene.dome
         self._dome_tex = None

@@ -2,10 +2,10 @@
 
 Reads ``g_depth, g_normal, g_kd, g_f0``, ``g_emission`` (when a material emits), ``l_direct`` (:mod:`.lighting`), the AO
 texture (:mod:`.ao`, or the renderer's white texture without AO), the dome and the
-shading model's ambient table (:func:`ambient_table`).
+ambient table (:func:`ambient_table`).
 Writes ``color``: direct + emission + ambient × ρ × AO (× the multi-bounce fit of
 :func:`rtcompare.gl.maths.multibounce_ao` at ``ao.multibounce``), ρ = kd·D + F0·A + B
-the model's BRDF integrated over a uniform dome at the pixel's N·V and roughness
+the GGX / Burley lobes integrated over a uniform dome at the pixel's N·V and roughness
 (:func:`rtcompare.gl.maths.ambient_brdf_table`), and the dome's radiance behind the geometry.
 """
 
@@ -20,14 +20,12 @@ from .. import maths
 from . import gbuffer
 
 
-@functools.lru_cache(maxsize=16)
-def _table(fresnel: bool, roughness_floor: float) -> np.ndarray:
-    # shared by every renderer of the process (a tuning trial renders several scenes)
-    return maths.ambient_brdf_table("ggx", fresnel=fresnel, roughness_floor=roughness_floor)
+# shared by every renderer of the process (a tuning trial renders several scenes)
+_table = functools.lru_cache(maxsize=16)(functools.partial(maths.ambient_brdf_table, "ggx"))
 
 
 def ambient_table(r, settings: RenderSettings):
-    """The (A, B, D) texture of :func:`rtcompare.gl.maths.ambient_brdf_table` for ``settings.shading``, made once per lobe.
+    """The (A, B, D) texture of :func:`rtcompare.gl.maths.ambient_brdf_table` for ``settings.shading``, made once per (Fresnel, roughness floor).
 
     The GGX / Burley lobes (the principled BSDF's) under either shading model: the
     ambient term is the environment BRDF, not the direct lights' model. Blinn-Phong's
@@ -38,10 +36,10 @@ def ambient_table(r, settings: RenderSettings):
     import moderngl
 
     sd = settings.shading
-    key = ("ggx", bool(sd.fresnel), float(sd.roughness_floor))
+    key = (bool(sd.fresnel), float(sd.roughness_floor))
     tex = r._ambient_tables.get(key)
     if tex is None:
-        table = _table(*key[1:])
+        table = _table(fresnel=key[0], roughness_floor=key[1])
         k = table.shape[0]
         # rows: roughness (t), columns: N·V (s)
         tex = r.ctx.texture((k, k), 3, np.ascontiguousarray(table.transpose(1, 0, 2)).tobytes(), dtype="f4")
@@ -68,13 +66,13 @@ def render(r, settings: RenderSettings, ao_tex, view_proj: np.ndarray, w: int, h
     fbo.use()
     fbo.viewport = (0, 0, w, h)
     r._set_camera(prog, r._cam_uniforms)
-    for unit, (name, tex) in enumerate((("g_depth", f["g_depth"]), ("g_kd", f["g_kd"]), ("g_f0", f["g_f0"]),
-                                        ("g_emission", f["g_emission"]), ("u_direct", f["l_direct"]), ("u_ao", ao_tex),
-                                        ("g_normal", f["g_normal"]), ("u_ambient_brdf", ambient_table(r, settings)))):
-        prog.bind_sampler(name, tex, unit if unit < 6 else unit + 1)
+    samplers = (("g_depth", f["g_depth"]), ("g_kd", f["g_kd"]), ("g_f0", f["g_f0"]), ("g_emission", f["g_emission"]),
+                ("u_direct", f["l_direct"]), ("u_ao", ao_tex), ("u_dome", r._dome_tex if r._dome_tex is not None else r._white),
+                ("g_normal", f["g_normal"]), ("u_ambient_brdf", ambient_table(r, settings)))
+    for unit, (name, tex) in enumerate(samplers):
+        prog.bind_sampler(name, tex, unit)
     prog["u_eye"] = tuple(float(x) for x in r.scene.camera.position)
     dome = r.scene.dome
-    prog.bind_sampler("u_dome", r._dome_tex if r._dome_tex is not None else r._white, 6)
     prog["u_dome_radiance"] = tuple(float(x) for x in (dome.radiance if dome is not None else (0.0, 0.0, 0.0)))
     prog.set("u_light_from_world", (dome.world_from_light.T if dome is not None else np.eye(3)).astype(np.float64))
     prog["u_ambient"] = tuple(float(x) for x in ambient(r.scene, settings))
