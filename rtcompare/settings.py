@@ -185,7 +185,16 @@ class PCSSSettings:
 
     The penumbra width is w = (d_receiver − d_blocker) · W_light / d_blocker with
     W_light the light's real diameter (sphere: 2r; distant light: its angular
-    diameter) times ``light_size_scale``.
+    diameter) times ``light_size_scale``, and d_blocker the blocker nearest
+    the receiver that the search finds, not their average: the filter's
+    taps then test the rays to the light's disk where they pass that depth,
+    and a tap that lands on a blocker nearer still is taken again where the
+    ray passes it (``pcss_tap()`` in shaders/shadow_lookup.glsl). Where a far
+    and a near blocker overlap (a tall pole's wide penumbra across a short
+    pole's shadow), the average's wide kernel smeared the near one's sharp
+    shadow over the far one's penumbra: PCSS shadows on contact_shadows
+    0.9660 → 0.9724 SSIM, box_on_plane 0.9759 → 0.9821, material_grid
+    0.9762 → 0.9832, no scene lower by more than 0.00005.
 
     Attributes
     ----------

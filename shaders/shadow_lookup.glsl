@@ -26,6 +26,11 @@
 #default BLOCKER_GATHER 1
 // strips of facet_visibility()'s light-disk integral; 0: no facet term
 #default FACET_STRIPS 4
+// PCSS filter taps landing on a blocker whose cone is under this share of
+// the kernel's radius are taken again where the ray passes it (pcss_tap()).
+// 0.7: pcss_contact on contact_shadows 0.9730 -> 0.9769 SSIM, box_on_plane
+// 0.9844 -> 0.9860 (0.5 and 0.85 within 0.0001 of it, 0.95 0.0002 lower).
+#default REPROJECT_BELOW 0.7
 
 uniform sampler2D u_shadow_map;
 uniform int u_map_res;
@@ -297,16 +302,9 @@ float cone_radius(Receiver r, float s) {
 #endif
 }
 
-// Weight of a blocker at s in the blocker search's average depth. The
-// search's taps thin out as 1/rho (maths.blocker_search_kernel), so the taps
-// that land on a blocker are about as many as its cone is wide: a blocker
-// far from the receiver (wide cone) would outvote one at the receiver
-// (narrow cone) however much of the light each hides. Dividing by the cone
-// (at least the filter's smallest radius) counts each about by the part of
-// the light it hides; contact shadows no longer take the softness of the
-// far blockers beside them.
-float blocker_weight(Receiver r, float s) {
-    return 1.0 / max(cone_radius(r, s), u_radius_min * u_texel);
+// cone_radius(), at least the filter's smallest radius.
+float filter_cone(Receiver r, float s) {
+    return max(cone_radius(r, s), u_radius_min * u_texel);
 }
 
 #if BLOCKER_GATHER && MAP_KIND != MAP_PERSPECTIVE
@@ -324,25 +322,25 @@ const vec4 GATHER_DY = vec4(1.0, 1.0, 0.0, 0.0);
 // own surface, and anything behind its plane, cannot hide the light above
 // its horizon), nearer the light than the receiver, and inside the cone from
 // the receiver to the light's disk, as in tap()'s search. Returns
-// (sum of w s, sum of w, count) over the blockers, w = blocker_weight().
-vec3 quad_blockers(Receiver r, vec4 s, vec4 h, float rho) {
+// (the largest blocker distance, 0 if none; the blocker count).
+vec2 quad_blockers(Receiver r, vec4 s, vec4 h, float rho) {
     vec4 front = vec4(greaterThan(h, vec4(r.beta)));
     vec4 nearer = vec4(lessThan(s, vec4(r.dist)));
-    // cone_radius() and blocker_weight(), four at a time
+    // filter_cone(), four at a time
 #if MAP_KIND == MAP_ORTHO
     vec4 radius = max(u_light_size * (r.dist - s), vec4(u_radius_min * u_texel));
 #else
     vec4 radius = max(u_light_size * (1.0 / max(s, vec4(1e-4)) - 1.0 / r.dist), vec4(u_radius_min * u_texel));
 #endif
     vec4 m = front * nearer * vec4(lessThanEqual(vec4(rho), radius));
-    vec4 w = m / radius;
-    return vec3(dot(w, s), dot(w, vec4(1.0)), dot(m, vec4(1.0)));
+    vec4 ms = m * s;
+    return vec2(max(max(ms.x, ms.y), max(ms.z, ms.w)), dot(m, vec4(1.0)));
 }
 
 #if MAP_KIND == MAP_CUBE
 // The quad of face `face` (atlas tile origin `tile`, receiver normal fnf in
 // the face's frame) around face uv in [0, 1]^2, kept inside the face.
-vec3 face_quad(Receiver r, ivec2 tile, vec3 fnf, vec2 uv, float rho) {
+vec2 face_quad(Receiver r, ivec2 tile, vec3 fnf, vec2 uv, float rho) {
     float res = float(u_map_res);
     ivec2 i0 = clamp(ivec2(floor(uv * res - 0.5)), ivec2(0), ivec2(u_map_res - 2));
     vec4 s = textureGather(u_shadow_map, (vec2(i0 + tile) + 1.0) / vec2(3 * u_map_res, 2 * u_map_res), 0);
@@ -355,12 +353,12 @@ vec3 face_quad(Receiver r, ivec2 tile, vec3 fnf, vec2 uv, float rho) {
 #endif
 
 // The blocker search's gathered quad at tap offset o; fast as in tap().
-vec3 search_quad(Receiver r, vec2 o, bool fast, vec3 nt) {
+vec2 search_quad(Receiver r, vec2 o, bool fast, vec3 nt) {
     float rho = length(o);
 #if MAP_KIND == MAP_ORTHO
     vec2 xy = r.xy + o;
     vec2 uv = xy / u_map_extent + 0.5;
-    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return vec3(0.0);
+    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return vec2(0.0);
     float res = float(u_map_res);
     ivec2 i0 = clamp(ivec2(floor(uv * res - 0.5)), ivec2(0), ivec2(u_map_res - 2));
     vec4 s = textureGather(u_shadow_map, (vec2(i0) + 1.0) / res, 0);
@@ -387,25 +385,57 @@ vec3 search_quad(Receiver r, vec2 o, bool fast, vec3 nt) {
 #endif
 
 // PCSS blocker search over the kernel u_blocker_taps rotated by rot and
-// scaled to search (tangent units / metres): (weighted sum of the blockers'
-// stored distances, sum of weights, count), weights blocker_weight(). fast
-// as in tap(), the same for every tap.
-vec3 blockers(Receiver r, mat2 rot, float search, bool fast) {
-    vec3 acc = vec3(0.0);
+// scaled to search (tangent units / metres): (the largest stored distance
+// of a blocker, 0 if none; the blocker count). fast as in tap(), the same
+// for every tap.
+vec2 blockers(Receiver r, mat2 rot, float search, bool fast) {
+    vec2 acc = vec2(0.0);
 #if GATHER == 4
     vec3 nt = vec3(dot(r.n, r.t), dot(r.n, r.b), dot(r.n, r.dir));
-    for (int i = 0; i < BLOCKER_TAPS; ++i) acc += search_quad(r, rot * u_blocker_taps[i] * search, fast, nt);
+    for (int i = 0; i < BLOCKER_TAPS; ++i) {
+        vec2 q = search_quad(r, rot * u_blocker_taps[i] * search, fast, nt);
+        acc = vec2(max(acc.x, q.x), acc.y + q.y);
+    }
 #else
     for (int i = 0; i < BLOCKER_TAPS; ++i) {
         vec2 o = rot * u_blocker_taps[i] * search;
         vec2 z = tap(r, o, fast);
-        if (z.y < z.x && length(o) <= max(cone_radius(r, z.y), u_radius_min * u_texel)) {
-            float w = blocker_weight(r, z.y);
-            acc += vec3(w * z.y, w, 1.0);
-        }
+        if (z.y < z.x && length(o) <= filter_cone(r, z.y)) acc = vec2(max(acc.x, z.y), acc.y + 1.0);
     }
 #endif
     return acc;
+}
+
+// One tap of PCSS's filter: the kernel of radius `radius`, the cone of the
+// blocker nearest the receiver, maps the light's disk onto the map where
+// the rays from the receiver to it pass that blocker's depth, so tap o
+// tests the ray to the light's point o / radius there. A blocker still
+// nearer the receiver in that texel (one the sparse search missed, its cone
+// under REPROJECT_BELOW of the radius) is not where that ray passes it: the
+// ray passes its depth at o * cone / radius, which is tapped instead (o
+// shrinks: a fast kernel stays in its face).
+// 1: lit, 0: blocked.
+float pcss_tap(Receiver r, vec2 o, float radius, bool fast) {
+    vec2 z = tap(r, o, fast);
+    // One branch, not one inside another: nested, llvmpipe's lighting pass
+    // took 5 ms longer (bench, 512²) for the same taps.
+    float cone = z.y < z.x ? filter_cone(r, z.y) : radius;
+    if (cone < REPROJECT_BELOW * radius) z = tap(r, o * (cone / radius), fast);
+    return z.y >= z.x ? 1.0 : 0.0;
+}
+
+// PCSS's filter (pcss_tap()) over the kernel u_filter_taps rotated by angle.
+float pcss_filter(Receiver r, float radius, float angle) {
+    float c = cos(angle), s = sin(angle);
+    mat2 rot = mat2(c, s, -s, c);
+    float lit = 0.0;
+    // one loop or the other, as in pcf()
+    if (fast_kernel(r, radius)) {
+        for (int i = 0; i < FILTER_TAPS; ++i) lit += pcss_tap(r, rot * u_filter_taps[i] * radius, radius, true);
+    } else {
+        for (int i = 0; i < FILTER_TAPS; ++i) lit += pcss_tap(r, rot * u_filter_taps[i] * radius, radius, false);
+    }
+    return lit / float(FILTER_TAPS);
 }
 
 // Share of the light's irradiance (weighted by the smooth normal ns) that
@@ -509,9 +539,9 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, flo
     // The receiver's own ray is always inside its cone: with it, a contact
     // blocker (whose cone is a texel wide) cannot fall between the taps.
     vec2 zc = tap(r, vec2(0.0), false);
-    vec3 found = fast_kernel(r, search) ? blockers(r, rot, search, true) : blockers(r, rot, search, false);
-    if (zc.y < zc.x) found += vec3(blocker_weight(r, zc.y) * vec2(zc.y, 1.0), 1.0);
-    float count = found.z;
+    vec2 found = fast_kernel(r, search) ? blockers(r, rot, search, true) : blockers(r, rot, search, false);
+    if (zc.y < zc.x) found = vec2(max(found.x, zc.y), found.y + 1.0);
+    float count = found.y;
     // A search wider than u_denoise_min_radius texels that found nothing may
     // have missed the few blockers of a wide penumbra's fringe (and one that
     // found only blockers may sit in its inner rim): there the early-outs are
@@ -520,8 +550,18 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, flo
     if (count == 0.0) { noisy = !narrow; return 1.0; }
     // Every tap blocked: the receiver is in the umbra (the filter would agree).
     if (count == float(GATHER * BLOCKER_TAPS + 1)) { noisy = !narrow; return 0.0; }
-    float d_blocker = found.x / found.y;
-    // PCSS 2: penumbra w = (d_r - d_b) W_light / d_b at the receiver, as a radius in the map.
+    // PCSS 2: penumbra w = (d_r - d_b) W_light / d_b at the receiver, as a
+    // radius in the map, for the blocker nearest the receiver, not the
+    // average blocker: where a far and a near blocker overlap (a tall pole's
+    // wide penumbra across a short pole's shadow) the average's wide kernel
+    // smeared the near one's sharp shadow over the far one's penumbra, and
+    // the narrow kernel's taps stand for the far blockers too, where the
+    // rays pass them (pcss_tap()). The average weighted by 1 / cone it
+    // replaces scored lower, and weights of the cone's power -2, -3, -5
+    // higher each, the nearest blocker highest: pcss_contact without
+    // pcss_tap()'s second tap, contact_shadows 0.9712 -> 0.9730,
+    // box_on_plane 0.9804 -> 0.9844 SSIM (with it 0.9769, 0.9860).
+    float d_blocker = found.x;
 #if MAP_KIND == MAP_ORTHO
     float radius = max(r.dist - d_blocker, 0.0) * u_light_size;
 #else
@@ -530,7 +570,7 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, flo
 #endif
     radius = clamp(radius, u_radius_min * u_texel, u_radius_max * u_texel);
     // PCSS 3: filter over the penumbra (other rotation than the search).
-    float v = pcf(r, radius, angle + 2.39996323);
+    float v = pcss_filter(r, radius, angle + 2.39996323);
     // A penumbra at most u_denoise_sharp_pixels wide on the receiver (the
     // kernel's diameter in metres, stretched by the light's incidence) is a
     // sharp edge's antialiasing: blurring it only widens the edge.

@@ -7,7 +7,8 @@
   tap meets behind the receiver's plane cannot hide the part of the light
   above it (``plane_tap()`` in shadow_lookup.glsl);
 - the blocker search that gathers 2x2 texels per tap (``BLOCKER_GATHER``)
-  agrees with the one-texel search in the lit region and in the umbra.
+  agrees with the one-texel search in the lit region, and both find the
+  umbra of a Mitsuba reference of the same scene.
 """
 
 from __future__ import annotations
@@ -98,12 +99,38 @@ def test_gathered_blocker_search_agrees_with_the_one_texel_search(ctx, monkeypat
     a, b = g.aovs["visibility"][:, :, 0][mask], one.aovs["visibility"][:, :, 0][mask]
     lit, umbra = b == 1.0, b == 0.0
     assert lit.sum() > 2000 and umbra.sum() > 100
-    # Both searches decide the lit region and the umbra; in between they are
-    # two estimates of the same penumbra.
+    # Both searches decide the lit region; elsewhere they are two estimates
+    # of the same shadow (test_both_blocker_searches_find_the_references_umbra
+    # holds each to the reference there): the filter's kernel is the nearest
+    # blocker's cone, and the 48 single texels find a nearer one than the 32
+    # gathered ones more often (the one-texel search's umbra is the larger).
     assert np.mean(a[lit] == 1.0) > 0.99
-    assert np.mean(a[umbra] == 0.0) > 0.97
+    assert np.mean(a[umbra] <= 1.0 / 16.0) > 0.9
     pen = ~lit & ~umbra
     assert np.abs(a[pen] - b[pen]).mean() < 0.1
+
+
+@pytest.mark.mitsuba
+def test_both_blocker_searches_find_the_references_umbra(ctx, monkeypatch):
+    from rtcompare.reference import render_reference
+
+    sc = _boxes_scene()
+    s = _settings("pcss", **{"shadows.denoise_radius": 0})
+    ref = render_reference(sc, "visibility", 128, 128, s, spp=1024).image[:, :, 0]
+    g = _visibility(sc, s, monkeypatch, BLOCKER_GATHER=True)
+    one = _visibility(sc, s.replace(**{"pcss.blocker_taps": 48}), monkeypatch, BLOCKER_GATHER=False)
+    mask = one.aovs["mask"][:, :, 0] > 0
+    umbra = mask & (ref < 0.01)
+    assert umbra.sum() > 200
+    # measured (2026-12-15): mean |GL - reference| 0.0068 gathered, 0.0048
+    # one-texel; in the reference's umbra GL is 0 on 78 % and 87 % of the
+    # pixels. With the average blocker's kernel (before the nearest
+    # blocker's) they were 0.0082 and 0.0073, 68 % and 66 %.
+    for name, res in (("gathered", g), ("one-texel", one)):
+        v = res.aovs["visibility"][:, :, 0]
+        err = np.abs(v - ref)[mask].mean()
+        assert err < 0.0075, f"{name} search: mean |GL - reference| {err:.4f}"
+        assert np.mean(v[umbra] == 0.0) > 0.75, f"{name} search: {np.mean(v[umbra] == 0.0):.0%} of the reference's umbra is 0"
 
 
 def test_pcss_slope_cap_keeps_a_low_ridges_shadow_under_grazing_light(ctx, monkeypatch):
