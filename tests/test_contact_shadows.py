@@ -1,8 +1,9 @@
 """PCSS's screen-space contact shadows (``pcss.contact_rays``; the ``pcss_contact`` technique).
 
 Beside the foot of an upright blocker the shadow map holds only the blocker's
-lit far side, PCSS's average blocker is its rim and the wide filter reads the
-lit ground past the outline: a light leak where the reference has an umbra.
+lit far side, PCSS's blockers are its rim and the filter reads the lit ground
+past the outline: a light leak where the reference has an umbra (less of one
+since PCSS's kernel is the nearest blocker's cone, but still there).
 The contact rays march from the receiver towards the light's disk through the
 depth buffer, counting a step as blocked between a visible surface and its
 back (the back-depth pass GTAO uses). Checked here:
@@ -83,10 +84,12 @@ def test_only_penumbrae_march(ctx):
     np.testing.assert_array_equal(on[sure], off[sure])
     # without the denoiser's blur the rays only ever darken: the visibility is
     # the lesser of the filter's and theirs
-    raw_on, _ = _vis(sc, **{"shadows.denoise_radius": 0})
-    raw_off, _ = _vis(sc, **{"shadows.denoise_radius": 0, "pcss.contact_rays": 0})
-    assert np.all(raw_on[mask] <= raw_off[mask] + 1e-6)
-    assert (raw_on[mask] < raw_off[mask] - 1e-3).sum() >= 5
+    # (at 128²: since PCSS's kernel is the nearest blocker's cone the rays
+    # darken fewer pixels here, 12 at 128², 4 at 64²)
+    raw_on, raw_mask = _vis(sc, 128, **{"shadows.denoise_radius": 0})
+    raw_off, _ = _vis(sc, 128, **{"shadows.denoise_radius": 0, "pcss.contact_rays": 0})
+    assert np.all(raw_on[raw_mask] <= raw_off[raw_mask] + 1e-6)
+    assert (raw_on[raw_mask] < raw_off[raw_mask] - 1e-3).sum() >= 5
 
 
 @pytest.mark.gl
