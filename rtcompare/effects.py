@@ -147,11 +147,19 @@ _MODEL_LABELS = {"blinn_phong": "Blinn-Phong", "ggx": "GGX / Cook-Torrance"}
 #: which plain PCSS (the default) does not pay.
 CONTACT_RAYS = 4
 HORIZON_STEPS = 8
+#: The row's blocker search: twice the default's taps. The filter's kernel is the
+#: cone of the nearest blocker found, which a denser search finds nearer (thin poles
+#: fall between 8 taps' texels): contact_shadows 0.9769 -> 0.9817 SSIM, box_on_plane
+#: 0.9860 -> 0.9898 (12 taps: 0.9802, 0.9883; 24: 0.9829, 0.9908), for 6-10 ms more
+#: lighting per 512² frame (bench 34 -> 41 ms, box_on_plane 47 -> 57 ms), which is
+#: why the default PCSS keeps 8.
+CONTACT_BLOCKER_TAPS = 16
 
 
 def _shadow_techniques() -> tuple[Technique, ...]:
     plain = tuple(Technique(t, (("shadows.technique", t),), _SHADOW_LABELS.get(t, t)) for t in SHADOW_TECHNIQUES)
-    contact = Technique("pcss_contact", (("shadows.technique", "pcss"), ("pcss.contact_rays", CONTACT_RAYS), ("pcss.horizon_steps", HORIZON_STEPS)),
+    contact = Technique("pcss_contact", (("shadows.technique", "pcss"), ("pcss.contact_rays", CONTACT_RAYS), ("pcss.horizon_steps", HORIZON_STEPS),
+                                         ("pcss.blocker_taps", CONTACT_BLOCKER_TAPS)),
                         "PCSS + screen-space contact shadows")
     return plain + (contact,)
 

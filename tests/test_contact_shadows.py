@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rtcompare.effects import CONTACT_RAYS, HORIZON_STEPS
+from rtcompare.effects import CONTACT_BLOCKER_TAPS, CONTACT_RAYS, HORIZON_STEPS
 from rtcompare.scene import SphereLight
 from rtcompare.settings import RenderSettings, SettingsError
 
@@ -61,14 +61,15 @@ def test_contact_rays_bring_pcss_nearer_the_committed_reference(ctx, scene_name)
 
     s = RenderSettings()
     on = score_scene(scene_name, "shadows", "pcss_contact", s, keep_maps=True)
-    off = score_scene(scene_name, "shadows", "pcss", s, keep_maps=True)
+    # PCSS with the row's blocker search, without its screen-space shadows
+    off = score_scene(scene_name, "shadows", "pcss", s.replace(**{"pcss.blocker_taps": CONTACT_BLOCKER_TAPS}), keep_maps=True)
     a, b, ref = (np.asarray(x, dtype=np.float64)[..., 0] for x in (on.maps.image, off.maps.image, on.maps.reference))
     mask = on.maps.mask
     changed = mask & (np.abs(a - b) > 1e-6)
     assert changed.sum() > 500, f"{changed.sum()} pixels changed"
     e_on, e_off = np.abs(a - ref)[changed].mean(), np.abs(b - ref)[changed].mean()
-    # measured: box_on_plane 0.0433 vs 0.0714 (4751 pixels), contact_shadows
-    # 0.0801 vs 0.1258 (7890 pixels)
+    # measured: box_on_plane 0.0374 vs 0.0567 (4524 pixels), contact_shadows
+    # 0.0571 vs 0.0912 (7479 pixels); SSIM 0.9898 vs 0.9864, 0.9817 vs 0.9774
     assert e_on < 0.75 * e_off, f"{scene_name}: changed pixels' error {e_on:.4f} with the rays, {e_off:.4f} without"
     assert on.ssim > off.ssim, f"{scene_name}: SSIM {on.ssim:.4f} with the rays, {off.ssim:.4f} without"
     print(f"{scene_name}: changed {changed.sum()} px, error {e_on:.4f} vs {e_off:.4f}, SSIM {on.ssim:.4f} vs {off.ssim:.4f}")
@@ -123,14 +124,17 @@ def test_horizon_brings_relief_nearer_its_committed_reference(ctx):
 
     s = RenderSettings()
     on = score_scene("relief", "shadows", "pcss_contact", s, keep_maps=True)
-    # the row's contact rays without its horizon (the plain pcss row keeps these settings)
-    off = score_scene("relief", "shadows", "pcss", s.replace(**{"pcss.contact_rays": CONTACT_RAYS}), keep_maps=True)
+    # the row's contact rays and blocker search without its horizon (the plain pcss row keeps these settings)
+    off = score_scene("relief", "shadows", "pcss", s.replace(**{"pcss.contact_rays": CONTACT_RAYS, "pcss.blocker_taps": CONTACT_BLOCKER_TAPS}), keep_maps=True)
     a, b, ref = (np.asarray(x, dtype=np.float64)[..., 0] for x in (on.maps.image, off.maps.image, on.maps.reference))
     changed = on.maps.mask & (np.abs(a - b) > 1e-6)
     assert changed.sum() > 2000, f"{changed.sum()} pixels changed"
     e_on, e_off = np.abs(a - ref)[changed].mean(), np.abs(b - ref)[changed].mean()
-    # measured: 0.0702 vs 0.0867 over 24,338 pixels; SSIM 0.9610 vs 0.9440
-    assert e_on < 0.9 * e_off, f"relief: changed pixels' error {e_on:.4f} with the horizon, {e_off:.4f} without"
+    # measured: 0.0729 vs 0.0804 over 23,422 pixels, SSIM 0.9626 vs 0.9494
+    # (against the 8-tap search the row had before its 16: 0.0678 vs 0.0820,
+    # 0.9622 vs 0.9462; the denser search finds some of the ripples' shadows
+    # itself)
+    assert e_on < 0.95 * e_off, f"relief: changed pixels' error {e_on:.4f} with the horizon, {e_off:.4f} without"
     assert on.ssim > off.ssim + 0.01, f"relief: SSIM {on.ssim:.4f} with the horizon, {off.ssim:.4f} without"
     print(f"relief: changed {changed.sum()} px, error {e_on:.4f} vs {e_off:.4f}, SSIM {on.ssim:.4f} vs {off.ssim:.4f}")
 

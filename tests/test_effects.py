@@ -34,6 +34,11 @@ def test_pcss_contact_is_pcss_with_its_contact_rays():
     s = get_effect("shadows").settings_for("pcss_contact", profile)
     assert s.shadows.technique == "pcss" and s.pcss.contact_rays > 0 and s.pcss.filter_taps == 8
     assert get_effect("shadows").settings_for("pcss", profile).pcss.contact_rays == 0  # plain PCSS marches none
+    # the row's denser blocker search; plain PCSS keeps the profile's
+    from rtcompare.effects import CONTACT_BLOCKER_TAPS
+
+    assert s.pcss.blocker_taps == CONTACT_BLOCKER_TAPS > profile.pcss.blocker_taps
+    assert get_effect("shadows").settings_for("pcss", profile).pcss.blocker_taps == profile.pcss.blocker_taps
 
 
 def test_technique_settings_change_only_their_key():

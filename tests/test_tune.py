@@ -50,6 +50,9 @@ def test_every_space_names_real_settings_with_the_default_in_range():
             assert p.contains(defaults[p.key]), f"{effect}/{technique}: default of {p.key} outside {p.describe()}"
         # the first trial of a study is the defaults themselves
         assert base.replace(**base_values(params, base)) == base
+        # a key the technique row sets would override every trial's value
+        row = dict(get_effect(effect).technique(technique).changes)
+        assert not row.keys() & {p.key for p in params}, f"{effect}/{technique}: the row sets {row.keys() & {p.key for p in params}}"
 
 
 def test_the_issue_s_parameters_are_searched_and_the_reference_quantity_is_not():
