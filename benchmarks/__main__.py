@@ -211,14 +211,21 @@ def _gl_techniques(opts, rec) -> None:
 
     from benchmarks import gl
 
-    with Renderer(gl.bench_scene(), cache_shadow_maps=False) as r:
-        square = [s for s in opts.sizes if isinstance(s, int)]
-        gl.technique_costs(r, RenderSettings(), max(square) if square else 512, opts.frames, rec)
+    # On each --scenes scene: a technique's cost depends on the content (GTAO's
+    # back-depth pass on the triangle count, PCSS on the penumbrae's share).
+    square = [s for s in opts.sizes if isinstance(s, int)]
+    for name in opts.scenes:
+        why = gl.missing_shared_scene(name)
+        if why:
+            rec.skip("gl_techniques", name, why)
+            continue
+        with Renderer(gl.load_scene(name), cache_shadow_maps=False) as r:
+            gl.technique_costs(r, RenderSettings(), max(square) if square else 512, opts.frames, rec, name)
 
 
 TITLES = {
     "gl": "GL frame (wall ms per render call; GPU ms per pass below each)",
-    "gl_techniques": "GL technique passes (bench scene, GPU ms of the passes each technique changes)",
+    "gl_techniques": "GL technique passes (each --scenes scene, GPU ms of the passes each technique changes)",
     "tune": "tuning trial (render + score, one scene)",
     "metrics": "image metrics per image (ms)",
     "reference_samples": "reference samples/s per estimator",

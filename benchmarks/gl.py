@@ -156,10 +156,11 @@ def run(opts, rec: Recorder) -> None:
             r.release()
 
 
-def technique_costs(renderer, settings, size: int, frames: int, rec: Recorder) -> None:
+def technique_costs(renderer, settings, size: int, frames: int, rec: Recorder, scene_name: str = BENCH_SCENE) -> None:
     """Median GPU ms of the passes each ``ao`` / ``shading`` / ``shadows`` technique changes, frames interleaved.
 
-    One row per technique, with its ratio to :data:`TECHNIQUE_BASELINE`.
+    One row per technique, with its ratio to :data:`TECHNIQUE_BASELINE` on the
+    same scene (``renderer``'s, named ``scene_name`` in the rows).
     """
     from rtcompare.effects import get_effect
 
@@ -177,4 +178,5 @@ def technique_costs(renderer, settings, size: int, frames: int, rec: Recorder) -
         for name, ts in samples.items():
             per = {p: median([t.get(p, 0.0) for t in ts]) for p in passes}
             ratios = {} if name == TECHNIQUE_BASELINE[effect] else {TECHNIQUE_BASELINE[effect]: ms[name] / base if base > 0 else float("nan")}
-            rec.add(Row("gl_techniques", f"{effect}/{name} {size}² ({'+'.join(passes)})", ms[name], "ms", None, len(ts), ratios, {"effect": effect, "technique": name, "passes_ms": per}))
+            rec.add(Row("gl_techniques", f"{effect}/{name} {size}² {scene_name} ({'+'.join(passes)})", ms[name], "ms", None, len(ts), ratios,
+                        {"effect": effect, "technique": name, "scene": scene_name, "passes_ms": per}))

@@ -134,6 +134,21 @@ def test_tiny_gl_figure_through_the_command_line(tmp_path, gl_renderer):
     assert "box_on_plane 32² frame" in proc.stdout and "no budget" in proc.stdout
 
 
+def test_tiny_technique_costs_per_scene(tmp_path, gl_renderer):
+    out = tmp_path / "tech.json"
+    env = dict(os.environ, RTCOMPARE_SHARED_SCENES=str(tmp_path / "no-shared-scenes"))
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--only", "gl_techniques", "--scenes", "box_on_plane,McUsd", "--sizes", "32", "--frames", "1", "--out", str(out)],
+                          cwd=REPO, capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr
+    doc = _strict_json(out)
+    assert doc["errors"] == [] and [(s["figure"], s["what"]) for s in doc["skipped"]] == [("gl_techniques", "McUsd")]
+    rows = {(r["info"]["scene"], r["info"]["effect"], r["info"]["technique"]): r for r in doc["rows"] if r["figure"] == "gl_techniques"}
+    assert {("box_on_plane", "ao", "gtao"), ("box_on_plane", "shadows", "pcss_contact"), ("box_on_plane", "shading", "ggx")} <= set(rows)
+    gtao, base = rows[("box_on_plane", "ao", "gtao")], rows[("box_on_plane", "ao", "ssao_blur")]
+    assert gtao["ratios"]["ssao_blur"] == pytest.approx(gtao["value"] / base["value"])
+    assert "ao/gtao 32² box_on_plane" in proc.stdout
+
+
 def _gpu_check(tmp_path, path_dirs):
     env = dict(os.environ, PATH=os.pathsep.join(map(str, path_dirs)), PYTHON=sys.executable)
     return subprocess.run(["bash", str(REPO / "benchmarks" / "gpu_check.sh"), str(tmp_path / "out")], cwd=REPO, capture_output=True, text=True, timeout=60, env=env)
