@@ -808,3 +808,61 @@ def multibounce_ao(ao, albedo):
     rho = np.asarray(albedo, dtype=np.float64)
     a, b, c = ((slope * rho + offset) for slope, offset in MULTIBOUNCE_FIT)
     return np.maximum(x, ((a * x + b) * x + c) * x)
+
+
+def closed_orientation(positions, indices, *, weld: float = 1e-6) -> int:
+    """Whether a triangle mesh is a closed, consistently wound surface, and which way it winds.
+
+    Parameters
+    ----------
+    positions : (N, 3) float, metres (world space)
+    indices : (T, 3) int, triangles into ``positions``
+    weld : float
+        Vertices closer than ``weld`` times the mesh's bounding-box diagonal are one
+        vertex (meshes split vertices along UV and normal seams).
+
+    Returns
+    -------
+    int
+        +1: closed and wound counter-clockwise seen from outside (positive
+        signed volume); -1: closed and wound the other way; 0: not closed (an
+        edge without exactly one opposite twin), or enclosing no volume.
+
+    Notes
+    -----
+    Seen from outside a closed, consistently wound surface, every back-facing
+    triangle lies behind a front-facing one, so back-face culling leaves the
+    nearest surface (G-buffer, shadow maps) unchanged: the renderer culls only
+    such meshes, and only while the eye is outside their bounds. Degenerate
+    triangles (two welded corners) are left out; they cover no pixels.
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    tri = np.asarray(indices, dtype=np.int64).reshape(-1, 3)
+    if len(tri) == 0 or len(p) == 0:
+        return 0
+    diag = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0)))
+    if diag <= 0.0:
+        return 0
+    q = np.round(p / (weld * diag)).astype(np.int64)
+    _, vid = np.unique(q, axis=0, return_inverse=True)
+    vid = vid.reshape(-1)
+    t = vid[tri]
+    keep = (t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 2] != t[:, 0])
+    t = t[keep]
+    if len(t) == 0:
+        return 0
+    a = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
+    b = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
+    n = int(vid.max()) + 1
+    directed = a * n + b
+    uniq, counts = np.unique(directed, return_counts=True)
+    if (counts != 1).any():
+        return 0  # an edge walked twice the same way: inconsistent winding or a non-manifold edge
+    twins = np.isin(b * n + a, uniq)
+    if not twins.all():
+        return 0  # a boundary edge: the surface is open
+    pt = p[tri[keep]]
+    volume = float(np.einsum("ij,ij->i", pt[:, 0], np.cross(pt[:, 1], pt[:, 2])).sum()) / 6.0
+    if abs(volume) <= 1e-12 * diag ** 3:
+        return 0
+    return 1 if volume > 0.0 else -1

@@ -101,6 +101,14 @@ class GLResult:
     renderer: str = ""
 
 
+def _inside_any(bounds: np.ndarray, point, margin: float = 1e-3) -> bool:
+    """Whether ``point`` (3,) lies inside any of ``bounds`` (M, 2, 3), each grown by ``margin`` of its diagonal."""
+    b = np.asarray(bounds, dtype=np.float64)
+    pad = margin * np.linalg.norm(b[:, 1] - b[:, 0], axis=1)[:, None]
+    p = np.asarray(point, dtype=np.float64)
+    return bool(((p >= b[:, 0] - pad) & (p <= b[:, 1] + pad)).all(axis=1).any())
+
+
 @dataclass
 class _Group:
     """The meshes of one material in one vertex/index buffer."""
@@ -116,6 +124,9 @@ class _Group:
     inst: object = None
     instance_count: int = 0
     colors: object = None  # per-vertex colour buffer (COLOR_LAYOUT) when a mesh has Mesh.colors
+    # maths.closed_orientation of every mesh of the group (+1 / -1), or 0: the group's
+    # back faces may be culled where the eye is outside their bounds (Renderer._cull)
+    closed: int = 0
 
 
 #: Textures whose values all lie below this go to the GPU as half floats (float16's largest
@@ -251,10 +262,15 @@ class Renderer:
                 if mesh.instance_count:
                     instanced.append(mesh)
             elif mesh.triangle_count:
-                by_material.setdefault(mesh.material, []).append(mesh)
-        groups = [(mat, meshes, False) for mat, meshes in sorted(by_material.items())]
-        groups += [(mesh.material, [mesh], True) for mesh in instanced]
-        for mat_index, meshes, is_instanced in groups:
+                # Closed meshes of opaque materials go to groups of their own, which
+                # the geometry passes draw with back-face culling (_cull); cut-out
+                # materials show their back faces through the holes.
+                closed = 0 if scene.materials[mesh.material].has_cutout else maths.closed_orientation(mesh.positions, mesh.indices)
+                by_material.setdefault((mesh.material, closed), []).append(mesh)
+        groups = [(mat, meshes, False, closed) for (mat, closed), meshes in sorted(by_material.items())]
+        # (instanced copies may mirror their prototype: never culled)
+        groups += [(mesh.material, [mesh], True, 0) for mesh in instanced]
+        for mat_index, meshes, is_instanced, closed in groups:
             verts, idx, offset = [], [], 0
             ranges, bounds, first = [], [], 0
             for mesh in meshes:
@@ -274,7 +290,7 @@ class Renderer:
                 offset += n
             vbo = ctx.buffer(np.concatenate(verts).tobytes())
             ibo = ctx.buffer(np.concatenate(idx).tobytes())
-            group = _Group(mat_index, vbo, ibo, ranges=ranges, bounds=np.asarray(bounds))
+            group = _Group(mat_index, vbo, ibo, ranges=ranges, bounds=np.asarray(bounds), closed=closed)
             if any(mesh.colors is not None for mesh in meshes):
                 # a mesh of the group without colours multiplies by white
                 cols = [mesh.colors if mesh.colors is not None else np.ones((mesh.positions.shape[0], 3), np.float32) for mesh in meshes]
@@ -430,6 +446,37 @@ class Renderer:
     def _tex_flags(mat: Material) -> int:
         """Bit i set when material input SLOTS[i] is a texture (the TEX_FLAGS define)."""
         return sum(1 << i for i, slot in enumerate(SLOTS) if isinstance(getattr(mat, SLOT_FIELDS[slot]), Texture))
+
+    def _cull(self, group: _Group, view_proj: np.ndarray, eye=None) -> None:
+        """Back-face culling for the next draw of ``group`` through ``view_proj`` from ``eye``.
+
+        On for a closed group (:func:`.maths.closed_orientation`) while ``eye``
+        (world, metres; None for an orthographic view from outside the scene)
+        is outside every one of its meshes' bounds: there each back-facing
+        triangle lies behind a front-facing one, so the nearest surface is
+        the same and llvmpipe skips the set-up of half the triangles. Off
+        otherwise. The front face stays counter-clockwise (gl_FrontFacing
+        keeps its meaning); which side is culled follows the view's
+        orientation: a projective map with det < 0, as GL's projections have
+        (NDC is left-handed), keeps a counter-clockwise-from-outside
+        triangle counter-clockwise on screen.
+
+        The shadow-map pass uses it (bench scene, 512²: 27 -> 19 ms; every
+        report score unchanged). The G-buffer does not: culled there too
+        (24 -> 16 ms), 3 silhouette pixels of contact_shadows went black,
+        where a back face had won the depth test by rounding and the front
+        face's interpolated normal faces away from the camera (the lighting
+        pass leaves such pixels unlit): GGX shading PSNR 52.35 -> 51.50 dB.
+        """
+        import moderngl
+
+        ctx = self.ctx
+        if group.closed == 0 or (eye is not None and _inside_any(group.bounds, eye)):
+            ctx.disable(moderngl.CULL_FACE)
+            return
+        ctx.front_face = "ccw"
+        ctx.cull_face = "back" if (np.linalg.det(view_proj) < 0.0) == (group.closed > 0) else "front"
+        ctx.enable(moderngl.CULL_FACE)
 
     @staticmethod
     def _draw(vao, group: _Group, view_proj: np.ndarray) -> None:

@@ -175,6 +175,7 @@ def _render_map(r, index: int, light, settings: RenderSettings) -> dict:
         for viewport, vp in passes:
             fbo.viewport = viewport
             prog.set("u_view_proj", vp)
+            r._cull(g, vp, None if kind == "ortho" else origin)
             r._draw(vao, g, vp)
-    ctx.disable(moderngl.DEPTH_TEST)
+    ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
     return info
