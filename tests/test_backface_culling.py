@@ -42,6 +42,10 @@ def test_open_or_inconsistent_meshes_are_not_closed():
     flipped = t.copy()
     flipped[0] = flipped[0, ::-1]
     assert maths.closed_orientation(p, flipped) == 0  # one triangle wound the other way
+    # two closed pieces in one mesh, wound opposite ways: neither side may be culled
+    two = np.concatenate([p, p + 3.0]), np.concatenate([t, t[:, ::-1] + len(p)])
+    assert maths.closed_orientation(*two) == 0
+    assert maths.closed_orientation(np.concatenate([p, p + 3.0]), np.concatenate([t, t + len(p)])) == 1
     plane = shapes.tessellate_plane(2.0, 2.0, "Y", segments=2)
     assert maths.closed_orientation(plane.positions, plane.indices) == 0
     assert maths.closed_orientation(p, t[:0]) == 0

@@ -824,9 +824,10 @@ def closed_orientation(positions, indices, *, weld: float = 1e-6) -> int:
     Returns
     -------
     int
-        +1: closed and wound counter-clockwise seen from outside (positive
-        signed volume); -1: closed and wound the other way; 0: not closed (an
-        edge without exactly one opposite twin), or enclosing no volume.
+        +1: closed and wound counter-clockwise seen from outside (every
+        connected piece has a positive signed volume); -1: closed and every
+        piece wound the other way; 0: not closed (an edge without exactly one
+        opposite twin), a piece enclosing no volume, or pieces wound both ways.
 
     Notes
     -----
@@ -861,8 +862,21 @@ def closed_orientation(positions, indices, *, weld: float = 1e-6) -> int:
     twins = np.isin(b * n + a, uniq)
     if not twins.all():
         return 0  # a boundary edge: the surface is open
+    # The winding per connected piece: a mesh may hold several closed pieces,
+    # and one wound the other way would have its front faces culled.
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
+    _, piece = connected_components(graph, directed=False)
     pt = p[tri[keep]]
-    volume = float(np.einsum("ij,ij->i", pt[:, 0], np.cross(pt[:, 1], pt[:, 2])).sum()) / 6.0
-    if abs(volume) <= 1e-12 * diag ** 3:
+    six_v = np.einsum("ij,ij->i", pt[:, 0], np.cross(pt[:, 1], pt[:, 2]))
+    volumes = np.bincount(piece[t[:, 0]], weights=six_v) / 6.0
+    volumes = volumes[np.unique(piece[t[:, 0]])]
+    if (np.abs(volumes) <= 1e-12 * diag ** 3).any():
         return 0
-    return 1 if volume > 0.0 else -1
+    if (volumes > 0.0).all():
+        return 1
+    if (volumes < 0.0).all():
+        return -1
+    return 0
