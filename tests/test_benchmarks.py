@@ -105,17 +105,26 @@ def test_tiny_metrics_figure_writes_strict_json(tmp_path, capsys):
     assert "ssim per 32x32 image" in capsys.readouterr().out
 
 
+def _run_without_shared_scenes(tmp_path, figure, *args):
+    """``python -m benchmarks --only FIGURE --scenes box_on_plane,McUsd ARGS`` with no ../shared/scenes: (process, JSON).
+
+    It must exit 0 with McUsd skipped and said so, not an error.
+    """
+    out = tmp_path / f"{figure}.json"
+    env = dict(os.environ, RTCOMPARE_SHARED_SCENES=str(tmp_path / "no-shared-scenes"))
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--only", figure, "--scenes", "box_on_plane,McUsd", *args, "--out", str(out)],
+                          cwd=REPO, capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr
+    doc = _strict_json(out)
+    assert doc["errors"] == [] and [(s["figure"], s["what"]) for s in doc["skipped"]] == [(figure, "McUsd")]
+    return proc, doc
+
+
 def test_tiny_gl_figure_through_the_command_line(tmp_path, gl_renderer):
     """Also: McUsd without ../shared/scenes is skipped and said so, not an error (exit 0)."""
     from rtcompare.gl import PASS_NAMES
 
-    out = tmp_path / "gl.json"
-    env = dict(os.environ, RTCOMPARE_SHARED_SCENES=str(tmp_path / "no-shared-scenes"))
-    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--only", "gl", "--scenes", "box_on_plane,McUsd", "--sizes", "32,16", "--frames", "2", "--out", str(out)],
-                          cwd=REPO, capture_output=True, text=True, timeout=120, env=env)
-    assert proc.returncode == 0, proc.stderr
-    doc = _strict_json(out)
-    assert doc["errors"] == [] and [(s["figure"], s["what"]) for s in doc["skipped"]] == [("gl", "McUsd")]
+    proc, doc = _run_without_shared_scenes(tmp_path, "gl", "--sizes", "32,16", "--frames", "2")
     assert "skipped McUsd" in proc.stdout
     every = [r for r in doc["rows"] if r["figure"] == "gl" and r["info"].get("aovs") == "all"]
     static = [r for r in doc["rows"] if r["figure"] == "gl" and r["info"].get("shadow_maps") == "kept"]
@@ -135,13 +144,7 @@ def test_tiny_gl_figure_through_the_command_line(tmp_path, gl_renderer):
 
 
 def test_tiny_technique_costs_per_scene(tmp_path, gl_renderer):
-    out = tmp_path / "tech.json"
-    env = dict(os.environ, RTCOMPARE_SHARED_SCENES=str(tmp_path / "no-shared-scenes"))
-    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--only", "gl_techniques", "--scenes", "box_on_plane,McUsd", "--sizes", "32", "--frames", "1", "--out", str(out)],
-                          cwd=REPO, capture_output=True, text=True, timeout=300, env=env)
-    assert proc.returncode == 0, proc.stderr
-    doc = _strict_json(out)
-    assert doc["errors"] == [] and [(s["figure"], s["what"]) for s in doc["skipped"]] == [("gl_techniques", "McUsd")]
+    proc, doc = _run_without_shared_scenes(tmp_path, "gl_techniques", "--sizes", "32", "--frames", "1")
     rows = {(r["info"]["scene"], r["info"]["effect"], r["info"]["technique"]): r for r in doc["rows"] if r["figure"] == "gl_techniques"}
     assert {("box_on_plane", "ao", "gtao"), ("box_on_plane", "shadows", "pcss_contact"), ("box_on_plane", "shading", "ggx")} <= set(rows)
     gtao, base = rows[("box_on_plane", "ao", "gtao")], rows[("box_on_plane", "ao", "ssao_blur")]
