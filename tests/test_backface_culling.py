@@ -105,3 +105,36 @@ def test_a_lamp_inside_a_closed_room_lights_it_as_without_culling(ctx):
     assert (on["mask"] > 0).all(), "every pixel sees a wall, the floor or the crate"
     for name in on:
         np.testing.assert_array_equal(on[name], off[name], err_msg=name)
+
+
+def _instanced_cubes(signs):
+    from dataclasses import replace
+
+    cube = box("/proto", 0.3, (0.0, 0.0, 0.0))
+    inst = []
+    for k, sx in enumerate(signs):
+        m = shapes.translate(-0.8 + 0.6 * k, 0.3, 0.0) @ shapes.scale(sx, 1.0, 1.0)
+        inst.append(m)
+    return replace(cube, instances=np.stack(inst))
+
+
+def test_instanced_copies_are_closed_only_when_none_or_all_mirror():
+    from rtcompare.gl.renderer import _instanced_closed
+
+    sc = scene([_instanced_cubes([1.0, 1.0])], [lambert()], [], camera((0.0, 1.0, 3.0), (0.0, 0.3, 0.0)))
+    assert _instanced_closed(sc.meshes[0], sc) == 1
+    sc = scene([_instanced_cubes([-1.0, -1.0])], [lambert()], [], camera((0.0, 1.0, 3.0), (0.0, 0.3, 0.0)))
+    assert _instanced_closed(sc.meshes[0], sc) == -1
+    sc = scene([_instanced_cubes([1.0, -1.0])], [lambert()], [], camera((0.0, 1.0, 3.0), (0.0, 0.3, 0.0)))
+    assert _instanced_closed(sc.meshes[0], sc) == 0
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("signs", [(1.0, 1.0, 1.0), (-1.0, -1.0, -1.0)])
+def test_culling_instanced_copies_changes_no_aov(ctx, signs):
+    light = SphereLight("/l", (-1.0, 2.5, 1.0), 0.2, (60.0, 60.0, 60.0))
+    sc = scene([ground(4.0, segments=4), _instanced_cubes(signs)], [lambert()], [light], camera((1.5, 2.0, 2.5), (0.0, 0.3, 0.0), fov=45.0))
+    on, off = _render(sc, True), _render(sc, False)
+    assert 0.02 < (on["visibility"] < 0.5).mean() < 0.9
+    for name in on:
+        np.testing.assert_array_equal(on[name], off[name], err_msg=name)

@@ -109,6 +109,17 @@ def _inside_any(bounds: np.ndarray, point, margin: float = 1e-3) -> bool:
     return bool(((p >= b[:, 0] - pad) & (p <= b[:, 1] + pad)).all(axis=1).any())
 
 
+def _instanced_closed(mesh, scene: Scene) -> int:
+    """:func:`.maths.closed_orientation` of an instanced mesh's copies: the prototype's, times the
+    sign its transforms share; 0 when some copies mirror it and others do not, or for a cut-out material."""
+    if scene.materials[mesh.material].has_cutout:
+        return 0
+    det = np.linalg.det(np.asarray(mesh.instances, dtype=np.float64)[:, :3, :3])
+    if not ((det > 0.0).all() or (det < 0.0).all()):
+        return 0
+    return maths.closed_orientation(mesh.positions, mesh.indices) * (1 if det[0] > 0.0 else -1)
+
+
 @dataclass
 class _Group:
     """The meshes of one material in one vertex/index buffer."""
@@ -268,8 +279,7 @@ class Renderer:
                 closed = 0 if scene.materials[mesh.material].has_cutout else maths.closed_orientation(mesh.positions, mesh.indices)
                 by_material.setdefault((mesh.material, closed), []).append(mesh)
         groups = [(mat, meshes, False, closed) for (mat, closed), meshes in sorted(by_material.items())]
-        # (instanced copies may mirror their prototype: never culled)
-        groups += [(mesh.material, [mesh], True, 0) for mesh in instanced]
+        groups += [(mesh.material, [mesh], True, _instanced_closed(mesh, scene)) for mesh in instanced]
         for mat_index, meshes, is_instanced, closed in groups:
             verts, idx, offset = [], [], 0
             ranges, bounds, first = [], [], 0
