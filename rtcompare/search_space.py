@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from .effects import get_effect
 from .errors import RtcompareError
 from .settings import RenderSettings
 
@@ -260,10 +261,11 @@ def space_table(effect: str | None = None, technique: str | None = None) -> str:
     return "\n".join(lines)
 
 
-# pcss_contact: the PCSS space with the contact rays' and the horizon's own knobs; the
-# counts the row sets (contact rays, horizon steps, blocker taps: rtcompare.effects)
-# would override a trial's values, so they are not searched here
-SEARCH_SPACES[("shadows", "pcss_contact")] = tuple(p for p in SEARCH_SPACES[("shadows", "pcss")] if p.key not in ("pcss.contact_rays", "pcss.blocker_taps")) + (
+# pcss_contact: the PCSS space with the contact rays' and the horizon's own knobs, less
+# the keys the row sets (contact rays, horizon steps, blocker taps: rtcompare.effects),
+# which would override every trial's values
+_CONTACT_ROW = {k for k, _ in get_effect("shadows").technique("pcss_contact").changes}
+SEARCH_SPACES[("shadows", "pcss_contact")] = tuple(p for p in SEARCH_SPACES[("shadows", "pcss")] if p.key not in _CONTACT_ROW) + (
     _i("pcss.contact_steps", 4, 16),
     _f("pcss.contact_thickness", 0.01, 0.2, log=True),
     _f("pcss.horizon_length", 0.05, 0.5, log=True),

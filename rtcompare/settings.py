@@ -189,7 +189,7 @@ class PCSSSettings:
     the receiver that the search finds, not their average: the filter's
     taps then test the rays to the light's disk where they pass that depth,
     and a tap that lands on a blocker nearer still is taken again where the
-    ray passes it (``pcss_tap()`` in shaders/shadow_lookup.glsl). Where a far
+    ray passes it (``filter_tap()`` in shaders/shadow_lookup.glsl). Where a far
     and a near blocker overlap (a tall pole's wide penumbra across a short
     pole's shadow), the average's wide kernel smeared the near one's sharp
     shadow over the far one's penumbra: PCSS shadows on contact_shadows

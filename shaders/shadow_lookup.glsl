@@ -27,7 +27,7 @@
 // strips of facet_visibility()'s light-disk integral; 0: no facet term
 #default FACET_STRIPS 4
 // PCSS filter taps landing on a blocker whose cone is under this share of
-// the kernel's radius are taken again where the ray passes it (pcss_tap()).
+// the kernel's radius are taken again where the ray passes it (filter_tap()).
 // 0.7: pcss_contact on contact_shadows 0.9730 -> 0.9769 SSIM, box_on_plane
 // 0.9844 -> 0.9860 (0.5 and 0.85 within 0.0001 of it, 0.95 0.0002 lower).
 #default REPROJECT_BELOW 0.7
@@ -269,27 +269,6 @@ bool fast_kernel(Receiver r, float R) {
 #endif
 }
 
-float pcf(Receiver r, float radius, float angle) {
-    float c = cos(angle), s = sin(angle);
-    mat2 rot = mat2(c, s, -s, c);
-    float lit = 0.0;
-    // One loop or the other, not a branch per tap: llvmpipe runs both sides
-    // of a branch its lanes disagree on, and a per-tap branch costs more
-    // than the face selection it saves.
-    if (fast_kernel(r, radius)) {
-        for (int i = 0; i < FILTER_TAPS; ++i) {
-            vec2 z = tap(r, rot * u_filter_taps[i] * radius, true);
-            lit += z.y >= z.x ? 1.0 : 0.0;
-        }
-    } else {
-        for (int i = 0; i < FILTER_TAPS; ++i) {
-            vec2 z = tap(r, rot * u_filter_taps[i] * radius, false);
-            lit += z.y >= z.x ? 1.0 : 0.0;
-        }
-    }
-    return lit / float(FILTER_TAPS);
-}
-
 // Radius of the cone from the receiver to the light's disk where it passes
 // distance (ortho: depth) s from the light, in map units: r (1/s - 1/d_r) in
 // tangent units, tan(half angle) (d_r - s) metres for ortho maps. A closer
@@ -406,34 +385,40 @@ vec2 blockers(Receiver r, mat2 rot, float search, bool fast) {
     return acc;
 }
 
-// One tap of PCSS's filter: the kernel of radius `radius`, the cone of the
-// blocker nearest the receiver, maps the light's disk onto the map where
-// the rays from the receiver to it pass that blocker's depth, so tap o
-// tests the ray to the light's point o / radius there. A blocker still
-// nearer the receiver in that texel (one the sparse search missed, its cone
-// under REPROJECT_BELOW of the radius) is not where that ray passes it: the
-// ray passes its depth at o * cone / radius, which is tapped instead (o
-// shrinks: a fast kernel stays in its face).
-// 1: lit, 0: blocked.
-float pcss_tap(Receiver r, vec2 o, float radius, bool fast) {
+// One tap of the PCF / PCSS filter at offset o: 1 lit, 0 blocked. fast as
+// in tap(). reproject (PCSS; a constant at each call site, so no branch is
+// left of it): the kernel of radius `radius`, the cone of the blocker
+// nearest the receiver, maps the light's disk onto the map where the rays
+// from the receiver to it pass that blocker's depth, so tap o tests the ray
+// to the light's point o / radius there. A blocker still nearer the
+// receiver in that texel (one the sparse search missed, its cone under
+// REPROJECT_BELOW of the radius) is not where that ray passes it: the ray
+// passes its depth at o * cone / radius, which is tapped instead (o shrinks:
+// a fast kernel stays in its face).
+float filter_tap(Receiver r, vec2 o, float radius, bool fast, bool reproject) {
     vec2 z = tap(r, o, fast);
-    // One branch, not one inside another: nested, llvmpipe's lighting pass
-    // took 5 ms longer (bench, 512²) for the same taps.
-    float cone = z.y < z.x ? filter_cone(r, z.y) : radius;
-    if (cone < REPROJECT_BELOW * radius) z = tap(r, o * (cone / radius), fast);
+    if (reproject) {
+        // One branch, not one inside another: nested, llvmpipe's lighting
+        // pass took 5 ms longer (bench, 512²) for the same taps.
+        float cone = z.y < z.x ? filter_cone(r, z.y) : radius;
+        if (cone < REPROJECT_BELOW * radius) z = tap(r, o * (cone / radius), fast);
+    }
     return z.y >= z.x ? 1.0 : 0.0;
 }
 
-// PCSS's filter (pcss_tap()) over the kernel u_filter_taps rotated by angle.
-float pcss_filter(Receiver r, float radius, float angle) {
+// The filter (filter_tap()) over the kernel u_filter_taps of radius `radius`
+// rotated by angle: PCF, or PCSS's with reproject.
+float pcf(Receiver r, float radius, float angle, bool reproject) {
     float c = cos(angle), s = sin(angle);
     mat2 rot = mat2(c, s, -s, c);
     float lit = 0.0;
-    // one loop or the other, as in pcf()
+    // One loop or the other, not a branch per tap: llvmpipe runs both sides
+    // of a branch its lanes disagree on, and a per-tap branch costs more
+    // than the face selection it saves.
     if (fast_kernel(r, radius)) {
-        for (int i = 0; i < FILTER_TAPS; ++i) lit += pcss_tap(r, rot * u_filter_taps[i] * radius, radius, true);
+        for (int i = 0; i < FILTER_TAPS; ++i) lit += filter_tap(r, rot * u_filter_taps[i] * radius, radius, true, reproject);
     } else {
-        for (int i = 0; i < FILTER_TAPS; ++i) lit += pcss_tap(r, rot * u_filter_taps[i] * radius, radius, false);
+        for (int i = 0; i < FILTER_TAPS; ++i) lit += filter_tap(r, rot * u_filter_taps[i] * radius, radius, false, reproject);
     }
     return lit / float(FILTER_TAPS);
 }
@@ -521,7 +506,7 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, flo
 #else
     float angle = 6.28318530718 * ign(px);
 #if TECHNIQUE == SHADOW_PCF
-    float v = pcf(r, u_pcf_radius * u_texel, angle);
+    float v = pcf(r, u_pcf_radius * u_texel, angle, false);
     // PCF's fixed kernel is blurred everywhere, as it always was.
     noisy = true;
     return v;
@@ -556,10 +541,10 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, flo
     // wide penumbra across a short pole's shadow) the average's wide kernel
     // smeared the near one's sharp shadow over the far one's penumbra, and
     // the narrow kernel's taps stand for the far blockers too, where the
-    // rays pass them (pcss_tap()). The average weighted by 1 / cone it
+    // rays pass them (filter_tap()). The average weighted by 1 / cone it
     // replaces scored lower, and weights of the cone's power -2, -3, -5
     // higher each, the nearest blocker highest: pcss_contact without
-    // pcss_tap()'s second tap, contact_shadows 0.9712 -> 0.9730,
+    // filter_tap()'s second tap, contact_shadows 0.9712 -> 0.9730,
     // box_on_plane 0.9804 -> 0.9844 SSIM (with it 0.9769, 0.9860).
     float d_blocker = found.x;
 #if MAP_KIND == MAP_ORTHO
@@ -570,7 +555,7 @@ float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, flo
 #endif
     radius = clamp(radius, u_radius_min * u_texel, u_radius_max * u_texel);
     // PCSS 3: filter over the penumbra (other rotation than the search).
-    float v = pcss_filter(r, radius, angle + 2.39996323);
+    float v = pcf(r, radius, angle + 2.39996323, true);
     // A penumbra at most u_denoise_sharp_pixels wide on the receiver (the
     // kernel's diameter in metres, stretched by the light's incidence) is a
     // sharp edge's antialiasing: blurring it only widens the edge.

@@ -64,7 +64,7 @@ def _render(sc, cull: bool, settings=None, size=96):
 
     with Renderer(sc) as r:
         if not cull:
-            r._cull = lambda group, view_proj, eye=None: r.ctx.disable(moderngl.CULL_FACE)
+            r._cull = lambda group, *view_and_eye: r.ctx.disable(moderngl.CULL_FACE)
         assert any(g.closed for g in r._groups) or not cull
         return r.render(settings or RenderSettings(), size, size).aovs
 
@@ -93,14 +93,11 @@ def test_culling_changes_no_aov_seen_from_outside(ctx, mirrored):
 
 @pytest.mark.gl
 def test_a_lamp_inside_a_closed_room_lights_it_as_without_culling(ctx):
-    from rtcompare.scene import model as M
-
     # the camera inside a 4 m closed room (its faces wound outwards), a lamp inside too
     room = box("/room", 4.0, (0.0, 2.0, 0.0))
     assert maths.closed_orientation(room.positions, room.indices) == 1
     light = SphereLight("/l", (0.5, 3.0, 0.5), 0.2, (30.0, 30.0, 30.0))
     sc = scene([room, box("/crate", 0.5, (0.0, 0.25, -1.0))], [lambert()], [light], camera((0.0, 1.5, 1.5), (0.0, 0.5, -1.0), fov=60.0))
-    assert isinstance(sc, M.Scene)
     on, off = _render(sc, True), _render(sc, False)
     assert (on["mask"] > 0).all(), "every pixel sees a wall, the floor or the crate"
     for name in on:

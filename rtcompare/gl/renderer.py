@@ -101,11 +101,15 @@ class GLResult:
     renderer: str = ""
 
 
-def _inside_any(bounds: np.ndarray, point, margin: float = 1e-3) -> bool:
-    """Whether ``point`` (3,) lies inside any of ``bounds`` (M, 2, 3), each grown by ``margin`` of its diagonal."""
-    b = np.asarray(bounds, dtype=np.float64)
+def eye_inside(group: "_Group", eye, margin: float = 1e-3) -> bool:
+    """Whether ``eye`` (3,) (world, metres; None: an orthographic view from outside the scene) lies
+    inside the bounds of any of ``group``'s meshes, each grown by ``margin`` of its diagonal; False
+    for a group that is never culled."""
+    if eye is None or group.closed == 0:
+        return False
+    b = np.asarray(group.bounds, dtype=np.float64)
     pad = margin * np.linalg.norm(b[:, 1] - b[:, 0], axis=1)[:, None]
-    p = np.asarray(point, dtype=np.float64)
+    p = np.asarray(eye, dtype=np.float64)
     return bool(((p >= b[:, 0] - pad) & (p <= b[:, 1] + pad)).all(axis=1).any())
 
 
@@ -457,12 +461,14 @@ class Renderer:
         """Bit i set when material input SLOTS[i] is a texture (the TEX_FLAGS define)."""
         return sum(1 << i for i, slot in enumerate(SLOTS) if isinstance(getattr(mat, SLOT_FIELDS[slot]), Texture))
 
-    def _cull(self, group: _Group, view_proj: np.ndarray, eye=None) -> None:
-        """Back-face culling for the next draw of ``group`` through ``view_proj`` from ``eye``.
+    def _cull(self, group: _Group, flipping_view: bool, eye_inside: bool) -> None:
+        """Back-face culling for the next draw of ``group``.
 
-        On for a closed group (:func:`.maths.closed_orientation`) while ``eye``
-        (world, metres; None for an orthographic view from outside the scene)
-        is outside every one of its meshes' bounds: there each back-facing
+        ``flipping_view``: det(view_proj) < 0 for the view drawn through
+        (compute it once per view); ``eye_inside``: the eye lies inside the
+        bounds of one of the group's meshes (:func:`eye_inside`, once per
+        group and eye). On for a closed group (:func:`.maths.closed_orientation`)
+        while the eye is outside: there each back-facing
         triangle lies behind a front-facing one, so the nearest surface is
         the same and llvmpipe skips the set-up of half the triangles. Off
         otherwise. The front face stays counter-clockwise (gl_FrontFacing
@@ -481,11 +487,11 @@ class Renderer:
         import moderngl
 
         ctx = self.ctx
-        if group.closed == 0 or (eye is not None and _inside_any(group.bounds, eye)):
+        if group.closed == 0 or eye_inside:
             ctx.disable(moderngl.CULL_FACE)
             return
         ctx.front_face = "ccw"
-        ctx.cull_face = "back" if (np.linalg.det(view_proj) < 0.0) == (group.closed > 0) else "front"
+        ctx.cull_face = "back" if flipping_view == (group.closed > 0) else "front"
         ctx.enable(moderngl.CULL_FACE)
 
     @staticmethod

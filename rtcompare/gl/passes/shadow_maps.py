@@ -160,9 +160,14 @@ def _render_map(r, index: int, light, settings: RenderSettings) -> dict:
             vp = maths.perspective(fov, 1.0, near, far) @ maths.view_from_basis(pos, fwd, up)
             passes.append(((0, 0, res, res), vp))
             info.update(texel=2.0 * math.tan(math.radians(fov) / 2.0) / res, view_proj=vp)
+    from ..renderer import eye_inside
+
+    flipping = [bool(np.linalg.det(vp) < 0.0) for _, vp in passes]
+    eye = None if kind == "ortho" else origin
     for g in r._groups:
         mat = r.scene.materials[g.material]
         cut = mat.has_cutout
+        inside = eye_inside(g, eye)
         defines = {"MAP_KIND": SHARED_CONSTANTS[f"MAP_{kind.upper()}"], "CUTOUT": int(cut), "INSTANCED": int(g.inst is not None)}
         if cut:
             defines["TEX_FLAGS"] = r._tex_flags(mat)
@@ -172,10 +177,10 @@ def _render_map(r, index: int, light, settings: RenderSettings) -> dict:
         if cut:
             r._bind_material(prog, mat)
         vao = r._vao(g, prog)
-        for viewport, vp in passes:
+        for (viewport, vp), flips in zip(passes, flipping):
             fbo.viewport = viewport
             prog.set("u_view_proj", vp)
-            r._cull(g, vp, None if kind == "ortho" else origin)
+            r._cull(g, flips, inside)
             r._draw(vao, g, vp)
     ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
     return info
