@@ -487,7 +487,10 @@ def _environment() -> list[Case]:
         Case("env_no_libegl", render_builtin, egl + ("/nonexistent/libEGL.so.1",), env={"GLCONTEXT_LINUX_LIBEGL": "/nonexistent/libEGL.so.1"}),
         Case("env_no_libgl", render_builtin, egl, env={"GLCONTEXT_LINUX_LIBGL": "/nonexistent/libGL.so.1"}),
         Case("env_no_egl_vendor", render_builtin, egl, env={"__EGL_VENDOR_LIBRARY_FILENAMES": "/nonexistent/egl_vendor.json"}),
-        Case("env_no_mesa_dri_driver", render_builtin, egl, env=mesa_env(LIBGL_DRIVERS_PATH="/nonexistent/dri"), skip=_need_mesa),
+        # Mesa up to 23 loads its software driver from LIBGL_DRIVERS_PATH/swrast_dri.so; from 24
+        # (bookworm-backports' 25.0, which tools/system-deps.sh installs) it is linked into
+        # libEGL_mesa's libgallium, whose driver cannot be found when GALLIUM_DRIVER names none it has.
+        Case("env_no_mesa_dri_driver", render_builtin, egl, env=mesa_env(LIBGL_DRIVERS_PATH="/nonexistent/dri", GALLIUM_DRIVER="nonexistent"), skip=_need_mesa),
         Case("env_gl_too_old", render_builtin, ("OpenGL 4.0",) + (EGL_PACKAGES,), env=mesa_env(MESA_GL_VERSION_OVERRIDE="3.2"), skip=_need_mesa),
         # 3.3 was enough before the lighting pass's textureGather (#version 400 core)
         Case("env_gl_33", render_builtin, ("OpenGL 4.0",) + (EGL_PACKAGES,), env=mesa_env(MESA_GL_VERSION_OVERRIDE="3.3"), skip=_need_mesa),
