@@ -12,7 +12,8 @@
 // V = shadow_visibility() (the shadow map), the lesser of it and
 // contact_visibility() (screen-space rays, PCSS penumbrae only) and
 // horizon_visibility() (the screen-space horizon, PCSS on grazed receivers
-// only), times facet_shadow() (the receiver's own triangle).
+// only, which then stands for the blockers within u_horizon_length: the map
+// leaves those out), times facet_shadow() (the receiver's own triangle).
 // BRDF (SHADING_MODEL): blinn_phong: kd / pi + F (n + 8) / (8 pi) (N.H)^n, n from
 // roughness (maths.blinn_phong_exponent); ggx: Burley's diffuse + Cook-Torrance
 // F D G / (4 N.L N.V) with the GGX D and separable Smith G (maths.ggx_* ; the
@@ -175,12 +176,40 @@ uniform float u_horizon_cos;     // the term runs where dot(face normal, light) 
 // centre, in the plane of the light and the face normal, at which a sample
 // of the surface rises. The visibility is the share of the light's disk
 // (angular radius asin(sin_a)) above that horizon (disk_share_above();
-// rtcompare.gl.maths.disk_share_above). Samples on the receiver's own plane
-// (within a pixel's footprint) and samples the ray passes behind (beyond
-// solid_depth()) or well over are no horizon.
+// rtcompare.gl.maths.disk_share_above) among its share above the receiver's
+// own plane: facet_shadow() takes the part below the plane away already, and
+// counting it twice darkened relief's ripples by the facet term again.
+// Samples on the receiver's own plane (within a tenth of a pixel's
+// footprint: a whole footprint hid the concave kinks between a ripple's
+// facets, whose shadows relief's reference shows) and samples the ray passes
+// behind (beyond solid_depth()) or well over are no horizon.
 float disk_share_above(float d, float a) {
     float x = clamp(d / a, -1.0, 1.0);
     return (acos(x) - x * sqrt(1.0 - x * x)) / PI;
+}
+
+const float HORIZON_PLANE_PIXELS = 0.1;
+// Samples between the highest one and the one before it: the march's first
+// sample on an occluder lies up to a step beyond its edge, whose horizon is
+// the highest (a 2 cm ridge under a 10-degree light: mean error behind it
+// 0.040 -> 0.027 with 2, 0.026 with 3 or 5; relief 0.9695 -> 0.9690 with 2).
+const int HORIZON_REFINE = 2;
+
+// The horizon angle of the depth buffer's surface where the march towards
+// the light is t metres out (-1e9: no horizon there).
+float horizon_sample(vec3 pv, vec3 dv, vec3 up, vec3 nv, float pixel, float sin_a, float t) {
+    vec3 q = pv + dv * t;
+    vec2 frag;
+    if (!view_to_frag(q, frag)) return -1e9;
+    ivec2 tq = ivec2(frag);
+    float zq = texelFetch(g_depth, tq, 0).r;
+    if (zq <= 0.0) return -1e9;
+    vec3 d = view_position(vec2(tq) + 0.5, zq) - pv;
+    if (dot(d, nv) < HORIZON_PLANE_PIXELS * pixel * zq) return -1e9;
+    float behind = -q.z - zq;
+    if (behind > solid_depth(tq, zq, behind)) return -1e9;
+    if (behind < -(2.0 * t * sin_a + 2.0 * pixel * zq)) return -1e9;
+    return atan(dot(d, up), dot(d, dv));
 }
 
 float horizon_visibility(vec3 pv, float pixel, vec3 fn, vec3 l, float sin_a, vec2 px) {
@@ -194,23 +223,25 @@ float horizon_visibility(vec3 pv, float pixel, vec3 fn, vec3 l, float sin_a, vec
     up /= ul;
     float alpha = asin(clamp(sin_a, 1e-4, 1.0));
     float best = -1e9;
+    float step = u_horizon_length / float(HORIZON_STEPS);
+    float start = pixel * -pv.z;  // from a pixel's width off the surface
+    float t_best = 0.0;
     for (int j = 0; j < HORIZON_STEPS; ++j) {
-        // from a pixel's width off the surface
-        float t = u_horizon_length * (float(j) + jitter) / float(HORIZON_STEPS) + pixel * -pv.z;
-        vec3 q = pv + dv * t;
-        vec2 frag;
-        if (!view_to_frag(q, frag)) break;
-        ivec2 tq = ivec2(frag);
-        float zq = texelFetch(g_depth, tq, 0).r;
-        if (zq <= 0.0) continue;
-        vec3 d = view_position(vec2(tq) + 0.5, zq) - pv;
-        if (dot(d, nv) < pixel * zq) continue;
-        float behind = -q.z - zq;
-        if (behind > solid_depth(tq, zq, behind)) continue;
-        if (behind < -(2.0 * t * sin_a + 2.0 * pixel * zq)) continue;
-        best = max(best, atan(dot(d, up), dot(d, dv)));
+        float t = step * (float(j) + jitter) + start;
+        float h = horizon_sample(pv, dv, up, nv, pixel, sin_a, t);
+        if (h > best) { best = h; t_best = t; }
     }
-    return best <= -1e8 ? 1.0 : disk_share_above(best, alpha);
+    if (best > -1e8) {
+        for (int k = 1; k <= HORIZON_REFINE; ++k) {
+            float t = max(t_best - step * float(k) / float(HORIZON_REFINE + 1), start);
+            best = max(best, horizon_sample(pv, dv, up, nv, pixel, sin_a, t));
+        }
+    }
+    // the plane is at -asin(n . l) from the light's centre in this frame
+    float plane = -asin(clamp(dot(nv, dv), -1.0, 1.0));
+    float above_plane = disk_share_above(plane, alpha);
+    if (best <= plane || above_plane < 1e-4) return 1.0;
+    return min(disk_share_above(best, alpha) / above_plane, 1.0);
 }
 #endif
 
@@ -310,12 +341,31 @@ void main() {
     vec3 radiance = brdf * irr * terminator(n, nv, l, sin_a);
     float w = luminance(e) * cos_v;
     bool noisy;
-    float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy, 2.0 * depth / (u_proj_scale.y * u_frame_size.y), noisy);
-    float facet = facet_shadow(nv, fn, l, sin_a);
 #if CONTACT_RAYS > 0 || HORIZON_STEPS > 0
     vec3 pv = (u_view_from_world * vec4(p, 1.0)).xyz;
     float pixel = 2.0 / (u_proj_scale.y * u_frame_size.y);  // pixel size per unit depth
 #endif
+#if HORIZON_STEPS > 0
+    // Where the light grazes the receiver the map's texels stretch along the
+    // light and its slope bias grows: it loses occluders of a few millimetres
+    // and gives the ones it keeps umbrae a texel too long (relief's ripples).
+    // Where the horizon finds an occluder, the blockers within
+    // u_horizon_length are the horizon's, which the depth buffer resolves to
+    // a pixel, and the map keeps those beyond. Where it finds none the map
+    // keeps them all: a tall occluder right beside the receiver can hide
+    // from the horizon's samples (the ray passes deeper inside it than its
+    // back faces tell), and the map's umbra is right there. relief
+    // (pcss_contact): 0.9626 -> 0.9690 SSIM; leaving the near blockers to the
+    // horizon everywhere scored 0.9705 but lit much of a 2 cm ridge's shadow
+    // under a 3-degree light (tests/test_contact_shadows.py).
+    bool grazed = dot(fn, l) < u_horizon_cos;
+    float vh = grazed ? horizon_visibility(pv, pixel, fn, l, sin_a, gl_FragCoord.xy) : 1.0;
+    float near = vh < 1.0 ? u_horizon_length : 0.0;
+#else
+    float near = 0.0;
+#endif
+    float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy, 2.0 * depth / (u_proj_scale.y * u_frame_size.y), near, noisy);
+    float facet = facet_shadow(nv, fn, l, sin_a);
 #if CONTACT_RAYS > 0
     // only in PCSS's penumbrae: where its planar-blocker estimate is least sure
     if (vis > 0.0 && vis < 1.0) {
@@ -324,11 +374,7 @@ void main() {
     }
 #endif
 #if HORIZON_STEPS > 0
-    // only where the light grazes the receiver: where the map is least sharp
-    if (vis > 0.0 && dot(fn, l) < u_horizon_cos) {
-        float vh = horizon_visibility(pv, pixel, fn, l, sin_a, gl_FragCoord.xy);
-        if (vh < vis) { vis = vh; noisy = true; }
-    }
+    if (vh < vis) { vis = vh; noisy = true; }
 #endif
 #if SPLIT
     o_shading = vec4(radiance, w);

@@ -114,6 +114,7 @@ struct Receiver {
     float texel;  // metres per texel at the receiver
     float k;      // cube/persp: dot(n, p - light), the receiver plane's offset from the light
     float beta;   // the bias as a height above the receiver's plane, metres (blocker search)
+    float near;   // blockers nearer the receiver than this along the ray (metres) are left out: the screen-space horizon's (0: none)
 #if MAP_KIND == MAP_CUBE
     // The receiver ray's face, and the ray, the tangent basis and the normal
     // in that face's (right, up, forward) frame: a kernel that stays in the
@@ -126,7 +127,7 @@ struct Receiver {
 #endif
 };
 
-Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
+Receiver make_receiver(vec3 p, vec3 n, vec3 to_light, float near) {
     Receiver r;
     float c = clamp(dot(n, to_light), 1e-3, 1.0);
     float tan_theta = min(sqrt(1.0 - c * c) / c, 10.0);
@@ -165,6 +166,7 @@ Receiver make_receiver(vec3 p, vec3 n, vec3 to_light) {
     r.tan_theta = tan_theta;
     // the along-the-ray bias of tap(), texel (depth + slope tan), times cos
     r.beta = r.texel * (u_depth_bias * c + u_slope_bias * sqrt(1.0 - c * c));
+    r.near = near;
     return r;
 }
 
@@ -194,7 +196,7 @@ vec2 plane_tap(Receiver r, float nd, float stored) {
     // this, a face that an area light grazes, or a sphere near its
     // terminator, is shadowed by its own solid.
     if (nd > 0.02 && stored * nd - r.k < u_texel * r.dist * u_depth_bias) stored = NO_BLOCKER;
-    return vec2(t - bias, stored);
+    return vec2(t - bias - r.near, stored);
 }
 
 #if MAP_KIND == MAP_CUBE
@@ -247,9 +249,9 @@ vec2 tap(Receiver r, vec2 o, bool fast) {
     // in front of the plane can hide the part of the light above it.
     if (nd > 1e-2) {
         if (stored < r.dist + dz + r.texel * u_depth_bias) stored = NO_BLOCKER;
-        return vec2(r.dist - bias, stored);
+        return vec2(r.dist - bias - r.near, stored);
     }
-    return vec2(r.dist + dz - bias, stored);
+    return vec2(r.dist + dz - bias - r.near, stored);
 #else
 #if MAP_KIND == MAP_CUBE
     if (fast) return tap_face(r, o);
@@ -299,12 +301,12 @@ const vec4 GATHER_DY = vec4(1.0, 1.0, 0.0, 0.0);
 // (n . (b - p), metres), rho = the tap's offset (tangent units / metres).
 // A blocker lies in front of the plane by more than the bias (the receiver's
 // own surface, and anything behind its plane, cannot hide the light above
-// its horizon), nearer the light than the receiver, and inside the cone from
+// its horizon), nearer the light than the receiver (by more than r.near), and inside the cone from
 // the receiver to the light's disk, as in tap()'s search. Returns
 // (the largest blocker distance, 0 if none; the blocker count).
 vec2 quad_blockers(Receiver r, vec4 s, vec4 h, float rho) {
     vec4 front = vec4(greaterThan(h, vec4(r.beta)));
-    vec4 nearer = vec4(lessThan(s, vec4(r.dist)));
+    vec4 nearer = vec4(lessThan(s, vec4(r.dist - r.near)));
     // filter_cone(), four at a time
 #if MAP_KIND == MAP_ORTHO
     vec4 radius = max(u_light_size * (r.dist - s), vec4(u_radius_min * u_texel));
@@ -491,15 +493,17 @@ float facet_shadow(vec3 ns, vec3 n, vec3 l, float sin_a) {
 // narrower than u_denoise_min_radius texels, where a chance agreement of the
 // taps cannot stand for a wide penumbra's faint fringe, any PCSS kernel
 // narrower than u_denoise_sharp_pixels on screen). pixel: the pixel's
-// size at the receiver, metres.
-float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, float pixel, out bool noisy) {
+// size at the receiver, metres. near: blockers nearer the receiver than
+// this (metres along the ray) do not count, where the lighting pass's
+// screen-space horizon stands for them.
+float shadow_visibility(vec3 p, vec3 n, vec3 to_light, float sin_a, vec2 px, float pixel, float near, out bool noisy) {
     noisy = false;
 #if TECHNIQUE == SHADOW_NONE
     return 1.0;
 #else
     // Light wholly behind the triangle's own plane: the surface shadows itself.
     if (dot(n, to_light) <= -sin_a) return 0.0;
-    Receiver r = make_receiver(p, n, to_light);
+    Receiver r = make_receiver(p, n, to_light, near);
 #if TECHNIQUE == SHADOW_HARD
     vec2 z = tap(r, vec2(0.0), false);
     return z.y >= z.x ? 1.0 : 0.0;

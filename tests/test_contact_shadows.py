@@ -130,7 +130,9 @@ def test_horizon_brings_relief_nearer_its_committed_reference(ctx):
     changed = on.maps.mask & (np.abs(a - b) > 1e-6)
     assert changed.sum() > 2000, f"{changed.sum()} pixels changed"
     e_on, e_off = np.abs(a - ref)[changed].mean(), np.abs(b - ref)[changed].mean()
-    # measured: 0.0729 vs 0.0804 over 23,422 pixels, SSIM 0.9626 vs 0.9494
+    # measured: 0.0605 vs 0.0870 over 28,758 pixels, SSIM 0.9690 vs 0.9494 (before
+    # the horizon stood for the map's near blockers: 0.0729 vs 0.0804 over 23,422
+    # pixels, SSIM 0.9626)
     # (against the 8-tap search the row had before its 16: 0.0678 vs 0.0820,
     # 0.9622 vs 0.9462; the denser search finds some of the ripples' shadows
     # itself)
@@ -148,9 +150,63 @@ def _ridge_scene(elevation_deg):
     return scene([ground(4.0, segments=4), ridge], [lambert()], [light], camera((0.25, 0.7, 0.5), (0.2, 0.0, 0.0), fov=40.0))
 
 
+def _ridge_exact(sc, x):
+    """Visibility on the ground at x behind the ridge: the light's disk above its back top edge.
+
+    The ridge is long along z, so this is 2-D: the edge (x = 0.02, y = 0.02) is
+    seen atan(0.02 / (x - 0.02)) above the ground, the light's centre at its
+    elevation from x, and the disk's share above that horizon is
+    maths.disk_share_above (the light's disk is 0.7 degrees: cos is the same across it).
+    """
+    from rtcompare.gl.maths import disk_share_above
+
+    lp, radius = np.asarray(sc.lights[0].position), sc.lights[0].radius
+    dx = x - lp[0]
+    elevation = np.arctan2(lp[1], dx)
+    alpha = np.arcsin(radius / np.hypot(dx, lp[1]))
+    horizon = np.arctan2(0.02, np.maximum(x - 0.02, 1e-9))
+    return disk_share_above(horizon - elevation, alpha)
+
+
+# mean |GL - exact| on the ground 2-40 cm behind the ridge, 96², no denoiser
+# (measured with / without the horizon; before the horizon stood for the map's
+# near blockers and refined its edge: 0.0090 / 0.0256 / 0.0281 with it)
+RIDGE_ERRORS = {3.0: (0.0096, 0.0114), 6.0: (0.0274, 0.1419), 10.0: (0.0272, 0.1202)}
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("elevation", sorted(RIDGE_ERRORS))
+def test_horizon_brings_a_ridge_shadow_nearer_the_exact_one(ctx, elevation):
+    # A 2 cm ridge under a light grazing the ground: its shadow is 2 cm / tan(elevation)
+    # long (38, 19, 11 cm), and right behind the ridge the map's texels and bias lose it.
+    from gl_helpers import world_positions
+    from rtcompare.gl import render_gl
+
+    sc = _ridge_scene(elevation)
+    on, mask = _vis(sc, 96, **{"pcss.horizon_steps": HORIZON_STEPS, "shadows.denoise_radius": 0})
+    off, _ = _vis(sc, 96, **{"pcss.horizon_steps": 0, "shadows.denoise_radius": 0})
+    depth = render_gl(sc, RenderSettings().replace(**{"ao.technique": "none"}), 96, 96).aovs["depth"]
+    p = world_positions(sc.camera, depth)
+    on_ground = mask & (np.abs(p[:, :, 1]) < 1e-3) & (np.abs(p[:, :, 2]) < 0.3)
+    behind = on_ground & (p[:, :, 0] > 0.021) & (p[:, :, 0] < 0.4)
+    assert behind.sum() > 1000
+    exact = _ridge_exact(sc, p[:, :, 0])
+    e_on, e_off = (float(np.abs(v[behind] - exact[behind]).mean()) for v in (on, off))
+    print(f"{elevation} degrees: mean error {e_on:.4f} with the horizon, {e_off:.4f} without ({behind.sum()} px)")
+    assert e_on < e_off, f"{elevation} degrees: the horizon's error {e_on:.4f} is not below the map's {e_off:.4f}"
+    # the measured error, with room for rasterizer differences but not for a lost shadow
+    assert e_on < RIDGE_ERRORS[elevation][0] + 0.01
+    # past the shadow's end nothing changes (at 3 degrees it runs out of the frame)
+    far = on_ground & (p[:, :, 0] > 0.02 / np.tan(np.radians(elevation)) + 0.1)
+    if elevation > 5.0:
+        assert far.sum() > 30
+    np.testing.assert_allclose(on[far], off[far], atol=1e-6)
+
+
 @pytest.mark.gl
 def test_horizon_finds_a_small_ridge_shadow_under_grazing_light(ctx):
-    # 6° above the ground: the ridge's shadow is 2 cm / tan 6° = 19 cm long.
+    # 6° above the ground: the ridge's shadow is 2 cm / tan 6° = 19 cm long; well inside it
+    # the map alone lights a third of the light, the horizon next to none.
     from gl_helpers import world_positions
     from rtcompare.gl import render_gl
 
@@ -161,14 +217,10 @@ def test_horizon_finds_a_small_ridge_shadow_under_grazing_light(ctx):
     p = world_positions(sc.camera, depth)
     on_ground = mask & (np.abs(p[:, :, 1]) < 1e-3) & (np.abs(p[:, :, 2]) < 0.3)
     near = on_ground & (p[:, :, 0] > 0.04) & (p[:, :, 0] < 0.12)  # well inside the shadow
-    far = on_ground & (p[:, :, 0] > 0.3)  # past its end
-    assert near.sum() > 30 and far.sum() > 30
+    assert near.sum() > 30
     # measured (96²): 0.003 with the horizon, 0.364 with PCSS alone (971 pixels)
     assert on[near].mean() < 0.25, f"behind the ridge: visibility {on[near].mean():.3f} with the horizon (without: {off[near].mean():.3f})"
     assert on[near].mean() < off[near].mean() - 0.1
-    np.testing.assert_allclose(on[far], off[far], atol=1e-6)
-    # the horizon only ever darkens
-    assert np.all(on[mask] <= off[mask] + 1e-6)
 
 
 @pytest.mark.gl
