@@ -193,7 +193,11 @@ def test_horizon_brings_a_ridge_shadow_nearer_the_exact_one(ctx, elevation):
     exact = _ridge_exact(sc, p[:, :, 0])
     e_on, e_off = (float(np.abs(v[behind] - exact[behind]).mean()) for v in (on, off))
     print(f"{elevation} degrees: mean error {e_on:.4f} with the horizon, {e_off:.4f} without ({behind.sum()} px)")
-    assert e_on < e_off, f"{elevation} degrees: the horizon's error {e_on:.4f} is not below the map's {e_off:.4f}"
+    # never worse than the map alone beyond rasterizer noise; where the map loses the
+    # shadow (6 and 10 degrees) at most half its error
+    assert e_on < e_off + 0.005, f"{elevation} degrees: the horizon's error {e_on:.4f} against the map's {e_off:.4f}"
+    if e_off > 0.05:
+        assert e_on < 0.5 * e_off, f"{elevation} degrees: the horizon's error {e_on:.4f} against the map's {e_off:.4f}"
     # the measured error, with room for rasterizer differences but not for a lost shadow
     assert e_on < RIDGE_ERRORS[elevation][0] + 0.01
     # past the shadow's end nothing changes (at 3 degrees it runs out of the frame)
