@@ -22,6 +22,8 @@ nothing changes; relief's ripples and grooves get nearer their reference.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -150,6 +152,28 @@ def _ridge_scene(elevation_deg):
     return scene([ground(4.0, segments=4), ridge], [lambert()], [light], camera((0.25, 0.7, 0.5), (0.2, 0.0, 0.0), fov=40.0))
 
 
+@functools.lru_cache(maxsize=None)
+def _ridge_renders(elevation_deg, denoise=False):
+    """The ridge scene's visibility with and without the horizon, its coverage and world positions.
+
+    (on, off, mask, positions): (96, 96) float64, (96, 96) float64, (96, 96) bool, (96, 96, 3)
+    metres; read-only, shared by the ridge tests (each elevation rendered once).
+    ``denoise`` False: shadows.denoise_radius 0, the raw visibility.
+    """
+    from gl_helpers import world_positions
+    from rtcompare.gl import render_gl
+
+    sc = _ridge_scene(elevation_deg)
+    raw = {} if denoise else {"shadows.denoise_radius": 0}
+    on, mask = _vis(sc, 96, **{"pcss.horizon_steps": HORIZON_STEPS, **raw})
+    off, _ = _vis(sc, 96, **{"pcss.horizon_steps": 0, **raw})
+    depth = render_gl(sc, RenderSettings().replace(**{"ao.technique": "none"}), 96, 96).aovs["depth"]
+    p = world_positions(sc.camera, depth)
+    for a in (on, off, mask, p):
+        a.setflags(write=False)
+    return on, off, mask, p
+
+
 def _ridge_exact(sc, x):
     """Visibility on the ground at x behind the ridge: the light's disk above its back top edge.
 
@@ -179,14 +203,8 @@ RIDGE_ERRORS = {3.0: (0.0096, 0.0114), 6.0: (0.0274, 0.1419), 10.0: (0.0272, 0.1
 def test_horizon_brings_a_ridge_shadow_nearer_the_exact_one(ctx, elevation):
     # A 2 cm ridge under a light grazing the ground: its shadow is 2 cm / tan(elevation)
     # long (38, 19, 11 cm), and right behind the ridge the map's texels and bias lose it.
-    from gl_helpers import world_positions
-    from rtcompare.gl import render_gl
-
+    on, off, mask, p = _ridge_renders(elevation)
     sc = _ridge_scene(elevation)
-    on, mask = _vis(sc, 96, **{"pcss.horizon_steps": HORIZON_STEPS, "shadows.denoise_radius": 0})
-    off, _ = _vis(sc, 96, **{"pcss.horizon_steps": 0, "shadows.denoise_radius": 0})
-    depth = render_gl(sc, RenderSettings().replace(**{"ao.technique": "none"}), 96, 96).aovs["depth"]
-    p = world_positions(sc.camera, depth)
     on_ground = mask & (np.abs(p[:, :, 1]) < 1e-3) & (np.abs(p[:, :, 2]) < 0.3)
     behind = on_ground & (p[:, :, 0] > 0.021) & (p[:, :, 0] < 0.4)
     assert behind.sum() > 1000
@@ -211,14 +229,7 @@ def test_horizon_brings_a_ridge_shadow_nearer_the_exact_one(ctx, elevation):
 def test_horizon_finds_a_small_ridge_shadow_under_grazing_light(ctx):
     # 6° above the ground: the ridge's shadow is 2 cm / tan 6° = 19 cm long; well inside it
     # the map alone lights a third of the light, the horizon next to none.
-    from gl_helpers import world_positions
-    from rtcompare.gl import render_gl
-
-    sc = _ridge_scene(6.0)
-    on, mask = _vis(sc, 96, **{"pcss.horizon_steps": HORIZON_STEPS, "shadows.denoise_radius": 0})
-    off, _ = _vis(sc, 96, **{"pcss.horizon_steps": 0, "shadows.denoise_radius": 0})
-    depth = render_gl(sc, RenderSettings().replace(**{"ao.technique": "none"}), 96, 96).aovs["depth"]
-    p = world_positions(sc.camera, depth)
+    on, off, mask, p = _ridge_renders(6.0)
     on_ground = mask & (np.abs(p[:, :, 1]) < 1e-3) & (np.abs(p[:, :, 2]) < 0.3)
     near = on_ground & (p[:, :, 0] > 0.04) & (p[:, :, 0] < 0.12)  # well inside the shadow
     assert near.sum() > 30
@@ -230,14 +241,7 @@ def test_horizon_finds_a_small_ridge_shadow_under_grazing_light(ctx):
 @pytest.mark.gl
 def test_horizon_leaves_receivers_the_light_does_not_graze(ctx):
     # 40° above the ground: no receiver of the ground is grazed, nothing changes there
-    from gl_helpers import world_positions
-    from rtcompare.gl import render_gl
-
-    sc = _ridge_scene(40.0)
-    on, mask = _vis(sc, 96, **{"pcss.horizon_steps": HORIZON_STEPS})
-    off, _ = _vis(sc, 96, **{"pcss.horizon_steps": 0})
-    depth = render_gl(sc, RenderSettings().replace(**{"ao.technique": "none"}), 96, 96).aovs["depth"]
-    p = world_positions(sc.camera, depth)
+    on, off, mask, p = _ridge_renders(40.0, denoise=True)
     on_ground = mask & (np.abs(p[:, :, 1]) < 1e-3)
     assert on_ground.sum() > 1000
     np.testing.assert_array_equal(on[on_ground], off[on_ground])

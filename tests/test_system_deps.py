@@ -48,7 +48,9 @@ def _run(env, **extra):
 
 
 def _mesa_calls(log: Path) -> list[str]:
-    return [c for c in (log.read_text().splitlines() if log.exists() else []) if "mesa" in c]
+    """The fake apt-get's calls that take packages from bookworm-backports: the Mesa upgrade
+    (a plain install of a required package this machine lacks is not one)."""
+    return [c for c in (log.read_text().splitlines() if log.exists() else []) if "bookworm-backports" in c]
 
 
 def test_bookworm_with_mesa_22_upgrades_from_backports(tmp_path):
