@@ -136,7 +136,7 @@ class Effect:
         return t.apply(profile)
 
 
-_SHADOW_LABELS = {"none": "no shadows", "hard": "hard shadow map", "pcf": "PCF", "pcss": "PCSS"}
+_SHADOW_LABELS = {"none": "no shadows", "hard": "hard shadow map", "pcf": "PCF", "pcss": "PCSS", "raytraced": "ray-traced (BVH)"}
 _AO_LABELS = {"none": "no AO", "ssao": "SSAO", "ssao_blur": "SSAO + bilateral blur", "gtao": "GTAO + bilateral blur"}
 _MODEL_LABELS = {"blinn_phong": "Blinn-Phong", "ggx": "GGX / Cook-Torrance"}
 
@@ -157,11 +157,13 @@ CONTACT_BLOCKER_TAPS = 16
 
 
 def _shadow_techniques() -> tuple[Technique, ...]:
-    plain = tuple(Technique(t, (("shadows.technique", t),), _SHADOW_LABELS.get(t, t)) for t in SHADOW_TECHNIQUES)
+    # ray-traced last: the exact visibility up to its rays, the shadow maps' ceiling
+    plain = tuple(Technique(t, (("shadows.technique", t),), _SHADOW_LABELS.get(t, t)) for t in SHADOW_TECHNIQUES if t != "raytraced")
+    traced = Technique("raytraced", (("shadows.technique", "raytraced"),), _SHADOW_LABELS["raytraced"])
     contact = Technique("pcss_contact", (("shadows.technique", "pcss"), ("pcss.contact_rays", CONTACT_RAYS), ("pcss.horizon_steps", HORIZON_STEPS),
                                          ("pcss.blocker_taps", CONTACT_BLOCKER_TAPS)),
                         "PCSS + screen-space contact shadows")
-    return plain + (contact,)
+    return plain + (contact, traced)
 
 
 def _ao_techniques() -> tuple[Technique, ...]:

@@ -135,6 +135,14 @@ SEARCH_SPACES: dict[tuple[str, str], tuple[Param, ...]] = {
         *_BIASES,
         *_DENOISE,
     ),
+    ("shadows", "raytraced"): (
+        # more rays cost lighting time in proportion (0.75 s at 32, 1.5 s at 64 on
+        # box_on_plane at 512² on llvmpipe): a study weighs them against the denoiser
+        _i("raytraced.rays", 8, 128, log=True),
+        _i("raytraced.denoise_radius", 0, 4),
+        _f("raytraced.offset", 1e-6, 1e-3, log=True),
+        _f("shadows.denoise_depth_sigma", 0.005, 0.5, log=True),
+    ),
     ("shadows", "hard"): (
         *_BIASES,
         _c("shadows.resolution", 512, 1024, 2048),

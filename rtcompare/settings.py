@@ -37,7 +37,7 @@ from typing import Any
 from .errors import SettingsError
 from .fsutil import write_text
 
-SHADOW_TECHNIQUES = ("none", "hard", "pcf", "pcss")
+SHADOW_TECHNIQUES = ("none", "hard", "pcf", "pcss", "raytraced")
 AO_TECHNIQUES = ("none", "ssao", "ssao_blur", "gtao")
 SHADING_MODELS = ("blinn_phong", "ggx")
 SPHERE_SHADOW_MAPS = ("cube", "perspective")
@@ -57,7 +57,7 @@ class ShadowSettings:
 
     Attributes
     ----------
-    technique : {"none", "hard", "pcf", "pcss"}
+    technique : {"none", "hard", "pcf", "pcss", "raytraced"}
     resolution : int
         Shadow-map size in texels (per cube face for sphere lights). 1024 by
         default: six 2048² faces cost llvmpipe more than the whole 60 ms frame
@@ -177,6 +177,51 @@ class PCFSettings:
     def validate(self, prefix: str = "pcf") -> None:
         _check(self.radius > 0.0, f"{prefix}.radius", f"must be > 0 texels (got {self.radius})")
         _check(1 <= self.taps <= 256, f"{prefix}.taps", f"must be in [1, 256] (got {self.taps})")
+
+
+@dataclass(frozen=True)
+class RayTracedSettings:
+    """Ray-traced shadows: rays from each pixel's G-buffer position to the light.
+
+    ``shadows.technique = "raytraced"`` casts ``rays`` shadow rays per pixel
+    and light through a bounding-volume hierarchy of the scene's triangles
+    (:mod:`rtcompare.gl.bvh`, ``shaders/raytrace.glsl``), to points of the
+    light spread as the references' emitter sampling spreads them (a sphere's
+    cone of directions, a disk's or rectangle's area, a distant light's
+    cone), each weighted by its irradiance, with cut-outs alpha-tested. The
+    same low-discrepancy set is rotated per pixel and the shadow denoiser
+    (``shadows.denoise_*``) blurs what that leaves in the penumbrae. It is
+    the exact visibility up to its rays: the real-time counterpart of a
+    hardware ray-traced shadow pass, a ceiling for the shadow-map techniques
+    on the same G-buffer.
+
+    Attributes
+    ----------
+    rays : int
+        Shadow rays per pixel and light (one for a point light).
+    denoise_radius : int, pixels
+        Radius of the shadow denoiser's blur of the penumbrae (the
+        ``shadows.denoise_*`` filter with this radius instead of
+        ``shadows.denoise_radius``); 0 = off.
+    offset : float, metres per metre of view depth
+        How far each ray starts off the surface along its face normal, so that
+        it does not meet its own triangle: what the position rebuilt from the
+        depth buffer can be off by. Lifting the origin shortens every shadow
+        by offset / tan(elevation); behind a 2 cm ridge under a 3-degree light
+        (96², tests/test_raytraced_shadows.py) the mean error is 0.0058 at
+        3e-4, 0.0036 at 3e-5, 1e-5 and 3e-6, and at 0 the rays meet their
+        own triangles (a bare ground 8 % dark). 3e-5 leaves a margin for GL
+        implementations that interpolate depth less precisely than llvmpipe.
+    """
+
+    rays: int = 32
+    denoise_radius: int = 1
+    offset: float = 3e-5
+
+    def validate(self, prefix: str = "raytraced") -> None:
+        _check(isinstance(self.rays, int) and 1 <= self.rays <= 256, f"{prefix}.rays", f"must be an integer in [1, 256] (got {self.rays})")
+        _check(isinstance(self.denoise_radius, int) and 0 <= self.denoise_radius <= 32, f"{prefix}.denoise_radius", f"must be an integer in [0, 32] (got {self.denoise_radius})")
+        _check(0.0 <= self.offset <= 0.01, f"{prefix}.offset", f"must be in [0, 0.01] per metre of depth (got {self.offset})")
 
 
 @dataclass(frozen=True)
@@ -513,6 +558,7 @@ _GROUPS = {
     "shadows": ShadowSettings,
     "pcf": PCFSettings,
     "pcss": PCSSSettings,
+    "raytraced": RayTracedSettings,
     "ao": AOSettings,
     "shading": ShadingSettings,
 }
@@ -524,7 +570,7 @@ class RenderSettings:
 
     Attributes
     ----------
-    shadows, pcf, pcss, ao, shading
+    shadows, pcf, pcss, raytraced, ao, shading
         One group per technique (see their classes).
     supersample : int
         K×K samples per pixel (1 = one sample at the pixel centre, like the references).
@@ -533,6 +579,7 @@ class RenderSettings:
     shadows: ShadowSettings = field(default_factory=ShadowSettings)
     pcf: PCFSettings = field(default_factory=PCFSettings)
     pcss: PCSSSettings = field(default_factory=PCSSSettings)
+    raytraced: RayTracedSettings = field(default_factory=RayTracedSettings)
     ao: AOSettings = field(default_factory=AOSettings)
     shading: ShadingSettings = field(default_factory=ShadingSettings)
     supersample: int = 1

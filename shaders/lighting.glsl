@@ -13,7 +13,8 @@
 // contact_visibility() (screen-space rays, PCSS penumbrae only) and
 // horizon_visibility() (the screen-space horizon, PCSS on grazed receivers
 // only, which then stands for the blockers within u_horizon_length: the map
-// leaves those out), times facet_shadow() (the receiver's own triangle).
+// leaves those out), times facet_shadow() (the receiver's own triangle);
+// or, ray-traced, traced_visibility() (raytrace.glsl) alone.
 // BRDF (SHADING_MODEL): blinn_phong: kd / pi + F (n + 8) / (8 pi) (N.H)^n, n from
 // roughness (maths.blinn_phong_exponent); ggx: Burley's diffuse + Cook-Torrance
 // F D G / (4 N.L N.V) with the GGX D and separable Smith G (maths.ggx_* ; the
@@ -245,6 +246,10 @@ float horizon_visibility(vec3 pv, float pixel, vec3 fn, vec3 l, float sin_a, vec
 }
 #endif
 
+#if TECHNIQUE == SHADOW_RAYTRACED
+#include "raytrace.glsl"
+#endif
+
 layout(location = 0) out vec4 o_shading;
 layout(location = 1) out vec4 o_direct;
 
@@ -364,8 +369,15 @@ void main() {
 #else
     float near = 0.0;
 #endif
+#if TECHNIQUE == SHADOW_RAYTRACED
+    // exact up to its rays, the receiver's own triangle included (raytrace.glsl)
+    float vis = traced_visibility(p, nv, fn, depth, gl_FragCoord.xy);
+    float facet = 1.0;
+    noisy = vis > 0.0 && vis < 1.0;
+#else
     float vis = shadow_visibility(p, fn, l, sin_a, gl_FragCoord.xy, 2.0 * depth / (u_proj_scale.y * u_frame_size.y), near, noisy);
     float facet = facet_shadow(nv, fn, l, sin_a);
+#endif
 #if CONTACT_RAYS > 0
     // only in PCSS's penumbrae: where its planar-blocker estimate is least sure
     if (vis > 0.0 && vis < 1.0) {

@@ -7,7 +7,7 @@ GLResult`` (``aovs``, ``timings``, ``warnings``) and the store has
 aov=)``. The pictures are analytic, so that the right ordering of techniques is
 known: the "truth" has a contact-hardening soft shadow (penumbra widening with
 distance from a contact line) and a smooth occlusion field; the fake GL
-techniques approximate them increasingly well (none < hard < pcf < pcss < pcss_contact,
+techniques approximate them increasingly well (none < hard < pcf < pcss < pcss_contact < raytraced,
 none < ssao < ssao_blur < gtao, blinn_phong < ggx).
 """
 
@@ -70,6 +70,9 @@ def visibility(h: int, w: int, technique: str = "truth") -> np.ndarray:
         vis = _smoothstep(0.5 - width / 2, 0.5 + width / 2, u)
     else:
         vis = _smoothstep(0.5 - width_true / 2, 0.5 + width_true / 2, u)
+        if technique == "raytraced":  # the truth up to its rays' noise in the penumbra
+            rng = np.random.default_rng(3)
+            vis = np.clip(vis + np.where((vis > 0) & (vis < 1), rng.normal(0.0, 0.01, vis.shape), 0.0), 0.0, 1.0)
     return vis.astype(np.float32)[:, :, None]
 
 

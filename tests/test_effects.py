@@ -22,10 +22,10 @@ def test_table_matches_design():
 
 def test_techniques_per_effect():
     names = {e.name: e.technique_names for e in EFFECTS}
-    assert names["shadows"] == ("none", "hard", "pcf", "pcss", "pcss_contact")
+    assert names["shadows"] == ("none", "hard", "pcf", "pcss", "pcss_contact", "raytraced")
     assert names["ao"] == ("none", "ssao", "ssao_blur", "gtao")
-    assert names["direct"] == ("default", "none", "hard", "pcf", "pcss", "pcss_contact", "blinn_phong", "ggx")
-    assert names["full"] == ("default", "none", "hard", "pcf", "pcss", "pcss_contact", "blinn_phong", "ggx")
+    assert names["direct"] == ("default", "none", "hard", "pcf", "pcss", "pcss_contact", "raytraced", "blinn_phong", "ggx")
+    assert names["full"] == ("default", "none", "hard", "pcf", "pcss", "pcss_contact", "raytraced", "blinn_phong", "ggx")
     assert names["shading"] == ("default", "blinn_phong", "ggx")
 
 

@@ -80,9 +80,9 @@ def test_scene_page_images(report):
     html = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
     srcs = _img_srcs(html)
     # per scored technique: GL, reference, error map, SSIM map (+ 2 colour bars per effect),
-    # and a ꟻLIP map for each technique of the display-space effects (3 + 8 + 8)
+    # and a ꟻLIP map for each technique of the display-space effects (3 + 9 + 9)
     assert len([s for s in srcs if "colorbar" not in s]) == 4 * F.PAIRS_PER_SCENE + 2 * F.RENDERS_PER_SCENE + 1
-    assert len([s for s in srcs if "/flip_" in s]) == 19
+    assert len([s for s in srcs if "/flip_" in s]) == 21
     assert not any("/flip_shadows" in s or "/flip_ao" in s for s in srcs)
     with Image.open((out / "scenes" / next(s for s in srcs if "colorbar" not in s)).resolve()) as im:
         assert im.size == (SIZE, SIZE)
@@ -108,7 +108,10 @@ def test_best_technique_marked(report):
     out, data, _ = report
     sc = data.scenes[0]
     shadows = next(s for s in sc.effects if s.effect.name == "shadows")
-    assert [r.technique for r in shadows.rows if r.best] == ["pcss_contact"]
+    # the fake's raytraced is the truth plus its rays' noise: within the reference's
+    # noise of pcss_contact, a tie (≈) between the two, not a win for either
+    assert [r.technique for r in shadows.rows if r.best or r.tie] == ["pcss_contact", "raytraced"]
+    assert not any(r.best for r in shadows.rows)
     ao = next(s for s in sc.effects if s.effect.name == "ao")
     assert [r.technique for r in ao.rows if r.best] == ["gtao"]
     shading = next(s for s in sc.effects if s.effect.name == "shading")
@@ -118,7 +121,7 @@ def test_best_technique_marked(report):
     assert [r.technique for r in shading.rows if r.best or r.tie] in (["ggx"], ["blinn_phong", "ggx"], ["default", "blinn_phong", "ggx"])
     assert (ggx.best or ggx.tie) and not (ggx.best and ggx.tie)
     page = (out / "scenes" / "alpha.html").read_text(encoding="utf-8")
-    assert re.search(r'<tr class="best"><td><span class="star">★</span> pcss', page)
+    assert re.search(r'<tr class="best"><td><span class="star">★</span> gtao', page)
 
 
 def test_flip_in_json_tables_and_pages(report):
@@ -163,7 +166,7 @@ def test_report_json(report):
 def test_summary_markdown(report):
     out, _, _ = report
     md = (out / "summary.md").read_text(encoding="utf-8")
-    assert "## shadows" in md and "| scene | none | hard | pcf | pcss | pcss_contact | reference floor | SSIM ceiling |" in md
+    assert "## shadows" in md and "| scene | none | hard | pcf | pcss | pcss_contact | raytraced | reference floor | SSIM ceiling |" in md
     row = next(line for line in md.splitlines() if line.startswith("| alpha |") and "**" in line and line.count("|") == 8)
     assert row.split("|")[5].strip().startswith("**")  # pcss column bold
     assert "ghost" in md and "## Skipped (1): this report is partial" in md
@@ -212,7 +215,7 @@ def test_score_cli_table_and_json(fake_parts, capsys):
     text = capsys.readouterr().out
     lines = text.splitlines()
     assert lines[1].split()[:4] == ["effect", "technique", "SSIM", "PSNR"]
-    assert [ln.split()[1] for ln in lines[2:]] == ["none", "hard", "pcf", "pcss", "pcss_contact"]
+    assert [ln.split()[1] for ln in lines[2:]] == ["none", "hard", "pcf", "pcss", "pcss_contact", "raytraced"]
     assert "48.00" in lines[2]  # the noise floor beside the score
     assert cli.main(["score", "alpha", "--technique", "ssao", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
@@ -249,21 +252,21 @@ def test_score_cli_stale_reference_is_skipped_not_fatal(fake_parts, capsys):
     assert cli.main(["score", "stale_one", "--effect", "shadows"]) == 1
     cap = capsys.readouterr()
     rows = cap.out.splitlines()[2:]
-    assert [r.split()[:3] for r in rows] == [["shadows", t, "skipped"] for t in ("none", "hard", "pcf", "pcss", "pcss_contact")]
+    assert [r.split()[:3] for r in rows] == [["shadows", t, "skipped"] for t in ("none", "hard", "pcf", "pcss", "pcss_contact", "raytraced")]
     err = cap.err.strip().splitlines()
     assert len(err) == 2  # one line for the five pairs sharing the stale reference, then the count
-    assert err[0].startswith("rtcompare: skipped stale_one shadows/none, shadows/hard, shadows/pcf, shadows/pcss, shadows/pcss_contact: ")
+    assert err[0].startswith("rtcompare: skipped stale_one shadows/none, shadows/hard, shadows/pcf, shadows/pcss, shadows/pcss_contact, shadows/raytraced: ")
     assert err[0].endswith("; rebuild it with: rtcompare references build stale_one --aov visibility")
-    assert err[1].startswith("rtcompare: 5 (scene, effect, technique) skipped, 0 scored")
+    assert err[1].startswith("rtcompare: 6 (scene, effect, technique) skipped, 0 scored")
     assert F.FakeRenderer.instances == []  # nothing left to score: no GL context made
     # the other effects of the same scene are scored; only the stale one is skipped
     assert cli.main(["score", "stale_one", "--json"]) == 1
     cap = capsys.readouterr()
     d = json.loads(cap.out)
-    assert len(d["scores"]) == F.PAIRS_PER_SCENE - 5 and {s["effect"] for s in d["scores"]} == {"shading", "direct", "ao", "full"}
-    assert [(x["effect"], x["technique"], x["status"]) for x in d["skipped"]] == [("shadows", t, "stale") for t in ("none", "hard", "pcf", "pcss", "pcss_contact")]
+    assert len(d["scores"]) == F.PAIRS_PER_SCENE - 6 and {s["effect"] for s in d["scores"]} == {"shading", "direct", "ao", "full"}
+    assert [(x["effect"], x["technique"], x["status"]) for x in d["skipped"]] == [("shadows", t, "stale") for t in ("none", "hard", "pcf", "pcss", "pcss_contact", "raytraced")]
     assert all(x["command"] == "rtcompare references build stale_one --aov visibility" for x in d["skipped"])
-    assert f"rtcompare: 5 (scene, effect, technique) skipped, {F.PAIRS_PER_SCENE - 5} scored" in cap.err
+    assert f"rtcompare: 6 (scene, effect, technique) skipped, {F.PAIRS_PER_SCENE - 6} scored" in cap.err
 
 
 def test_rerun_removes_pictures_of_the_previous_report(tmp_path):

@@ -111,7 +111,7 @@ def test_score_a_stage_with_no_light_with_the_real_renderer(monkeypatch, capsys)
     assert cli.main(["score", "dark", "--json"]) == 1
     cap = capsys.readouterr()
     d = json.loads(cap.out)
-    assert [(x["effect"], x["status"], x["command"]) for x in d["skipped"]] == [("shadows", scoring.EMPTY_MASK, "")] * 5
-    assert len(d["scores"]) == F.PAIRS_PER_SCENE - 5
+    assert [(x["effect"], x["status"], x["command"]) for x in d["skipped"]] == [("shadows", scoring.EMPTY_MASK, "")] * 6
+    assert len(d["scores"]) == F.PAIRS_PER_SCENE - 6
     assert d["gl"] == gl_info
-    assert "no pixel to score" in cap.err and f"5 (scene, effect, technique) skipped, {F.PAIRS_PER_SCENE - 5} scored" in cap.err
+    assert "no pixel to score" in cap.err and f"6 (scene, effect, technique) skipped, {F.PAIRS_PER_SCENE - 6} scored" in cap.err

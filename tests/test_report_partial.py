@@ -28,7 +28,7 @@ from rtcompare.scoring import EMPTY_MASK, EMPTY_MASK_REASON, Skipped, check_refe
 REPO = Path(__file__).resolve().parents[1]
 SCENES = ("box_on_plane", "crevices")
 AO_TECHS = ("none", "ssao", "ssao_blur", "gtao")
-SHADOW_TECHS = ("default", "none", "hard", "pcf", "pcss", "pcss_contact")
+SHADOW_TECHS = ("default", "none", "hard", "pcf", "pcss", "pcss_contact", "raytraced")
 MODELS = ("blinn_phong", "ggx")
 
 
@@ -143,7 +143,7 @@ def test_partial_report(broken_store, fake_gl, tmp_path, capsys):
 
     # everything else was scored, and only the renders something still needed were made
     scored = {(s["scene"], s["effect"], s["technique"]) for s in d["scores"]}
-    assert len(scored) == 2 * F.PAIRS_PER_SCENE - 15 and not scored & set(by)
+    assert len(scored) == 2 * F.PAIRS_PER_SCENE - 16 and not scored & set(by)
     assert [len(r.renders) for r in F.FakeRenderer.instances] == [F.RENDERS_PER_SCENE, F.RENDERS_PER_SCENE - 3]
     for name in SCENES:
         assert (out / "scenes" / f"{name}.html").is_file()
@@ -154,22 +154,22 @@ def test_partial_report(broken_store, fake_gl, tmp_path, capsys):
     index = (out / "index.html").read_text(encoding="utf-8")
     esc = root.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace("'", "&#39;")
     assert "<&'>" not in index and f"{esc}/box_on_plane/shading.exr" in index
-    assert "Skipped (15)" in index
-    assert index.count('<td class="skip"') == 15  # the summary cells say skipped
+    assert "Skipped (16)" in index
+    assert index.count('<td class="skip"') == 16  # the summary cells say skipped
     # Commands are split into <span> words (so a line breaks between words only).
     text = re.sub(r"</?span>", "", index)
     assert "rtcompare references build crevices --aov direct --force" in text
     page = (out / "scenes" / "crevices.html").read_text(encoding="utf-8")
-    assert page.count('<tr class="skip">') == 12 and "<&'>" not in page
+    assert page.count('<tr class="skip">') == 13 and "<&'>" not in page
 
     # stderr: one line per (scene, reason), then the count
     err = [ln for ln in cap.err.splitlines() if ln.startswith("rtcompare: ")]
     assert len(err) == 4, cap.err
     assert err[0].startswith("rtcompare: skipped box_on_plane shading/default, shading/blinn_phong, shading/ggx: ") and err[0].endswith(sh["command"])
-    assert err[1].startswith("rtcompare: skipped crevices direct/default, direct/none, direct/hard, direct/pcf, direct/pcss, direct/pcss_contact, direct/blinn_phong, direct/ggx: ")
-    assert err[3] == f"rtcompare: 15 (scene, effect, technique) skipped, {2 * F.PAIRS_PER_SCENE - 15} scored: the report is partial (exit status 1)"
+    assert err[1].startswith("rtcompare: skipped crevices direct/default, direct/none, direct/hard, direct/pcf, direct/pcss, direct/pcss_contact, direct/raytraced, direct/blinn_phong, direct/ggx: ")
+    assert err[3] == f"rtcompare: 16 (scene, effect, technique) skipped, {2 * F.PAIRS_PER_SCENE - 16} scored: the report is partial (exit status 1)"
     md = (out / "summary.md").read_text(encoding="utf-8")
-    assert "## Skipped (15): this report is partial" in md
+    assert "## Skipped (16): this report is partial" in md
 
 
 def test_scene_file_that_does_not_load_is_skipped_others_kept(clean_store, fake_gl, tmp_path, capsys):
@@ -218,24 +218,24 @@ def test_score_on_a_stage_with_no_light_skips_the_empty_effects(monkeypatch, cap
     cap = capsys.readouterr()
     d = json.loads(cap.out)
     assert [(x["effect"], x["technique"], x["status"], x["reason"], x["command"]) for x in d["skipped"]] == [
-        ("shadows", t, EMPTY_MASK, EMPTY_MASK_REASON, "") for t in ("none", "hard", "pcf", "pcss", "pcss_contact")
+        ("shadows", t, EMPTY_MASK, EMPTY_MASK_REASON, "") for t in ("none", "hard", "pcf", "pcss", "pcss_contact", "raytraced")
     ]
-    assert len(d["scores"]) == F.PAIRS_PER_SCENE - 5 and "shadows" not in {s["effect"] for s in d["scores"]}
+    assert len(d["scores"]) == F.PAIRS_PER_SCENE - 6 and "shadows" not in {s["effect"] for s in d["scores"]}
     assert d["gl"] == F.FakeRenderer.gl_info
-    assert f"rtcompare: skipped dark shadows/none, shadows/hard, shadows/pcf, shadows/pcss, shadows/pcss_contact: {EMPTY_MASK_REASON}\n" in cap.err
+    assert f"rtcompare: skipped dark shadows/none, shadows/hard, shadows/pcf, shadows/pcss, shadows/pcss_contact, shadows/raytraced: {EMPTY_MASK_REASON}\n" in cap.err
     assert "rebuild" not in cap.err  # no reference to rebuild for an empty mask
     # the table says so too
     assert cli.main(["score", "dark", "--effect", "shadows"]) == 1
     rows = capsys.readouterr().out.splitlines()[2:]
-    assert [r.split()[1:4] for r in rows] == [[t, "skipped", "–"] for t in ("none", "hard", "pcf", "pcss", "pcss_contact")]
+    assert [r.split()[1:4] for r in rows] == [[t, "skipped", "–"] for t in ("none", "hard", "pcf", "pcss", "pcss_contact", "raytraced")]
 
 
 def test_report_on_a_stage_with_no_light(tmp_path):
     data = build_report(["dark"], tmp_path / "r", store=DarkStore((40, 40)), load_scene=_dark_scene, renderer_factory=F.FakeRenderer, progress=False)
-    assert [(sk.effect, sk.technique, sk.status) for sk in data.skipped] == [("shadows", t, EMPTY_MASK) for t in ("none", "hard", "pcf", "pcss", "pcss_contact")]
-    assert len(data.scores) == F.PAIRS_PER_SCENE - 5
+    assert [(sk.effect, sk.technique, sk.status) for sk in data.skipped] == [("shadows", t, EMPTY_MASK) for t in ("none", "hard", "pcf", "pcss", "pcss_contact", "raytraced")]
+    assert len(data.scores) == F.PAIRS_PER_SCENE - 6
     page = (tmp_path / "r" / "scenes" / "dark.html").read_text(encoding="utf-8")
-    assert page.count(f"skipped: {EMPTY_MASK_REASON}") == 5
+    assert page.count(f"skipped: {EMPTY_MASK_REASON}") == 6
 
 
 # --------------------------------------------------------------------------- the store's error attributes
@@ -270,7 +270,7 @@ def test_a_file_that_fails_to_load_is_corrupt_and_needs_force():
     scene = F.make_scene("alpha")
     with F.FakeRenderer(scene) as r:
         scores, skipped = scoring.SceneScorer(scene, r, Store((40, 40))).score_available(scoring.select(), scoring.RenderSettings())
-    assert [(sk.effect, sk.status) for sk in skipped] == [("full", "corrupt")] * 8
+    assert [(sk.effect, sk.status) for sk in skipped] == [("full", "corrupt")] * 9
     assert skipped[0].command == "rtcompare references build alpha --aov color --force"
     assert skipped[0].reason == "references/alpha/color.exr: truncated EXR"
-    assert len(scores) == F.PAIRS_PER_SCENE - 8
+    assert len(scores) == F.PAIRS_PER_SCENE - 9

@@ -158,7 +158,7 @@ def test_low_noise_floor_is_flagged(store):
 
 
 def test_select_pairs():
-    assert len(select()) == sum(len(e.techniques) for e in EFFECTS) == F.PAIRS_PER_SCENE == 28
+    assert len(select()) == sum(len(e.techniques) for e in EFFECTS) == F.PAIRS_PER_SCENE == 31
     assert [(e.name, t.name) for e, t in select(technique="pcf")] == [("shadows", "pcf"), ("direct", "pcf"), ("full", "pcf")]
     assert [(e.name, t.name) for e, t in select("ao", "ssao")] == [("ao", "ssao")]
     with pytest.raises(EffectError, match="no technique 'pcf'"):
@@ -169,9 +169,9 @@ def test_select_pairs():
 
 def test_plan_renders_each_distinct_settings_once():
     jobs = plan(select(), RenderSettings())
-    # shadows none/hard/pcf/pcss + ao none/ssao/gtao + shading ggx; ao ssao_blur, every
-    # "default" and "blinn_phong" are the pcss render
-    assert len(jobs) == F.RENDERS_PER_SCENE == 9
+    # shadows none/hard/pcf/pcss/pcss_contact/raytraced + ao none/ssao/gtao + shading ggx;
+    # ao ssao_blur, every "default" and "blinn_phong" are the pcss render
+    assert len(jobs) == F.RENDERS_PER_SCENE == 10
     assert len({j.digest for j in jobs}) == F.RENDERS_PER_SCENE
     pcss = next(j for j in jobs if j.settings.shadows.technique == "pcss" and j.settings.ao.technique == "ssao_blur")
     served = {(e.name, t.name) for e, t in pcss.pairs}

@@ -168,7 +168,7 @@ def test_the_cache_is_outside_the_repository(monkeypatch, tmp_path):
     "args, needle",
     [
         (["--effect", "bogus", "--technique", "pcss"], "--effect: unknown effect 'bogus'"),
-        (["--effect", "shadows", "--technique", "raytraced"], "--technique: effect 'shadows' has no technique 'raytraced'"),
+        (["--effect", "shadows", "--technique", "vsm"], "--technique: effect 'shadows' has no technique 'vsm'"),
         (["--effect", "full", "--technique", "pcss"], "no search space"),
         (["--effect", "shadows", "--technique", "pcss", "--trials", "0"], "--trials 0: must be >= 1"),
         (["--effect", "shadows", "--technique", "pcss", "--workers", "0"], "--workers 0"),

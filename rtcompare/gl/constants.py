@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 from ..settings import SHADING_MODELS, SHADOW_TECHNIQUES
-from . import maths
+from . import bvh, maths
 
 AOV_NAMES = ("shading", "visibility", "direct", "ao", "color", "display", "depth", "normal", "albedo", "mask")
 PASS_NAMES = ("gbuffer", "shadow_maps", "lighting", "shadow_denoise", "back_depth", "ssao", "ao_blur", "composite", "readback")
@@ -36,5 +36,10 @@ SHARED_CONSTANTS = {
     **{f"SHADING_{m.upper()}": i for i, m in enumerate(SHADING_MODELS)},
     **{f"MAP_{k.upper()}": i for i, k in enumerate(MAP_KINDS)},
     **{f"LIGHT_{k.upper()}": i for i, k in enumerate(LIGHT_KINDS)},
+    "BVH_WIDTH": bvh.WIDTH,
+    "BVH_STACK": bvh.STACK_SIZE,
+    "BVH_NODE_TEXELS": bvh.TEXELS_PER_NODE,
+    "BVH_TRI_TEXELS": bvh.TEXELS_PER_TRIANGLE,
+    "BVH_UV_TEXELS": bvh.TEXELS_PER_UV,
     **{f"MB_{n}_{part}": v for n, fit in zip("ABC", maths.MULTIBOUNCE_FIT) for part, v in zip(("SLOPE", "OFFSET"), fit)},
 }

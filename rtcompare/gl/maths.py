@@ -176,6 +176,31 @@ def vogel_disk(n: int) -> np.ndarray:
     return np.stack([r * np.cos(a), r * np.sin(a)], axis=1).astype(np.float32)
 
 
+def sobol_2d(n: int) -> np.ndarray:
+    """(n, 2) float32: the first n points of the two-dimensional Sobol' sequence.
+
+    The ray-traced shadows' samples of the light (``u_rt_taps``), rotated per
+    pixel (Cranley-Patterson). Every prefix of 2^m points is a (0, m, 2)-net:
+    one point in each of the 2^m elementary intervals of any shape, so the
+    first rays of any power-of-two count already cover the light evenly. Dimension 1
+    is the base-2 radical inverse; dimension 2 uses the direction numbers of
+    the polynomial x + 1 (v_1 = 1/2, v_i = v_{i-1} xor v_{i-1} / 2).
+    """
+    v = np.zeros(32, dtype=np.uint64)
+    v[0] = 1 << 31
+    for i in range(1, 32):
+        v[i] = v[i - 1] ^ (v[i - 1] >> np.uint64(1))
+    out = np.zeros((n, 2), dtype=np.float64)
+    for k in range(n):
+        x = y = 0
+        for bit in range(32):
+            if (k >> bit) & 1:
+                x ^= 1 << (31 - bit)
+                y ^= int(v[bit])
+        out[k] = (x / 2.0**32, y / 2.0**32)
+    return out.astype(np.float32)
+
+
 def shadow_kernel(kind: str, n: int) -> np.ndarray:
     """The tap pattern named by ``shadows.kernel``: ``"poisson"`` or ``"rotated_disk"``, (n, 2) float32."""
     if kind == "poisson":

@@ -59,7 +59,7 @@ from . import maths
 from .constants import AOV_NAMES, LIGHT_KINDS, MAP_KINDS, PASS_NAMES, SHARED_CONSTANTS, SLOT_FIELDS, SLOTS, WRAPS
 from .context import create_context, describe
 from .passes import ao as ao_passes
-from .passes import composite, gbuffer, lighting, readback, shadow_maps
+from .passes import composite, gbuffer, lighting, raytrace, readback, shadow_maps
 from .passes.shadow_maps import ShadowMap
 from .shaders import ProgramCache, ShaderError
 
@@ -231,6 +231,8 @@ class Renderer:
         objs += list(getattr(self, "_empty_vaos", {}).values())
         for sm in getattr(self, "_shadow_maps", {}).values():
             objs += [sm.fbo, sm.texture, sm.depth]
+        if getattr(self, "_traced", None) is not None:
+            objs += self._traced.objects()
         objs += self._frame_objects()
         self._make_current()
         for o in objs:
@@ -343,6 +345,7 @@ class Renderer:
             dmax = float(np.linalg.norm(tris.reshape(-1, 3) - pos, axis=1).max())
             self._near_geometry[i] = (dmin, dmax)
         self._shadow_maps: dict[int, ShadowMap] = {}
+        self._traced = None  # the ray-traced shadows' hierarchy (passes.raytrace), on first use
         self._frame_size = None
         self._frame: dict[str, object] = {}
         self._back_drawn: set[str] = set()  # back-surface targets drawn this frame (passes.ao.back_surfaces)
@@ -564,6 +567,8 @@ class Renderer:
         if key not in self._kernel_cache:
             if kind == "hemisphere":
                 self._kernel_cache[key] = maths.cosine_hemisphere_kernel(n)
+            elif kind == "sobol":
+                self._kernel_cache[key] = maths.sobol_2d(n)
             elif kind.startswith("blocker:"):
                 self._kernel_cache[key] = maths.blocker_search_kernel(kind.split(":", 1)[1], n)
             else:
@@ -670,7 +675,13 @@ class Renderer:
             # shading alone is the unshadowed term: the same radiance without the shadow passes
             settings = settings.replace(**{"shadows.technique": "none"})
         maps: dict[int, dict | None] = {}
-        if technique != "none" and lights:
+        if technique == "raytraced" and lights:
+            # no maps: the lighting pass traces the scene's hierarchy, built once (the scene is static)
+            if self._traced is None:
+                with timed("shadow_maps"):
+                    raytrace.ensure(self)
+            maps = {i: {"kind": "raytraced"} for i, _ in lights}
+        elif technique != "none" and lights:
             for i, light in lights:
                 maps[i] = shadow_maps.cached(self, i, light, settings)
             stale = [(i, l) for i, l in lights if maps[i] is None]

@@ -356,7 +356,7 @@ def _profiles() -> list[Case]:
         Case("profile_out_of_range", lambda d: profile(d, "[ao]\nradius = -1.0\n"), ("{d}/profile.toml", "ao.radius", "positive")),
         Case("profile_nan", lambda d: profile(d, "[pcf]\nradius = nan\n"), ("{d}/profile.toml", "pcf.radius", "finite")),
         Case("profile_inf", lambda d: profile(d, "[pcss]\nmax_radius = inf\n"), ("{d}/profile.toml", "pcss.max_radius", "finite")),
-        Case("profile_unknown_technique", lambda d: profile(d, "[shadows]\ntechnique = \"raytraced\"\n"),
+        Case("profile_unknown_technique", lambda d: profile(d, "[shadows]\ntechnique = \"vsm\"\n"),
              ("{d}/profile.toml", "shadows.technique", "pcss")),
     ]
 
@@ -377,7 +377,7 @@ def _options() -> list[Case]:
              ("--supersample", "pixels")),
         Case("option_width_not_a_number", lambda d: render_builtin(d) + ["--width", "wide"], ("--width", "invalid int value", "'wide'", "rtcompare render --help")),
         Case("option_supersample_zero", lambda d: render_builtin(d) + ["--supersample", "0"], ("--supersample", "[1, 8]")),
-        Case("option_unknown_choice", lambda d: render_builtin(d) + ["--shadows", "raytraced"], ("--shadows", "raytraced", "pcss")),
+        Case("option_unknown_choice", lambda d: render_builtin(d) + ["--shadows", "vsm"], ("--shadows", "vsm", "pcss")),
         Case("option_unknown", lambda d: render_builtin(d) + ["--frobnicate"], ("--frobnicate", "unrecognized")),
         Case("option_missing_out", lambda d: ["render", "box_on_plane"], ("--out", "required")),
         Case("option_unknown_command", lambda d: ["paint", "box_on_plane"], ("paint", "invalid choice")),
@@ -407,7 +407,7 @@ def _tune() -> list[Case]:
 
     return [
         Case("tune_unknown_effect", lambda d: swap(d, "--effect", "glow"), ("--effect", "glow", "shadows")),
-        Case("tune_unknown_technique", lambda d: swap(d, "--technique", "raytraced"), ("--technique", "raytraced", "pcss")),
+        Case("tune_unknown_technique", lambda d: swap(d, "--technique", "vsm"), ("--technique", "vsm", "pcss")),
         Case("tune_no_search_space", lambda d: swap(d, "--effect", "full"), ("--effect full --technique pcss", "no search space", "shadows/pcss")),
         Case("tune_unknown_scene", lambda d: swap(d, "--scenes", "box_on_plan"), ("--scenes", "box_on_plan", "built-in")),
         Case("tune_holdout_is_a_tuning_scene", lambda d: _tune_args(d, "--holdout", "box_on_plane"), ("--scenes/--holdout", "box_on_plane", "twice")),

@@ -7,7 +7,8 @@ scene, the frame targets and the program cache) as its first argument; the
 renderer's ``_render`` calls them in order, each inside its timer query:
 
 1. :mod:`.gbuffer` (``gbuffer``)
-2. :mod:`.shadow_maps` (``shadow_maps``)
+2. :mod:`.shadow_maps` (``shadow_maps``), or for ray-traced shadows :mod:`.raytrace`
+   (the hierarchy, built and uploaded once per Renderer, under ``shadow_maps``)
 3. :mod:`.lighting` (``lighting``, ``shadow_denoise``)
 4. :mod:`.ao` (``back_depth``, ``ssao``, ``ao_blur``)
 5. :mod:`.composite` (``composite``)

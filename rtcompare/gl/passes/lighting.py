@@ -21,6 +21,7 @@ from ...scene.model import DistantLight, SphereLight
 from ...settings import RenderSettings
 from .. import maths
 from ..constants import SHARED_CONSTANTS
+from . import raytrace
 from .shadow_maps import light_radius, map_kind
 
 
@@ -40,7 +41,15 @@ def contact_shadows(settings: RenderSettings) -> bool:
 
 def denoised(settings: RenderSettings) -> bool:
     """Whether shadowed lights go through the split / denoise / accumulate path."""
-    return settings.shadows.technique in ("pcf", "pcss") and settings.shadows.denoise_radius > 0
+    return denoise_radius(settings) > 0
+
+
+def denoise_radius(settings: RenderSettings) -> int:
+    """The shadow denoiser's radius for the technique: ``shadows.denoise_radius`` (PCF, PCSS) or ``raytraced.denoise_radius``; 0 = none."""
+    t = settings.shadows.technique
+    if t == "raytraced":
+        return settings.raytraced.denoise_radius
+    return settings.shadows.denoise_radius if t in ("pcf", "pcss") else 0
 
 
 def begin(r, w: int, h: int) -> None:
@@ -77,13 +86,12 @@ def denoise(r, settings: RenderSettings, w: int, h: int) -> None:
     """Blur the penumbra of ``ls_vis`` into ``ls_vis_blur`` (horizontal, then vertical, via ``ls_vis_tmp``).
 
     The AO passes' separable depth-aware box (``ao_blur.glsl``) of
-    ``shadows.denoise_radius`` pixels; it leaves the pixels the lighting pass
+    :func:`denoise_radius` pixels; it leaves the pixels the lighting pass
     marked exact (negative depth in ``ls_vis``) as they are.
     """
     from .ao import separable_blur
 
-    sh = settings.shadows
-    separable_blur(r, sh.denoise_radius, sh.denoise_depth_sigma, "ls_vis", "ls_vis_tmp", "ls_vis_blur", w, h)
+    separable_blur(r, denoise_radius(settings), settings.shadows.denoise_depth_sigma, "ls_vis", "ls_vis_tmp", "ls_vis_blur", w, h)
 
 
 def accumulate(r, w: int, h: int) -> None:
@@ -131,6 +139,7 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
     else:
         lk = "sphere" if isinstance(light, SphereLight) else "area"
         kind = map_kind(light, settings)
+    traced = technique == "raytraced"
     if technique == "pcf":
         blocker_taps, filter_taps = 1, settings.pcf.taps
     elif technique == "pcss":
@@ -153,6 +162,7 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
         CONTACT_RAYS=settings.pcss.contact_rays if technique == "pcss" else 0,
         CONTACT_STEPS=settings.pcss.contact_steps,
         HORIZON_STEPS=settings.pcss.horizon_steps if technique == "pcss" else 0,
+        **(raytrace.defines(r, light, settings) if traced else {}),
     )
     r._set_camera(prog, r._cam_uniforms)
     for unit, name in enumerate(("depth", "normal", "kd", "f0", "vnormal")):
@@ -181,7 +191,9 @@ def light_pass(r, index: int, light, settings: RenderSettings, smap: dict | None
             power = np.asarray(light.radiance) * light.area
             prog["u_light_dir"] = tuple(float(x) for x in light.normal)
         prog["u_light_power"] = tuple(float(x) for x in power)
-    if technique != "none":
+    if traced:
+        raytrace.bind(r, prog, light, settings, 6)
+    elif technique != "none":
         prog.bind_sampler("u_shadow_map", smap["texture"], 6)
         prog["u_map_res"] = smap["res"]
         fwd, right, up = maths.cube_face_bases()
