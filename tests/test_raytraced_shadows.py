@@ -122,6 +122,14 @@ def test_cut_masks_are_the_references_binary_masks():
     assert t2 is None and m2.shape == (1, 1) and m2[0, 0] == 0.0
 
 
+def test_a_clamped_timer_query_falls_back_to_the_wall_time():
+    # Mesa clamps a query's 64-bit result read as 32 bits: a 6.9 s ray-traced pass read 4295 ms
+    from rtcompare.gl.renderer import QUERY_CLAMP_NS, query_ms
+
+    assert query_ms(QUERY_CLAMP_NS, 6883.3) == 6883.3
+    assert query_ms(5_000_000, 6.1) == 5.0
+
+
 @pytest.mark.parametrize("key, value", [("raytraced.rays", 0), ("raytraced.rays", 257), ("raytraced.denoise_radius", -1),
                                         ("raytraced.offset", -0.1), ("raytraced.offset", 0.5)])
 def test_bad_ray_settings_are_refused_by_name(key, value):

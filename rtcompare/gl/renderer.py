@@ -18,10 +18,12 @@ Passes (timed with GPU timer queries, ms), one module each in :mod:`rtcompare.gl
     one float-distance map per emitter: sphere/disk/rect lights a cube map (six
     faces in a 3×2 atlas; every tap picks its face, so kernels cross face edges)
     or one perspective map; distant lights an orthographic map fitted to the
-    scene bounds. Skipped when ``shadows.technique`` is ``none``.
+    scene bounds. Skipped when ``shadows.technique`` is ``none``; for
+    ``raytraced`` the scene's BVH instead, built and uploaded once per Renderer.
 ``lighting``
     one full-screen pass per emitter, blended: normalised Blinn-Phong in the
-    units of DESIGN.md × the shadow technique (hard, PCF, PCSS).
+    units of DESIGN.md × the shadow technique (hard, PCF, PCSS; or shadow rays
+    through the BVH).
 ``back_depth`` (GTAO only)
     the nearest back-facing surface behind each pixel, packed with the depth
     into (depth, occluder thickness) for GTAO's samples.
@@ -122,6 +124,17 @@ def _instanced_closed(mesh, scene: Scene) -> int:
     if not ((det > 0.0).all() or (det < 0.0).all()):
         return 0
     return maths.closed_orientation(mesh.positions, mesh.indices) * (1 if det[0] > 0.0 else -1)
+
+
+#: What a timer query reads when the pass took longer than a 32-bit count of
+#: nanoseconds holds: Mesa clamps its result there (4.29 s; a ray-traced light
+#: pass on llvmpipe can take longer).
+QUERY_CLAMP_NS = 2**32 - 1
+
+
+def query_ms(elapsed_ns: int, wall_ms: float) -> float:
+    """A pass's time in ms: its timer query, or the wall time around it where the query is clamped (:data:`QUERY_CLAMP_NS`)."""
+    return wall_ms if elapsed_ns >= QUERY_CLAMP_NS else elapsed_ns / 1e6
 
 
 @dataclass
@@ -652,13 +665,14 @@ class Renderer:
         @contextlib.contextmanager
         def timed(name):
             q = ctx.query(time=True)
-            queries.append((name, q))
+            t = time.perf_counter()
             with q:
                 yield
                 if self._software:
                     # llvmpipe bins draws and rasterises them at the next flush:
                     # without one inside the query the work lands in a later pass.
                     ctx.finish()
+            queries.append((name, q, (time.perf_counter() - t) * 1e3))
 
         ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
 
@@ -737,8 +751,8 @@ class Renderer:
             with timed("composite"):
                 composite.render(self, settings, ao_tex, view_proj, w, h)
 
-        for name, q in queries:
-            timings[name] += q.elapsed / 1e6
+        for name, q, wall_ms in queries:
+            timings[name] += query_ms(q.elapsed, wall_ms)
         t0 = time.perf_counter()
         aovs = readback.read_aovs(self, settings, ao_tex, k, names)
         timings["readback"] = (time.perf_counter() - t0) * 1e3

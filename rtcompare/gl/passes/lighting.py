@@ -3,7 +3,7 @@
 Reads the G-buffer (``g_depth, g_normal, g_kd, g_f0, g_vnormal``) and
 each light's shadow map (:mod:`.shadow_maps`). One full-screen pass per emitter:
 normalised Blinn-Phong or GGX in the units of DESIGN.md × the shadow technique
-(hard, PCF, PCSS), blended additively into ``fbo_l`` = ``l_shading`` (unshadowed
+(hard, PCF, PCSS from the maps; ray-traced through :mod:`.raytrace`'s hierarchy), blended additively into ``fbo_l`` = ``l_shading`` (unshadowed
 radiance, light weight) and ``l_direct`` (shadowed radiance, weighted visibility).
 With the shadow denoiser a light is rendered split into ``fbo_ls`` (``ls_light``,
 ``ls_vis``), the penumbra of its visibility blurred (:func:`denoise`, the
