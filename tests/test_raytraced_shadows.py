@@ -74,6 +74,33 @@ def test_the_packed_traversal_agrees_with_every_triangle_tested():
     assert 30 < hits < 270  # both answers were asked about
 
 
+def test_a_cluster_of_identical_triangles_still_fits_the_shaders_stack():
+    # the sweep can peel one triangle a level off identical ones; the median takes over in time
+    same = np.repeat(_soup(1, seed=4), 3000, axis=0)
+    v = np.concatenate([same, _soup(200, seed=5)])
+    tree = bvh.build(v)
+    assert tree.depth <= bvh.STACK_SIZE
+    tris = bvh.Triangles(v, np.full(len(v), -1, np.int32), np.zeros((len(v), 3, 2), np.float32), ())
+    packed = bvh.pack(tris, tree)
+    t = v[0].astype(np.float64)
+    centre = t.mean(axis=0)
+    normal = np.cross(t[1] - t[0], t[2] - t[0])
+    normal /= np.linalg.norm(normal)
+    assert bvh.any_hit(packed, centre + normal, -normal, 2.0)
+    assert not bvh.any_hit(packed, centre + normal, normal, 2.0) or any(
+        0.0 < bvh.ray_triangle(centre + normal, normal, x[0], x[1] - x[0], x[2] - x[0]) < 2.0 for x in v.astype(np.float64))
+
+
+def test_too_many_triangles_to_index_is_a_scene_error(monkeypatch):
+    from rtcompare.errors import SceneError
+
+    v = _soup(100)
+    tris = bvh.Triangles(v, np.full(len(v), -1, np.int32), np.zeros((len(v), 3, 2), np.float32), ())
+    monkeypatch.setattr(bvh, "_MAX_INDEX", 200)
+    with pytest.raises(SceneError, match="100 triangles: more than ray-traced shadows can index"):
+        bvh.pack(tris, bvh.build(v))
+
+
 def test_world_triangles_expand_instances_and_number_the_cutouts():
     opacity = Texture(np.array([[[0.0], [1.0]], [[1.0], [1.0]]], np.float32), channels="r")
     mats = [lambert(), Material("/cut", (0.5, 0.5, 0.5), opacity=opacity, opacity_threshold=0.5)]

@@ -24,9 +24,12 @@ Indices are stored as floats: exact below 2**24 texels, which :func:`pack` check
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from ..errors import SceneError
 
 #: Triangles per leaf at most. 4 keeps the tree shallow enough for the shader's
 #: fixed stack (``STACK_SIZE``) on every built-in scene and McUsd.
@@ -160,7 +163,8 @@ def build(vertices: np.ndarray, leaf_size: int = LEAF_SIZE) -> Tree:
     512²: relief 3139 vs 900 ms, box_on_plane 1100 vs 391 ms on llvmpipe):
     the ground's large triangles widened the boxes of the small ones beside
     them. Below ``SAH_MIN`` triangles, and deeper than the shader's stack
-    allows, the median on the widest axis is taken instead.
+    allows (counting the median's levels still to come), the median on the
+    widest axis is taken instead, so the tree always fits ``STACK_SIZE``.
     """
     v = np.asarray(vertices, np.float32)
     n = len(v)
@@ -183,7 +187,10 @@ def build(vertices: np.ndarray, leaf_size: int = LEAF_SIZE) -> Tree:
         if e - s <= leaf_size:
             nodes.append([[*bmin, float(s)], [*bmax, float(e - s)]])
             continue
-        if e - s >= SAH_MIN and d < STACK_SIZE - 8:
+        # the median's levels below here are ceil(log2(n / leaf_size)): switch to it
+        # while they still fit the stack (SAH can peel one triangle a level off a
+        # cluster of identical ones)
+        if e - s >= SAH_MIN and d + 1 + math.ceil(math.log2((e - s) / leaf_size)) < STACK_SIZE:
             axis, part, split = _sah_split(lo[idx], hi[idx], centre[idx])
         else:
             c = centre[idx]
@@ -195,8 +202,7 @@ def build(vertices: np.ndarray, leaf_size: int = LEAF_SIZE) -> Tree:
         # right first on the stack so that the left child is built next (k + 1)
         stack.append((s + split, e, k, d + 1))
         stack.append((s, s + split, -1, d + 1))
-    if depth > STACK_SIZE:
-        raise ValueError(f"BVH depth {depth} exceeds the shader's stack ({STACK_SIZE})")
+    assert depth <= STACK_SIZE, f"BVH depth {depth} exceeds the shader's stack ({STACK_SIZE})"
     return Tree(np.asarray(nodes, np.float32).reshape(-1, 2, 4), order, depth)
 
 
@@ -204,7 +210,8 @@ def _texels(rows: np.ndarray) -> np.ndarray:
     """(N, 4) float32 texels -> (H, WIDTH, 4), zero-padded."""
     n = len(rows)
     if n >= _MAX_INDEX:
-        raise ValueError(f"{n} texels: more than the 2**24 a float index reaches")
+        raise SceneError(f"{n // TEXELS_PER_TRIANGLE} triangles: more than ray-traced shadows can index "
+                         f"({(_MAX_INDEX - 1) // TEXELS_PER_TRIANGLE}, float texel indices); use another shadows.technique")
     h = max(1, -(-n // WIDTH))
     out = np.zeros((h * WIDTH, 4), np.float32)
     out[:n] = rows
