@@ -13,7 +13,8 @@
 // the references' is; the facet term is therefore not applied on top.
 // Included by lighting.glsl in its fragment stage.
 
-#default RT_RAYS 16
+// Set from raytraced.rays by rtcompare/gl/passes/raytrace.py (defines()).
+#default RT_RAYS 1
 #default RT_RECT 0
 // Alpha-tested materials the hierarchy holds (cut-out slots), 0 = none.
 #default RT_CUT_SLOTS 0
