@@ -104,7 +104,7 @@ bool occluded(vec3 o, vec3 d, float tmax) {
         float far = min(min(tf.x, tf.y), min(tf.z, tmax));
         if (near <= far) {
             int count = int(b.w);
-            if (count <= 0) {
+            if (count < 0) {
                 // the child nearer the origin along the split axis first: an
                 // occluder near the receiver ends the search sooner
                 int right = int(a.w);

@@ -44,7 +44,7 @@ def test_the_tree_holds_every_triangle_once_in_boxes_that_contain_them():
         if parent is not None:  # a child's box inside its parent's
             assert (lo >= nodes[parent, 0, :3] - 1e-6).all() and (hi <= nodes[parent, 1, :3] + 1e-6).all()
         count = int(nodes[k, 1, 3])
-        if count <= 0:
+        if count < 0:
             assert -count - 1 in (0, 1, 2)  # the split axis
             stack += [(k + 1, k), (int(nodes[k, 0, 3]), k)]
             continue
@@ -72,6 +72,14 @@ def test_the_packed_traversal_agrees_with_every_triangle_tested():
         assert bvh.any_hit(packed, o, d, tmax) == brute
         hits += brute
     assert 30 < hits < 270  # both answers were asked about
+
+
+def test_a_scene_without_triangles_is_one_empty_leaf_that_nothing_hits():
+    v = np.zeros((0, 3, 3), np.float32)
+    tree = bvh.build(v)
+    assert tree.nodes.shape == (1, 2, 4) and tree.nodes[0, 1, 3] == 0.0  # a leaf of no triangle, not an inner node
+    packed = bvh.pack(bvh.Triangles(v, np.zeros(0, np.int32), np.zeros((0, 3, 2), np.float32), ()), tree)
+    assert not bvh.any_hit(packed, (0.0, 0.0, -1.0), (0.0, 0.0, 1.0), 5.0)  # through the leaf's (zero) box
 
 
 def test_a_cluster_of_identical_triangles_still_fits_the_shaders_stack():

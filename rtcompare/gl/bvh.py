@@ -12,6 +12,7 @@ Layout (one texel = 4 float32; ``TEXELS_PER_NODE`` / ``TEXELS_PER_TRIANGLE``):
 node ``k``
     texel 2k: (box min xyz, right child | first triangle);
     texel 2k+1: (box max xyz, triangle count; for an inner node -(split axis + 1)).
+    A leaf may hold no triangle: the root of a scene without any.
     An inner node's left child is node k + 1 (depth-first order).
 triangle ``j``
     texel 3j: (v0 xyz, cut-out slot, -1 = opaque); texel 3j+1: (v1 - v0, 0);
@@ -245,6 +246,11 @@ def any_hit(packed: dict[str, np.ndarray], origin, direction, tmax: float) -> bo
     d = np.asarray(direction, np.float64)
     with np.errstate(divide="ignore"):
         inv = 1.0 / d
+    with np.errstate(invalid="ignore"):  # 0 * inf on an axis the ray runs along: nanmin/nanmax drop it
+        return _walk(nodes, tri, o, d, inv, tmax)
+
+
+def _walk(nodes, tri, o, d, inv, tmax) -> bool:
     stack = [0]
     while stack:
         k = stack.pop()
@@ -255,7 +261,7 @@ def any_hit(packed: dict[str, np.ndarray], origin, direction, tmax: float) -> bo
         if near > far or far < 0.0 or near > tmax:
             continue
         count = int(nodes[2 * k + 1, 3])
-        if count <= 0:
+        if count < 0:
             # the child nearer the origin along the split axis first (popped last-in first-out)
             left, right = k + 1, int(nodes[2 * k, 3])
             stack += [right, left] if d[-count - 1] >= 0.0 else [left, right]
