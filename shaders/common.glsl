@@ -7,6 +7,10 @@ float luminance(vec3 c) { return dot(c, vec3(LUM_R, LUM_G, LUM_B)); }
 // neighbours differ strongly, so rotated tap patterns decorrelate between pixels.
 float ign(vec2 px) { return fract(52.9829189 * fract(dot(px, vec2(0.06711056, 0.00583715)))); }
 
+// The "mirror" wrap of a texture coordinate into [0, 1] (material.glsl's
+// textures, raytrace.glsl's cut-out masks).
+float mirror_wrap(float x) { return 1.0 - abs(mod(x, 2.0) - 1.0); }
+
 // World position of a pixel centre from its view depth (G-buffer target 0):
 // the G-buffer stores one float instead of a position, which halves its cost.
 uniform mat4 u_world_from_view;

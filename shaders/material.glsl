@@ -31,7 +31,7 @@ uniform sampler2D u_tex_emissive;
 uniform sampler2D u_tex_specular;
 
 float wrap1(float x, int mode) {
-    if (mode == WRAP_MIRROR) return 1.0 - abs(mod(x, 2.0) - 1.0);
+    if (mode == WRAP_MIRROR) return mirror_wrap(x);
     return x;  // repeat: hardware; clamp and black: clamp-to-edge (black through its border texel)
 }
 

@@ -47,7 +47,7 @@ uniform vec4 u_cut_border[RT_CUT_SLOTS];
 
 float cut_wrap(float x, int mode) {
     if (mode == WRAP_REPEAT) return fract(x);
-    if (mode == WRAP_MIRROR) return 1.0 - abs(mod(x, 2.0) - 1.0);
+    if (mode == WRAP_MIRROR) return mirror_wrap(x);
     return clamp(x, 0.0, 1.0);
 }
 

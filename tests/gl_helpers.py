@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rtcompare.scene import Camera, Material, Scene
+from rtcompare.scene import Camera, Material, Scene, SphereLight, Texture
 from rtcompare.scene import shapes
 
 
@@ -73,3 +73,23 @@ def ambient_albedo(nv, rough, kd, f0):
 
     a = row(j0) * (1.0 - fy) + row(j0 + 1) * fy
     return kd * a[..., 2] + f0 * a[..., 0] + a[..., 1]
+
+
+def cutout_plate_scene() -> Scene:
+    """A plate 1 m above the ground whose left half (x < 0) is cut away (opacity 0 < threshold 0.5), lit from above."""
+    opacity = Texture(np.concatenate([np.zeros((8, 4, 1)), np.ones((8, 4, 1))], axis=1).astype(np.float32), channels="r", wrap_s="clamp", wrap_t="clamp")
+    plate = shapes.make_mesh("/plate", shapes.tessellate_plane(1.0, 1.0, "Y"), shapes.translate(0.0, 1.0, 0.0), material=1)
+    mats = [lambert(albedo=0.8), Material("/cut", (0.5, 0.5, 0.5), opacity=opacity, opacity_threshold=0.5)]
+    return scene([ground(8.0), plate], mats, [SphereLight("/l", (0.0, 2.0, 0.0), 0.02, (10.0, 10.0, 10.0))],
+                 camera((0.0, 3.0, 0.01), (0.0, 0.0, 0.0), fov=60.0, up=(0.0, 0.0, -1.0)))
+
+
+def cutout_plate_shadows(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(behind the kept half, behind the cut half): ground pixels of :func:`cutout_plate_scene` at world positions ``p``.
+
+    The plate's shadow is scaled ×2 on the ground.
+    """
+    on_ground = np.abs(p[:, :, 1]) < 1e-3
+    kept = on_ground & (p[:, :, 0] > 0.1) & (p[:, :, 0] < 0.9) & (np.abs(p[:, :, 2]) < 0.9)
+    cut = on_ground & (p[:, :, 0] < -0.1) & (p[:, :, 0] > -0.9) & (np.abs(p[:, :, 2]) < 0.9)
+    return kept, cut

@@ -12,7 +12,7 @@ from rtcompare.scene import DistantLight, DomeLight, Material, SphereLight, Text
 from rtcompare.scene import shapes
 from rtcompare.settings import RenderSettings
 
-from gl_helpers import ambient_albedo, box, camera, ground, lambert, require_gl, scene, world_positions
+from gl_helpers import ambient_albedo, box, camera, cutout_plate_scene, cutout_plate_shadows, ground, lambert, require_gl, scene, world_positions
 
 pytestmark = pytest.mark.gl
 
@@ -291,21 +291,15 @@ def test_cube_map_shadows_every_wall_of_a_closed_room(ctx):
 
 def test_cutouts_are_alpha_tested_in_both_passes(ctx):
     # A blocker plate whose left half is cut away (opacity 0 < threshold 0.5).
-    opacity = Texture(np.concatenate([np.zeros((8, 4, 1)), np.ones((8, 4, 1))], axis=1).astype(np.float32), channels="r", wrap_s="clamp", wrap_t="clamp")
-    plate = shapes.make_mesh("/plate", shapes.tessellate_plane(1.0, 1.0, "Y"), shapes.translate(0.0, 1.0, 0.0), material=1)
-    mats = [lambert(albedo=0.8), Material("/cut", (0.5, 0.5, 0.5), opacity=opacity, opacity_threshold=0.5)]
-    sc = scene([ground(8.0), plate], mats, [SphereLight("/l", (0.0, 2.0, 0.0), 0.02, (10.0, 10.0, 10.0))],
-               camera((0.0, 3.0, 0.01), (0.0, 0.0, 0.0), fov=60.0, up=(0.0, 0.0, -1.0)))
+    sc = cutout_plate_scene()
     res = render(ctx, sc, **{"shadows.technique": "hard", "ao.technique": "none"}, size=96)
     p = world_positions(sc.camera, res.aovs["depth"])
     vis = res.aovs["visibility"][:, :, 0]
-    on_ground = np.abs(p[:, :, 1]) < 1e-3
     # the plate's kept half (x > 0) is seen at y = 1; through the cut half the ground shows
     kept = (np.abs(p[:, :, 1] - 1.0) < 1e-3)
     assert kept.sum() > 50 and (p[kept][:, 0] > -0.02).all()
-    # the shadow (scaled ×2 on the ground) only behind the kept half
-    shadow_kept = on_ground & (p[:, :, 0] > 0.1) & (p[:, :, 0] < 0.9) & (np.abs(p[:, :, 2]) < 0.9)
-    shadow_cut = on_ground & (p[:, :, 0] < -0.1) & (p[:, :, 0] > -0.9) & (np.abs(p[:, :, 2]) < 0.9)
+    # the shadow only behind the kept half
+    shadow_kept, shadow_cut = cutout_plate_shadows(p)
     assert shadow_kept.sum() > 10 and shadow_cut.sum() > 10
     assert vis[shadow_kept].max() == 0.0
     assert vis[shadow_cut].min() == 1.0

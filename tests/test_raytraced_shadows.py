@@ -240,9 +240,9 @@ def test_a_ridge_shadow_under_a_grazing_light_is_exact_up_to_its_rays(ctx, eleva
 
     ridge_scene, ridge_exact = _ridge()
     sc = ridge_scene(elevation)
-    vis, mask = _vis(sc, 96)
-    depth = render_gl(sc, RenderSettings().replace(**{"ao.technique": "none"}), 96, 96).aovs["depth"]
-    p = world_positions(sc.camera, depth)
+    res = render_gl(sc, RenderSettings().replace(**RAW), 96, 96)  # visibility, coverage and depth at once
+    vis, mask = res.aovs["visibility"][:, :, 0].astype(np.float64), res.aovs["mask"][:, :, 0] > 0
+    p = world_positions(sc.camera, res.aovs["depth"])
     behind = mask & (np.abs(p[:, :, 1]) < 1e-3) & (np.abs(p[:, :, 2]) < 0.3) & (p[:, :, 0] > 0.021) & (p[:, :, 0] < 0.4)
     assert behind.sum() > 1000
     err = float(np.abs(vis[behind] - ridge_exact(sc, p[:, :, 0])[behind]).mean())
@@ -253,20 +253,14 @@ def test_a_ridge_shadow_under_a_grazing_light_is_exact_up_to_its_rays(ctx, eleva
 @pytest.mark.gl
 def test_cutouts_cast_only_the_shadows_of_what_they_keep(ctx):
     # tests/test_gl_renderer.py's plate whose left half is cut away, under a small light
-    opacity = Texture(np.concatenate([np.zeros((8, 4, 1)), np.ones((8, 4, 1))], axis=1).astype(np.float32), channels="r", wrap_s="clamp", wrap_t="clamp")
-    plate = shapes.make_mesh("/plate", shapes.tessellate_plane(1.0, 1.0, "Y"), shapes.translate(0.0, 1.0, 0.0), material=1)
-    mats = [lambert(albedo=0.8), Material("/cut", (0.5, 0.5, 0.5), opacity=opacity, opacity_threshold=0.5)]
-    sc = scene([ground(8.0), plate], mats, [SphereLight("/l", (0.0, 2.0, 0.0), 0.02, (10.0, 10.0, 10.0))],
-               camera((0.0, 3.0, 0.01), (0.0, 0.0, 0.0), fov=60.0, up=(0.0, 0.0, -1.0)))
-    from gl_helpers import world_positions
+    from gl_helpers import cutout_plate_scene, cutout_plate_shadows, world_positions
     from rtcompare.gl import render_gl
 
+    sc = cutout_plate_scene()
     res = render_gl(sc, RenderSettings().replace(**RAW), 96, 96)
     p = world_positions(sc.camera, res.aovs["depth"])
     vis = res.aovs["visibility"][:, :, 0]
-    on_ground = np.abs(p[:, :, 1]) < 1e-3
-    shadow_kept = on_ground & (p[:, :, 0] > 0.1) & (p[:, :, 0] < 0.9) & (np.abs(p[:, :, 2]) < 0.9)
-    shadow_cut = on_ground & (p[:, :, 0] < -0.1) & (p[:, :, 0] > -0.9) & (np.abs(p[:, :, 2]) < 0.9)
+    shadow_kept, shadow_cut = cutout_plate_shadows(p)
     assert shadow_kept.sum() > 10 and shadow_cut.sum() > 10
     assert vis[shadow_kept].max() == 0.0
     assert vis[shadow_cut].min() == 1.0

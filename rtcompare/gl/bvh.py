@@ -91,22 +91,19 @@ def world_triangles(scene) -> Triangles:
     verts, slots, uvs = [], [], []
     cut_materials: list[int] = []
     for m in scene.meshes:
-        if not len(m.indices):
+        if not m.triangle_count:
             continue
-        tri = np.asarray(m.positions, np.float64)[m.indices]  # (T, 3, 3)
         uv = (np.asarray(m.uvs, np.float32)[m.indices] if m.uvs is not None
-              else np.zeros((len(m.indices), 3, 2), np.float32))
+              else np.zeros((m.triangle_count, 3, 2), np.float32))
         slot = -1
         if scene.materials[m.material].has_cutout:
             if m.material not in cut_materials:
                 cut_materials.append(m.material)
             slot = cut_materials.index(m.material)
-        xforms = [None] if m.instances is None else list(np.asarray(m.instances, np.float64))
-        for x in xforms:
-            w = tri if x is None else tri @ x[:3, :3].T + x[:3, 3]
-            verts.append(w.astype(np.float32))
+        for k in range(m.instance_count):
+            verts.append(m.world_positions(k)[m.indices].astype(np.float32))
             uvs.append(uv)
-            slots.append(np.full(len(tri), slot, np.int32))
+            slots.append(np.full(m.triangle_count, slot, np.int32))
     if not verts:
         return Triangles(np.zeros((0, 3, 3), np.float32), np.zeros(0, np.int32), np.zeros((0, 3, 2), np.float32), ())
     return Triangles(np.concatenate(verts), np.concatenate(slots), np.concatenate(uvs), tuple(cut_materials))
@@ -115,8 +112,8 @@ def world_triangles(scene) -> Triangles:
 def _sah_split(lo: np.ndarray, hi: np.ndarray, centre: np.ndarray) -> tuple[int, np.ndarray, float]:
     """The best split of one node's triangles by the surface-area heuristic, swept over every position on each axis.
 
-    Returns (axis, order of the triangles along it, cost relative to not splitting);
-    the left child is the first ``split`` of that order (found again by the caller).
+    Returns (axis, order of the triangles along it, split): the left child is the
+    first ``split`` triangles of that order.
     """
     n = len(lo)
     best = (np.inf, 0, None, 0)
@@ -244,10 +241,9 @@ def any_hit(packed: dict[str, np.ndarray], origin, direction, tmax: float) -> bo
     tri = packed["triangles"].reshape(-1, 4)
     o = np.asarray(origin, np.float64)
     d = np.asarray(direction, np.float64)
-    with np.errstate(divide="ignore"):
-        inv = 1.0 / d
-    with np.errstate(invalid="ignore"):  # 0 * inf on an axis the ray runs along: nanmin/nanmax drop it
-        return _walk(nodes, tri, o, d, inv, tmax)
+    # 1 / 0 and 0 * inf on an axis the ray runs along: nanmin / nanmax drop the NaN
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _walk(nodes, tri, o, d, 1.0 / d, tmax)
 
 
 def _walk(nodes, tri, o, d, inv, tmax) -> bool:

@@ -126,6 +126,12 @@ def _instanced_closed(mesh, scene: Scene) -> int:
     return maths.closed_orientation(mesh.positions, mesh.indices) * (1 if det[0] > 0.0 else -1)
 
 
+def texture_addressing(tex: Texture) -> tuple[tuple[int, int], tuple, tuple, tuple[float, float, float, float]]:
+    """How a shader addresses ``tex``: (wrap codes (s, t) in :data:`WRAPS`, st-transform rows (a, b, c) and (d, e, f), black-border mapping)."""
+    return ((WRAPS.index(tex.wrap_s), WRAPS.index(tex.wrap_t)), tex.st_transform[0], tex.st_transform[1],
+            black_border_mapping(tex.shape[0], tex.shape[1], tex.wrap_s, tex.wrap_t))
+
+
 #: What a timer query reads when the pass took longer than a 32-bit count of
 #: nanoseconds holds: Mesa clamps its result there (4.29 s; a ray-traced light
 #: pass on llvmpipe can take longer).
@@ -555,9 +561,7 @@ class Renderer:
             tex = value if isinstance(value, Texture) else None
             if tex is not None:
                 flags |= 1 << i
-                wraps[i] = (WRAPS.index(tex.wrap_s), WRAPS.index(tex.wrap_t))
-                st_s[i], st_t[i] = tex.st_transform
-                border[i] = black_border_mapping(tex.shape[0], tex.shape[1], tex.wrap_s, tex.wrap_t)
+                wraps[i], st_s[i], st_t[i], border[i] = texture_addressing(tex)
                 prog.bind_sampler(f"u_tex_{slot}", self._texture(tex), first_unit + i)
             else:
                 prog.bind_sampler(f"u_tex_{slot}", self._white, first_unit + i)

@@ -68,7 +68,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SceneError
-from ..scene.textures import black_border, black_border_mapping
+from ..scene.textures import binary_mask, black_border, black_border_mapping
 from ..scene.model import (
     Camera,
     DiskLight,
@@ -362,8 +362,7 @@ class _Builder:
         bsdf = {"type": "twosided", "bsdf": bsdf}
         if mat.opacity_threshold > 0.0:
             if isinstance(mat.opacity, Texture):
-                data = (np.asarray(mat.opacity.data[:, :, :1], dtype=np.float32) >= mat.opacity_threshold).astype(np.float32)
-                data = black_border(data, mat.opacity.wrap_s, mat.opacity.wrap_t)[0]
+                data = binary_mask(mat.opacity, mat.opacity_threshold)
                 opacity: Any = {
                     "type": "bitmap",
                     "bitmap": self.mi.Bitmap(np.ascontiguousarray(data[::-1])),

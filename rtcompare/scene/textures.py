@@ -278,6 +278,17 @@ def black_border(data: np.ndarray, wrap_s: str, wrap_t: str) -> tuple[np.ndarray
     return np.pad(data, ((pt, pt), (ps, ps), (0, 0))), mapping
 
 
+def binary_mask(tex: Texture, threshold: float) -> np.ndarray:
+    """An alpha-tested opacity texture as both renderers' shadow rays test it: (H', W', 1) float32, 1 = solid.
+
+    ``opacity >= threshold`` on the first channel, with :func:`black_border`'s
+    border on ``black`` axes; row 0 = top. The reference's ``mask`` BSDF reads
+    it nearest-filtered, and so do the GL ray-traced shadows.
+    """
+    data = (np.asarray(tex.data[:, :, :1], dtype=np.float32) >= threshold).astype(np.float32)
+    return black_border(data, tex.wrap_s, tex.wrap_t)[0]
+
+
 def black_border_mapping(height: int, width: int, wrap_s: str, wrap_t: str) -> tuple[float, float, float, float]:
     """The ``mapping`` of :func:`black_border` for a ``height`` × ``width`` texture."""
     ps, pt = int(wrap_s == "black"), int(wrap_t == "black")

@@ -9,13 +9,12 @@ a lighting program at them and sets the light's sampling uniforms.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from ...scene.model import RectLight, Texture
-from ...scene.textures import black_border, black_border_mapping
+from ...scene.textures import binary_mask
 from ...settings import RenderSettings
 from .. import bvh
 from ..constants import WRAPS
@@ -33,9 +32,6 @@ class TracedScene:
     uvs: object
     atlas: object | None
     slots: dict          # uniform name -> (K, C) array, per cut-out slot
-    triangle_count: int
-    depth: int
-    build_seconds: float
 
     def objects(self) -> list:
         return [o for o in (self.nodes, self.triangles, self.uvs, self.atlas) if o is not None]
@@ -52,10 +48,8 @@ def cut_masks(scene, materials) -> list[tuple[np.ndarray, Texture | None]]:
     for m in materials:
         mat = scene.materials[m]
         if isinstance(mat.opacity, Texture):
-            tex = mat.opacity
-            data = (np.asarray(tex.data[:, :, :1], np.float32) >= mat.opacity_threshold).astype(np.float32)
-            data = black_border(data, tex.wrap_s, tex.wrap_t)[0][:, :, 0]
-            out.append((np.ascontiguousarray(data[::-1]), tex))
+            data = binary_mask(mat.opacity, mat.opacity_threshold)[:, :, 0]
+            out.append((np.ascontiguousarray(data[::-1]), mat.opacity))
         else:
             out.append((np.full((1, 1), float(mat.opacity >= mat.opacity_threshold), np.float32), None))
     return out
@@ -92,11 +86,11 @@ def ensure(r) -> TracedScene:
     ts = r._traced
     if ts is not None:
         return ts
-    t0 = time.perf_counter()
+    from ..renderer import texture_addressing
+
     tris = bvh.world_triangles(r.scene)
     tree = bvh.build(tris.vertices)
     packed = bvh.pack(tris, tree)
-    seconds = time.perf_counter() - t0
     ctx = r.ctx
     atlas = None
     slots: dict = {}
@@ -115,16 +109,14 @@ def ensure(r) -> TracedScene:
                 st_t.append((0.0, 1.0, 0.0))
                 border.append((1.0, 0.0, 1.0, 0.0))
             else:
-                wrap.append((WRAPS.index(tex.wrap_s), WRAPS.index(tex.wrap_t)))
-                st_s.append(tex.st_transform[0])
-                st_t.append(tex.st_transform[1])
-                border.append(black_border_mapping(tex.shape[0], tex.shape[1], tex.wrap_s, tex.wrap_t))
+                for values, a in zip((wrap, st_s, st_t, border), texture_addressing(tex)):
+                    values.append(a)
         atlas = _texture(ctx, img)
         slots = {"u_cut_rect": np.asarray(rect, np.float32), "u_cut_wrap": np.asarray(wrap, np.int32),
                  "u_cut_st_s": np.asarray(st_s, np.float32), "u_cut_st_t": np.asarray(st_t, np.float32),
                  "u_cut_border": np.asarray(border, np.float32)}
     ts = TracedScene(_texture(ctx, packed["nodes"]), _texture(ctx, packed["triangles"]), _texture(ctx, packed["uvs"]),
-                     atlas, slots, len(tris.vertices), tree.depth, seconds)
+                     atlas, slots)
     r._traced = ts
     return ts
 
@@ -144,8 +136,7 @@ def bind(r, prog, light, settings: RenderSettings, first_unit: int) -> None:
     rt = settings.raytraced
     prog.set_array("u_rt_taps", r._kernel("sobol", rt.rays))
     prog["u_rt_offset"] = rt.offset
-    lo, hi = np.asarray(r._bounds[0], np.float64), np.asarray(r._bounds[1], np.float64)
-    prog["u_rt_far"] = float(4.0 * max(np.linalg.norm(hi - lo), 1.0))
+    prog["u_rt_far"] = 4.0 * max(r._diag, 1.0)
     if isinstance(light, RectLight):
         prog["u_light_u"] = tuple(float(x) for x in light.u_axis)
         prog["u_light_v"] = tuple(float(x) for x in light.v_axis)
