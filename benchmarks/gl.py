@@ -3,10 +3,14 @@
 Frames of every (scene, size) are interleaved round by round through one
 :class:`rtcompare.gl.Renderer` per scene (shadow maps re-rendered every frame:
 ``cache_shadow_maps=False``, a real-time frame with every pass: the budgeted
-row), after one warm-up frame each (shader JIT, allocations). Beside it: the same
-frame through a Renderer that keeps its shadow maps (the default, what the
-report and the tuner do; a real-time engine does the same for a static light
-and static geometry), and the frame that reads every AOV back. Whole frame = ``GLResult.timings["total"]``, the wall
+row), after one warm-up frame each (shader JIT, allocations). The budgeted frame
+asks for no pass timings (``pass_timings=False``: no timer queries, and on
+llvmpipe no ``finish`` after each pass); the per-pass figures come from frames
+rendered with them, interleaved with the others, and are shown with their own
+whole-frame time ("passes timed"). Beside it: the same frame through a Renderer
+that keeps its shadow maps (the default, what the report and the tuner do; a
+real-time engine does the same for a static light and static geometry), and the
+frame that reads every AOV back. Whole frame = ``GLResult.timings["total"]``, the wall
 time of the render call; passes = the GPU milliseconds of ``GLResult.timings``
 (timer queries; ``readback`` is CPU time).
 
@@ -126,15 +130,17 @@ def run(opts, rec: Recorder) -> None:
             return
         first = next(iter(renderers.values()))
         rec.say(f"  ({first.renderer_name}; {opts.frames} frames each, interleaved over scenes and sizes)")
-        samples = {(n, s): [] for n in renderers for s in opts.sizes}
+        frames = {(n, s): [] for n in renderers for s in opts.sizes}
+        samples = {(n, s): [] for n in renderers for s in opts.sizes}  # with pass timings
         every_aov = {(n, s): [] for n in renderers for s in opts.sizes}
         static = {(n, s): [] for n in renderers for s in opts.sizes}
         for _ in range(opts.frames):
-            for (n, s), acc in samples.items():
-                acc.append(dict(renderers[n].render(settings, *gl_size(s), aovs=FRAME_AOVS).timings))
-                static[(n, s)].append(kept[n].render(settings, *gl_size(s), aovs=FRAME_AOVS).timings["total"])
-                every_aov[(n, s)].append(renderers[n].render(settings, *gl_size(s)).timings["total"])
-        whole = {k: median([t["total"] for t in v]) for k, v in samples.items()}
+            for (n, s), acc in frames.items():
+                acc.append(renderers[n].render(settings, *gl_size(s), aovs=FRAME_AOVS, pass_timings=False).timings["total"])
+                samples[(n, s)].append(dict(renderers[n].render(settings, *gl_size(s), aovs=FRAME_AOVS).timings))
+                static[(n, s)].append(kept[n].render(settings, *gl_size(s), aovs=FRAME_AOVS, pass_timings=False).timings["total"])
+                every_aov[(n, s)].append(renderers[n].render(settings, *gl_size(s), pass_timings=False).timings["total"])
+        whole = {k: median(v) for k, v in frames.items()}
         for (n, s), ts in samples.items():
             ratios = {}
             big = max(opts.sizes, key=lambda x: gl_size(x)[0] * gl_size(x)[1])
@@ -146,7 +152,10 @@ def run(opts, rec: Recorder) -> None:
             lab, si = size_label(s), _size_info(s)
             rec.add(Row("gl", f"{n} {lab} frame ({renderers[n].scene.triangle_count:,} tris)", whole[(n, s)], "ms", BUDGET_FOR_SIZE.get(s) if isinstance(s, int) else None, len(ts), ratios,
                         {"scene": n, "size": si, "triangles": renderers[n].scene.triangle_count, "passes_ms": passes, "renderer": renderers[n].renderer_name, "settings_digest": settings.digest()}))
-            rec.say("      " + "  ".join(f"{p} {v:.1f}" for p, v in passes.items()) + "  (GPU ms per pass)")
+            rec.say("      " + "  ".join(f"{p} {v:.1f}" for p, v in passes.items()) + "  (GPU ms per pass, from the frames with pass timings)")
+            timed_total = median([t["total"] for t in ts])
+            rec.add(Row("gl", f"{n} {lab} frame, passes timed", timed_total, "ms", None, len(ts),
+                        {"frame": timed_total / whole[(n, s)]}, {"scene": n, "size": si, "pass_timings": True}))
             rec.add(Row("gl", f"{n} {lab} frame, shadow maps kept", median(static[(n, s)]), "ms", None, len(static[(n, s)]),
                         {"frame": median(static[(n, s)]) / whole[(n, s)]}, {"scene": n, "size": si, "shadow_maps": "kept"}))
             rec.add(Row("gl", f"{n} {lab} frame, every AOV read back", median(every_aov[(n, s)]), "ms", None, len(every_aov[(n, s)]),

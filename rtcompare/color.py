@@ -48,6 +48,21 @@ def srgb_decode(encoded: np.ndarray) -> np.ndarray:
     return np.where(x <= SRGB_ENCODED_THRESHOLD, x / 12.92, np.power((x + 0.055) / 1.055, 2.4))
 
 
+#: Elements per thread below which :func:`to_display` runs on one thread (a thread's start
+#: costs ~0.1 ms; a 512² RGB frame is 786,432 elements, ~8 ms on one core).
+PARALLEL_MIN_ELEMENTS = 1 << 17
+
+
+def _workers() -> int:
+    import os
+
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n = os.cpu_count() or 1
+    return max(1, min(n, 8))
+
+
 def to_display(linear: np.ndarray, exposure: float = 0.0, transfer: str = "srgb", gamma: float = 2.2) -> np.ndarray:
     """Linear radiance → display values in [0, 1].
 
@@ -65,15 +80,46 @@ def to_display(linear: np.ndarray, exposure: float = 0.0, transfer: str = "srgb"
     Returns
     -------
     (..., C) float32 in [0, 1]
+
+    Notes
+    -----
+    Every operation is element-wise, so a large image is encoded in bands
+    along its first axis on as many threads as the process may use (numpy
+    releases the GIL in its loops); the values are the same as on one thread.
     """
     if transfer not in ("srgb", "gamma"):
         raise ValueError(f"unknown transfer {transfer!r} (expected 'srgb' or 'gamma')")
+    linear = np.asarray(linear)
+    scale = np.float32(2.0 ** float(exposure))
+    bands = min(_workers(), linear.shape[0] if linear.ndim else 1, linear.size // PARALLEL_MIN_ELEMENTS)
+    if bands < 2:
+        return _encode(linear, scale, transfer, gamma)
+    from concurrent.futures import ThreadPoolExecutor
+
+    out = np.empty(linear.shape, np.float32)
+    edges = np.linspace(0, linear.shape[0], bands + 1).astype(int)
+
+    def band(i: int) -> None:
+        a, b = edges[i], edges[i + 1]
+        out[a:b] = _encode(linear[a:b], scale, transfer, gamma)
+
+    # a pool per call: nothing outlives it (and nothing breaks in a forked child)
+    with ThreadPoolExecutor(max_workers=bands - 1, thread_name_prefix="rtcompare-display") as pool:
+        futures = [pool.submit(band, i) for i in range(1, bands)]
+        band(0)
+        for f in futures:
+            f.result()
+    return out
+
+
+def _encode(linear: np.ndarray, scale: np.float32, transfer: str, gamma: float) -> np.ndarray:
+    """:func:`to_display` of one band: (..., C) → float32."""
     # float32 throughout: display values are float32 anyway, and this runs for
     # every render and every score (3x faster than float64; differs from
     # srgb_encode by < 2e-7).
     # In place after the first product: this runs on every GL frame's display (a 512²
     # frame: 3 ms, from 8 with temporaries), with the same float32 operations as before.
-    x = np.multiply(linear, np.float32(2.0 ** float(exposure)), dtype=np.float32)
+    x = np.multiply(linear, scale, dtype=np.float32)
     np.clip(x, 0.0, 1.0, out=x)
     if transfer == "gamma":
         return np.power(x, np.float32(1.0 / gamma), out=x)

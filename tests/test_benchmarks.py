@@ -128,8 +128,12 @@ def test_tiny_gl_figure_through_the_command_line(tmp_path, gl_renderer):
     assert "skipped McUsd" in proc.stdout
     every = [r for r in doc["rows"] if r["figure"] == "gl" and r["info"].get("aovs") == "all"]
     static = [r for r in doc["rows"] if r["figure"] == "gl" and r["info"].get("shadow_maps") == "kept"]
-    rows = [r for r in doc["rows"] if r["figure"] == "gl" and r not in every and r not in static]
+    timed = [r for r in doc["rows"] if r["figure"] == "gl" and r["info"].get("pass_timings")]
+    rows = [r for r in doc["rows"] if r["figure"] == "gl" and r not in every and r not in static and r not in timed]
     assert [r["info"]["size"] for r in rows] == [32, 16]
+    # the per-pass figures come from frames with pass timings, shown with their own whole-frame time
+    assert [r["info"]["size"] for r in timed] == [32, 16] and all(r["status"] is None and r["value"] > 0 for r in timed)
+    assert timed[0]["ratios"]["frame"] == pytest.approx(timed[0]["value"] / rows[0]["value"])
     # beside each budgeted (display-only) frame: the same frame reading every AOV back, no budget
     assert [r["info"]["size"] for r in every] == [32, 16] and all(r["status"] is None and r["value"] > 0 for r in every)
     assert every[0]["ratios"]["frame"] == pytest.approx(every[0]["value"] / rows[0]["value"])

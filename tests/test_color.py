@@ -24,3 +24,34 @@ def test_to_display_matches_the_float64_curve_with_exposure_and_clipping():
                                np.clip(lin, 0, 1) ** (1 / 2.2), atol=1e-6)
     with pytest.raises(ValueError, match="transfer"):
         to_display(lin, transfer="log")
+
+
+@pytest.mark.parametrize("transfer", ["srgb", "gamma"])
+def test_to_display_in_bands_on_threads_is_the_one_thread_result(monkeypatch, transfer):
+    # A large image is encoded in bands on several threads; every operation is
+    # element-wise, so the result is bit for bit the one-thread result, for a
+    # strided view (the GL readback's flipped RGB of RGBA) and bands of unequal rows.
+    import rtcompare.color as color
+
+    rng = np.random.default_rng(3)
+    rgba = (rng.random((301, 77, 4), dtype=np.float32) * 1.6 - 0.1)[::-1]
+    rgba[0, 0, 0] = np.float32(color.SRGB_LINEAR_THRESHOLD)  # the curve's seam, in the first band
+    view = rgba[:, :, 0:3]
+    monkeypatch.setattr(color, "_workers", lambda: 4)
+    monkeypatch.setattr(color, "PARALLEL_MIN_ELEMENTS", 1 << 40)
+    one = to_display(view, exposure=0.7, transfer=transfer)
+    monkeypatch.setattr(color, "PARALLEL_MIN_ELEMENTS", 1000)
+    started = []
+    import concurrent.futures
+
+    real = concurrent.futures.ThreadPoolExecutor.submit
+
+    def submit(self, fn, *args, **kwargs):
+        started.append(fn)
+        return real(self, fn, *args, **kwargs)
+
+    monkeypatch.setattr(concurrent.futures.ThreadPoolExecutor, "submit", submit)
+    banded = to_display(view, exposure=0.7, transfer=transfer)
+    assert len(started) == 3  # four bands: three on the pool, one on the caller's thread
+    assert banded.dtype == np.float32 and banded.shape == view.shape and banded.flags.c_contiguous
+    np.testing.assert_array_equal(banded, one)

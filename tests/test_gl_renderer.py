@@ -48,6 +48,63 @@ def test_aov_subsets_render_the_same_pixels(ctx):
         r.render(RenderSettings(), 16, 16, aovs=("colour",))
 
 
+def test_a_frame_without_pass_timings_is_the_same_frame(ctx):
+    # pass_timings=False drops the queries (and on llvmpipe the finish after every pass);
+    # the images stay bit for bit the same, with and without cached shadow maps.
+    sc = _plane_scene(blockers=[box("/blk", 0.3, (0.0, 0.5, 0.0), 1)])
+    for cache in (True, False):
+        with Renderer(sc, ctx=ctx, cache_shadow_maps=cache) as r:
+            timed = r.render(RenderSettings(), 48, 48)
+            plain = r.render(RenderSettings(), 48, 48, pass_timings=False)
+            assert set(plain.timings) == {"readback", "total"} and plain.timings["total"] > 0
+            assert set(timed.timings) > set(plain.timings)
+            for n in AOV_NAMES:
+                np.testing.assert_array_equal(plain.aovs[n], timed.aovs[n], err_msg=n)
+
+
+class _Clock:
+    """A perf_counter that moves 1 ms per read: pass times without real timing."""
+
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        self.t += 1e-3
+        return self.t
+
+
+def test_pass_times_on_a_software_rasteriser_are_wall_times(ctx, monkeypatch):
+    # llvmpipe: every timed pass ends with a finish and reads the clock around itself, no
+    # timer query (Mesa's misread a G-buffer drawn alone as 0.4 ms of 27); a GPU renderer
+    # (emulated) times its passes with queries instead.
+    import rtcompare.gl.renderer as renderer_module
+
+    sc = _plane_scene(blockers=[box("/blk", 0.3, (0.0, 0.5, 0.0), 1)])
+    with Renderer(sc, ctx=ctx) as r:
+        r.render(RenderSettings(), 32, 32)  # compile outside the fake clock
+        made = []
+        real_query = r.ctx.query
+
+        def query(*args, **kwargs):
+            made.append(kwargs)
+            return real_query(*args, **kwargs)
+
+        monkeypatch.setattr(r.ctx, "query", query, raising=False)
+        monkeypatch.setattr(renderer_module.time, "perf_counter", _Clock())
+        r._software = True
+        t = r.render(RenderSettings(), 32, 32).timings
+        assert made == []
+        drawn = [p for p in ("gbuffer", "shadow_maps", "lighting", "ssao", "composite") if t[p] > 0]
+        assert drawn == ["gbuffer", "lighting", "ssao", "composite"]  # shadow maps cached
+        # each a whole number of the fake clock's ticks, together within the frame's
+        assert all(t[p] == pytest.approx(round(t[p])) and t[p] >= 1.0 for p in drawn)
+        assert sum(t[p] for p in renderer_module.PASS_NAMES) < t["total"]
+        r._software = False
+        t = r.render(RenderSettings(), 32, 32).timings
+        assert len(made) >= 4 and all(k == {"time": True} for k in made)
+        assert t["gbuffer"] >= 0.0 and t["total"] > 0
+
+
 def _plane_scene(light=None, material=None, blockers=(), cam=None):
     light = light or SphereLight("/l", (0.0, 2.0, 0.0), 0.1, (10.0, 10.0, 10.0))
     mats = [material or lambert(albedo=0.8), lambert("/b", 0.5)]

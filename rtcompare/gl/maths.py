@@ -8,6 +8,7 @@ defines, and the tests check these functions against closed forms.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -300,6 +301,12 @@ def cube_face_bases() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     90° perspective produces; the GLSL receives these arrays as uniforms so the
     convention lives only here.
     """
+    return tuple(a.copy() for a in _cube_face_bases())
+
+
+@functools.lru_cache(maxsize=1)
+def _cube_face_bases() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # every light pass and cube face asks: built once (cube_face_bases hands out copies)
     fwd, right, up = [], [], []
     for axis in range(3):
         for sign in (1.0, -1.0):

@@ -37,10 +37,16 @@ Passes (timed with GPU timer queries, ms), one module each in :mod:`rtcompare.gl
 ``readback``
     CPU time to read the AOVs back and build ``display`` (not a GPU pass).
 
-Timings come from timer queries (``ctx.query(time=True)``). On Mesa's llvmpipe a
-query only sees the rasterisation that happens inside it, and llvmpipe defers
-rasterisation to the next flush, so there each timed pass ends with
-``ctx.finish()``; on a GPU the queries time the passes as queued.
+Timings come from timer queries (``ctx.query(time=True)``) on a GPU, which time
+the passes as queued. On a software rasteriser (Mesa's llvmpipe), which defers
+rasterisation to the next flush, each timed pass instead ends with
+``ctx.finish()`` and its time is the wall time around it: there the CPU is the
+device, and Mesa's queries misread some passes (a G-buffer drawn alone: 0.4 ms
+of 27). That synchronisation is itself a cost on llvmpipe (its threads
+rasterise one pass while the main thread transforms and bins the next geometry
+pass), so a frame that does not ask for per-pass times (``render(...,
+pass_timings=False)``, a real-time frame: the benchmark's budget row) runs
+without queries or finishes.
 
 AOVs follow DEVELOPERS.md: float32 (H, W, C), row 0 at the top, see :data:`AOV_NAMES`.
 ``display`` is ``rtcompare.color.to_display(color, ...)``, the one display transform.
@@ -93,7 +99,8 @@ class GLResult:
         (0 without geometry); ``normal`` the world-space shading normal.
     timings : dict of str → float
         GPU milliseconds per pass (:data:`PASS_NAMES`; ``readback`` is CPU time)
-        and ``total`` (wall-clock ms of the whole render call).
+        and ``total`` (wall-clock ms of the whole render call); only ``readback``
+        and ``total`` when the render was asked for no pass timings.
     warnings : tuple of str
     """
 
@@ -153,6 +160,7 @@ class _Group:
     vaos: dict = field(default_factory=dict)
     ranges: list = field(default_factory=list)  # (first index, index count) per mesh
     bounds: np.ndarray | None = None  # (M, 2, 3) per-mesh AABBs, for frustum culling
+    corners: np.ndarray | None = None  # (M, 8, 3) their corners (Renderer._draw, made on first use)
     # An instanced mesh (Mesh.instances) is a group of its own: one copy of its vertices
     # and a per-instance buffer (model matrix, normal matrix), drawn with one instanced call.
     inst: object = None
@@ -371,6 +379,7 @@ class Renderer:
         self._noise_key = None
         self._noise_tex = None
         self._kernel_cache: dict = {}
+        self._addressing: dict = {}  # _material_addressing, per material
         for light in scene.emitters:
             if not isinstance(light, (SphereLight, DistantLight, DiskLight, RectLight)):
                 self.warnings.append(f"light {light.name}: unsupported type {type(light).__name__}, skipped")
@@ -528,11 +537,13 @@ class Renderer:
         if group.inst is not None:
             vao.render(moderngl.TRIANGLES, instances=group.instance_count)
             return
-        b = group.bounds
-        corners = np.stack([np.stack([b[:, i >> 2 & 1, 0], b[:, i >> 1 & 1, 1], b[:, i & 1, 2]], axis=1) for i in range(8)], axis=1)
+        corners = group.corners
+        if corners is None:
+            b = group.bounds
+            corners = group.corners = np.stack([np.stack([b[:, i >> 2 & 1, 0], b[:, i >> 1 & 1, 1], b[:, i & 1, 2]], axis=1) for i in range(8)], axis=1)
         clip = corners @ view_proj[:3, :3].T + view_proj[:3, 3]
         w = corners @ view_proj[3, :3] + view_proj[3, 3]
-        outside = np.zeros(len(b), dtype=bool)
+        outside = np.zeros(len(corners), dtype=bool)
         for axis in range(3):
             outside |= (clip[:, :, axis] > w).all(axis=1) | (clip[:, :, axis] < -w).all(axis=1)
         visible = ~outside
@@ -550,21 +561,29 @@ class Renderer:
                 vao.render(moderngl.TRIANGLES, vertices=end - start, first=start)
                 start = None
 
+    def _material_addressing(self, mat: Material) -> tuple:
+        """(per-slot textures or None, wrap codes, st rows s and t, black-border mappings) of ``mat``, made once per material."""
+        key = id(mat)  # the scene keeps its materials for the Renderer's life
+        got = self._addressing.get(key)
+        if got is None:
+            wraps = np.zeros((len(SLOTS), 2), np.int32)
+            st_s = np.tile(np.array([1.0, 0.0, 0.0], np.float32), (len(SLOTS), 1))
+            st_t = np.tile(np.array([0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
+            border = np.tile(np.array([1.0, 0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
+            textures = []
+            for i, slot in enumerate(SLOTS):
+                value = getattr(mat, SLOT_FIELDS[slot])
+                tex = value if isinstance(value, Texture) else None
+                if tex is not None:
+                    wraps[i], st_s[i], st_t[i], border[i] = texture_addressing(tex)
+                textures.append(tex)
+            got = self._addressing[key] = (tuple(textures), wraps, st_s, st_t, border)
+        return got
+
     def _bind_material(self, prog, mat: Material, first_unit: int = 0) -> None:
-        flags = 0
-        wraps = np.zeros((len(SLOTS), 2), np.int32)
-        st_s = np.tile(np.array([1.0, 0.0, 0.0], np.float32), (len(SLOTS), 1))
-        st_t = np.tile(np.array([0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
-        border = np.tile(np.array([1.0, 0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
-        for i, slot in enumerate(SLOTS):
-            value = getattr(mat, SLOT_FIELDS[slot])
-            tex = value if isinstance(value, Texture) else None
-            if tex is not None:
-                flags |= 1 << i
-                wraps[i], st_s[i], st_t[i], border[i] = texture_addressing(tex)
-                prog.bind_sampler(f"u_tex_{slot}", self._texture(tex), first_unit + i)
-            else:
-                prog.bind_sampler(f"u_tex_{slot}", self._white, first_unit + i)
+        textures, wraps, st_s, st_t, border = self._material_addressing(mat)
+        for i, (slot, tex) in enumerate(zip(SLOTS, textures)):
+            prog.bind_sampler(f"u_tex_{slot}", self._white if tex is None else self._texture(tex), first_unit + i)
         prog.set("u_wrap", wraps)
         prog.set("u_st_s", st_s)
         prog.set("u_st_t", st_t)
@@ -610,7 +629,8 @@ class Renderer:
 
     # ------------------------------------------------------------------ render
 
-    def render(self, settings: RenderSettings | None = None, width: int = 512, height: int = 512, *, aovs=None) -> GLResult:
+    def render(self, settings: RenderSettings | None = None, width: int = 512, height: int = 512, *, aovs=None,
+               pass_timings: bool = True) -> GLResult:
         """Render at ``width`` × ``height`` (× ``settings.supersample`` internally).
 
         Parameters
@@ -622,6 +642,12 @@ class Renderer:
             The AOVs to return (names of :data:`AOV_NAMES`); None = all. Only the
             passes they need are rendered (:func:`needed_passes`) and only their
             textures read back; ``GLResult.aovs`` holds exactly these.
+        pass_timings : bool
+            Time every pass (timer queries; on llvmpipe each pass then ends
+            with a ``finish``, which keeps the next pass's geometry work from
+            overlapping its rasterisation). False: no queries, no finishes;
+            ``GLResult.timings`` holds only ``readback`` and ``total``. The
+            images are the same either way.
 
         Raises
         ------
@@ -636,9 +662,10 @@ class Renderer:
             raise SettingsError(f"aovs: unknown AOV {', '.join(map(repr, unknown))} (known: {', '.join(AOV_NAMES)})" if unknown
                                 else f"aovs: at least one AOV (known: {', '.join(AOV_NAMES)})")
         self._make_current()
-        return self._render(settings, width, height, names)
+        return self._render(settings, width, height, names, pass_timings=bool(pass_timings))
 
-    def _render(self, settings: RenderSettings | None, width: int, height: int, names: tuple = AOV_NAMES) -> GLResult:
+    def _render(self, settings: RenderSettings | None, width: int, height: int, names: tuple = AOV_NAMES, *,
+                pass_timings: bool = True) -> GLResult:
         import contextlib
 
         import moderngl
@@ -663,19 +690,27 @@ class Renderer:
         self._view = view  # view-from-world, for passes that march in view space
         self._cam_uniforms = {"u_world_from_view": cam.world_from_camera, "u_proj_scale": (float(proj[0, 0]), float(proj[1, 1])),
                               "u_frame_size": (float(w), float(h))}
-        timings = {p: 0.0 for p in PASS_NAMES}
+        timings = {p: 0.0 for p in PASS_NAMES} if pass_timings else {}
         queries = []
 
         @contextlib.contextmanager
         def timed(name):
-            q = ctx.query(time=True)
+            if not pass_timings:
+                yield
+                return
             t = time.perf_counter()
+            if self._software:
+                # llvmpipe bins draws and rasterises them at the next flush, so
+                # the pass ends with one; its time is then the wall time (CPU
+                # work is the whole pass there, and Mesa's queries read a
+                # pass drawn alone into a fresh framebuffer as ~0.4 ms of 27).
+                yield
+                ctx.finish()
+                timings[name] += (time.perf_counter() - t) * 1e3
+                return
+            q = ctx.query(time=True)
             with q:
                 yield
-                if self._software:
-                    # llvmpipe bins draws and rasterises them at the next flush:
-                    # without one inside the query the work lands in a later pass.
-                    ctx.finish()
             queries.append((name, q, (time.perf_counter() - t) * 1e3))
 
         ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)

@@ -209,6 +209,9 @@ class Program:
         except moderngl.Error as exc:
             raise ShaderError(f"{SHADER_DIR / source.name}: compile/link failed:\n{map_log(str(exc), source.files)}") from None
         self._samplers: dict[str, int] = {}
+        # what the linker kept, once: ``name in glprog`` walks every member (moderngl 5.x
+        # has no __contains__), and a frame sets some 600 uniforms
+        self._active = frozenset(self.glprog)
 
     @property
     def name(self) -> str:
@@ -217,7 +220,7 @@ class Program:
     def _check(self, name: str) -> bool:
         if name not in self.source.uniforms:
             raise ShaderError(f"{self.source.name}: no uniform named {name!r} (declared: {', '.join(sorted(self.source.uniforms))})")
-        return name in self.glprog
+        return name in self._active
 
     def __setitem__(self, name: str, value) -> None:
         self.set(name, value)
