@@ -46,9 +46,16 @@ void main() {
     vec3 rb = -s * t + c * b;
     vec3 origin = p + n * u_bias;
     float open = 0.0;
+    ivec2 last = textureSize(g_depth, 0) - 1;
     for (int i = 0; i < AO_SAMPLES; ++i) {
         vec3 k = u_kernel[i];
         vec3 dir = rt * k.x + rb * k.y + n * k.z;
+        // Branch-free (llvmpipe runs every lane through both sides of a branch anyway,
+        // and pays for the masks): a step counts while every step before it was on the
+        // frame (the march stops at the frame's edge) and where the depth buffer has
+        // geometry; the ray is blocked from its first step behind a surface. The same
+        // steps and values as breaking out of the loop, so the same AO bit for bit.
+        bool live = true;
         bool blocked = false;
         for (int j = 0; j < AO_STEPS; ++j) {
             // Jittered steps R (j + 1 - h) / AO_STEPS, h in [0, 1), except the last,
@@ -58,12 +65,12 @@ void main() {
             float dist = j == AO_STEPS - 1 ? u_radius : u_radius * (float(j) + 1.0 - noise.g) / float(AO_STEPS);
             vec3 q = origin + dir * dist;
             vec2 frag;
-            if (!view_to_frag(q, frag)) break;
-            ivec2 tp = ivec2(frag);
-            float zq = texelFetch(g_depth, tp, 0).r;
-            if (zq <= 0.0) continue;
+            bool on = view_to_frag(q, frag);
+            live = live && on;
+            // off the frame the texel is clamped and its depth not used
+            float zq = texelFetch(g_depth, clamp(ivec2(frag), ivec2(0), last), 0).r;
             float behind = -q.z - zq;
-            if (behind > u_bias && behind < u_thickness) { blocked = true; break; }
+            blocked = blocked || (live && zq > 0.0 && behind > u_bias && behind < u_thickness);
         }
         open += blocked ? 0.0 : 1.0;
     }
