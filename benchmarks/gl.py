@@ -7,12 +7,14 @@ row), after one warm-up frame each (shader JIT, allocations). The budgeted frame
 asks for no pass timings (``pass_timings=False``: no timer queries, and on
 llvmpipe no ``finish`` after each pass); the per-pass figures come from frames
 rendered with them, interleaved with the others, and are shown with their own
-whole-frame time ("passes timed"). Beside it: the same frame through a Renderer
+whole-frame time ("passes timed"); the four frames of a round are drawn in an order
+rotated each round. Beside it: the same frame through a Renderer
 that keeps its shadow maps (the default, what the report and the tuner do; a
 real-time engine does the same for a static light and static geometry), and the
 frame that reads every AOV back. Whole frame = ``GLResult.timings["total"]``, the wall
-time of the render call; passes = the GPU milliseconds of ``GLResult.timings``
-(timer queries; ``readback`` is CPU time).
+time of the render call; passes = the milliseconds of ``GLResult.timings``
+(timer queries on a GPU, wall time around each finished pass on llvmpipe;
+``readback`` is CPU time).
 
 Only the renderer's public API is used (``Renderer``, ``GLResult.timings``,
 ``PASS_NAMES``), so the figure survives a reorganisation of its passes: a pass
@@ -134,12 +136,20 @@ def run(opts, rec: Recorder) -> None:
         samples = {(n, s): [] for n in renderers for s in opts.sizes}  # with pass timings
         every_aov = {(n, s): [] for n in renderers for s in opts.sizes}
         static = {(n, s): [] for n in renderers for s in opts.sizes}
-        for _ in range(opts.frames):
-            for (n, s), acc in frames.items():
-                acc.append(renderers[n].render(settings, *gl_size(s), aovs=FRAME_AOVS, pass_timings=False).timings["total"])
-                samples[(n, s)].append(dict(renderers[n].render(settings, *gl_size(s), aovs=FRAME_AOVS).timings))
-                static[(n, s)].append(kept[n].render(settings, *gl_size(s), aovs=FRAME_AOVS, pass_timings=False).timings["total"])
-                every_aov[(n, s)].append(renderers[n].render(settings, *gl_size(s), pass_timings=False).timings["total"])
+        def variants(n, s):
+            size = gl_size(s)
+            return (lambda: frames[(n, s)].append(renderers[n].render(settings, *size, aovs=FRAME_AOVS, pass_timings=False).timings["total"]),
+                    lambda: samples[(n, s)].append(dict(renderers[n].render(settings, *size, aovs=FRAME_AOVS).timings)),
+                    lambda: static[(n, s)].append(kept[n].render(settings, *size, aovs=FRAME_AOVS, pass_timings=False).timings["total"]),
+                    lambda: every_aov[(n, s)].append(renderers[n].render(settings, *size, pass_timings=False).timings["total"]))
+
+        for k in range(opts.frames):
+            for key in frames:
+                # rotated each round: a frame drawn right after one that read every AOV back
+                # (13 large arrays) starts with cold caches, so no variant always follows it
+                todo = variants(*key)
+                for i in range(len(todo)):
+                    todo[(i + k) % len(todo)]()
         whole = {k: median(v) for k, v in frames.items()}
         for (n, s), ts in samples.items():
             ratios = {}
