@@ -224,7 +224,7 @@ def _gl_techniques(opts, rec) -> None:
 
 
 TITLES = {
-    "gl": "GL frame (wall ms per render call; GPU ms per pass below each)",
+    "gl": "GL frame (wall ms per render call; ms per pass below each: GPU time, or wall time on llvmpipe)",
     "gl_techniques": "GL technique passes (each --scenes scene, GPU ms of the passes each technique changes)",
     "tune": "tuning trial (render + score, one scene)",
     "metrics": "image metrics per image (ms)",

@@ -162,7 +162,7 @@ def run(opts, rec: Recorder) -> None:
             lab, si = size_label(s), _size_info(s)
             rec.add(Row("gl", f"{n} {lab} frame ({renderers[n].scene.triangle_count:,} tris)", whole[(n, s)], "ms", BUDGET_FOR_SIZE.get(s) if isinstance(s, int) else None, len(ts), ratios,
                         {"scene": n, "size": si, "triangles": renderers[n].scene.triangle_count, "passes_ms": passes, "renderer": renderers[n].renderer_name, "settings_digest": settings.digest()}))
-            rec.say("      " + "  ".join(f"{p} {v:.1f}" for p, v in passes.items()) + "  (GPU ms per pass, from the frames with pass timings)")
+            rec.say("      " + "  ".join(f"{p} {v:.1f}" for p, v in passes.items()) + "  (ms per pass: GPU time, or wall time on llvmpipe; from the frames with pass timings)")
             timed_total = median([t["total"] for t in ts])
             rec.add(Row("gl", f"{n} {lab} frame, passes timed", timed_total, "ms", None, len(ts),
                         {"frame": timed_total / whole[(n, s)]}, {"scene": n, "size": si, "pass_timings": True}))

@@ -16,7 +16,7 @@ def register(subparsers) -> None:
         help="render a scene with the real-time GL renderer",
         description=(
             "Render SCENE (a built-in scene name or a USD file) with the GL renderer and write every AOV "
-            "as EXR (linear float), display.png, timings.json (GPU ms per pass) and the settings used."
+            "as EXR (linear float), display.png, timings.json (ms per pass: GPU time, or wall time on llvmpipe) and the settings used."
         ),
     )
     p.add_argument("scene", metavar="SCENE", help="built-in scene name or path to a .usd/.usda/.usdc file")
