@@ -7,7 +7,7 @@ grouped by material, textures) and renders it with any
 changes, shadow maps only when their kind or resolution does. The tuner and the
 report render hundreds of variants through one Renderer.
 
-Passes (timed with GPU timer queries, ms), one module each in :mod:`rtcompare.gl.passes`
+Passes (timed per pass, ms: see below), one module each in :mod:`rtcompare.gl.passes`
 (this module keeps the resources and calls them in order in ``Renderer._render``):
 
 ``gbuffer``
@@ -61,6 +61,7 @@ import numpy as np
 
 from ..errors import SettingsError
 from ..scene.model import DiskLight, DistantLight, Material, RectLight, Scene, SphereLight, Texture
+from ..scene.geometry import box_corners
 from ..scene.textures import black_border, black_border_mapping
 from ..settings import RenderSettings
 from . import maths
@@ -98,7 +99,8 @@ class GLResult:
         ``display`` (sRGB-encoded [0, 1]); ``depth`` is view depth in metres
         (0 without geometry); ``normal`` the world-space shading normal.
     timings : dict of str → float
-        GPU milliseconds per pass (:data:`PASS_NAMES`; ``readback`` is CPU time)
+        Milliseconds per pass (:data:`PASS_NAMES`; GPU time, or the wall time of the
+        finished pass on a software rasteriser; ``readback`` is CPU time)
         and ``total`` (wall-clock ms of the whole render call); only ``readback``
         and ``total`` when the render was asked for no pass timings.
     warnings : tuple of str
@@ -160,7 +162,7 @@ class _Group:
     vaos: dict = field(default_factory=dict)
     ranges: list = field(default_factory=list)  # (first index, index count) per mesh
     bounds: np.ndarray | None = None  # (M, 2, 3) per-mesh AABBs, for frustum culling
-    corners: np.ndarray | None = None  # (M, 8, 3) their corners (Renderer._draw, made on first use)
+    corners: np.ndarray | None = None  # (M, 8, 3) their corners (scene.geometry.box_corners), for Renderer._draw
     # An instanced mesh (Mesh.instances) is a group of its own: one copy of its vertices
     # and a per-instance buffer (model matrix, normal matrix), drawn with one instanced call.
     inst: object = None
@@ -333,7 +335,7 @@ class Renderer:
                 offset += n
             vbo = ctx.buffer(np.concatenate(verts).tobytes())
             ibo = ctx.buffer(np.concatenate(idx).tobytes())
-            group = _Group(mat_index, vbo, ibo, ranges=ranges, bounds=np.asarray(bounds), closed=closed)
+            group = _Group(mat_index, vbo, ibo, ranges=ranges, bounds=np.asarray(bounds), corners=box_corners(np.asarray(bounds)), closed=closed)
             if any(mesh.colors is not None for mesh in meshes):
                 # a mesh of the group without colours multiplies by white
                 cols = [mesh.colors if mesh.colors is not None else np.ones((mesh.positions.shape[0], 3), np.float32) for mesh in meshes]
@@ -538,9 +540,6 @@ class Renderer:
             vao.render(moderngl.TRIANGLES, instances=group.instance_count)
             return
         corners = group.corners
-        if corners is None:
-            b = group.bounds
-            corners = group.corners = np.stack([np.stack([b[:, i >> 2 & 1, 0], b[:, i >> 1 & 1, 1], b[:, i & 1, 2]], axis=1) for i in range(8)], axis=1)
         clip = corners @ view_proj[:3, :3].T + view_proj[:3, 3]
         w = corners @ view_proj[3, :3] + view_proj[3, 3]
         outside = np.zeros(len(corners), dtype=bool)
@@ -842,7 +841,7 @@ def _instanced_triangles(mesh, budget: int = 1 << 21):
     tri = p[mesh.indices]
     if mesh.triangle_count * mesh.instance_count > budget:
         lb = mesh.local_bounds
-        c = np.array([[lb[i >> 2 & 1, 0], lb[i >> 1 & 1, 1], lb[i & 1, 2]] for i in range(8)])
+        c = box_corners(lb)
         faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
                           [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
         tri = c[faces]

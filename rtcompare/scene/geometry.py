@@ -127,6 +127,17 @@ def tangents(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray, indice
     return np.concatenate([t, w[:, None]], axis=1).astype(np.float32)
 
 
+#: Which bound (0 = min, 1 = max) each of a box's 8 corners takes per axis: corner i = (i >> 2 & 1, i >> 1 & 1, i & 1).
+_CORNER_BITS = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)])
+
+
+def box_corners(bounds: np.ndarray) -> np.ndarray:
+    """(..., 2, 3) axis-aligned boxes (min, max rows) → (..., 8, 3) corners, corner i taking
+    the max on x, y, z where bits 2, 1, 0 of i are set."""
+    b = np.asarray(bounds)
+    return np.stack([b[..., _CORNER_BITS[:, axis], axis] for axis in range(3)], axis=-1)
+
+
 def any_perpendicular(n: np.ndarray) -> np.ndarray:
     """(N, 3) unit vectors perpendicular to the (N, 3) unit vectors ``n``."""
     n = np.asarray(n, dtype=np.float64)

@@ -32,6 +32,8 @@ from typing import Union
 
 import numpy as np
 
+from .geometry import box_corners
+
 Vec3 = tuple[float, float, float]
 
 WRAP_MODES = ("repeat", "clamp", "mirror", "black")
@@ -361,7 +363,7 @@ class Mesh:
         p = self.positions.astype(np.float64)
         if len(p) * len(self.instances) > (1 << 22):
             lb = self.local_bounds
-            p = np.array([[lb[i >> 2 & 1, 0], lb[i >> 1 & 1, 1], lb[i & 1, 2]] for i in range(8)])
+            p = box_corners(lb)
         lo = np.full(3, np.inf)
         hi = np.full(3, -np.inf)
         step = max(1, (1 << 22) // max(len(p), 1))
