@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -139,6 +140,46 @@ def texture_addressing(tex: Texture) -> tuple[tuple[int, int], tuple, tuple, tup
     """How a shader addresses ``tex``: (wrap codes (s, t) in :data:`WRAPS`, st-transform rows (a, b, c) and (d, e, f), black-border mapping)."""
     return ((WRAPS.index(tex.wrap_s), WRAPS.index(tex.wrap_t)), tex.st_transform[0], tex.st_transform[1],
             black_border_mapping(tex.shape[0], tex.shape[1], tex.wrap_s, tex.wrap_t))
+
+
+class MaterialInputs(NamedTuple):
+    """How the material shaders read one material's inputs, per slot of :data:`SLOTS`.
+
+    textures : tuple of (Texture or None)
+        The slot's texture, None where the input is a constant.
+    flags : int
+        Bit i set where slot i is a texture (the ``TEX_FLAGS`` define).
+    wrap : (S, 2) int32
+        Wrap codes (s, t) in :data:`WRAPS` (0 for a constant).
+    st_s, st_t : (S, 3) float32
+        The st-transform rows (identity for a constant).
+    border : (S, 4) float32
+        The black-border mappings (identity for a constant).
+    """
+
+    textures: tuple
+    flags: int
+    wrap: np.ndarray
+    st_s: np.ndarray
+    st_t: np.ndarray
+    border: np.ndarray
+
+
+def material_inputs(mat: Material) -> MaterialInputs:
+    """:class:`MaterialInputs` of ``mat`` (each slot's :func:`texture_addressing`)."""
+    wrap = np.zeros((len(SLOTS), 2), np.int32)
+    st_s = np.tile(np.array([1.0, 0.0, 0.0], np.float32), (len(SLOTS), 1))
+    st_t = np.tile(np.array([0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
+    border = np.tile(np.array([1.0, 0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
+    textures = []
+    for i, slot in enumerate(SLOTS):
+        value = getattr(mat, SLOT_FIELDS[slot])
+        tex = value if isinstance(value, Texture) else None
+        if tex is not None:
+            wrap[i], st_s[i], st_t[i], border[i] = texture_addressing(tex)
+        textures.append(tex)
+    flags = sum(1 << i for i, tex in enumerate(textures) if tex is not None)
+    return MaterialInputs(tuple(textures), flags, wrap, st_s, st_t, border)
 
 
 #: What a timer query reads when the pass took longer than a 32-bit count of
@@ -348,6 +389,7 @@ class Renderer:
         for mat in scene.materials:
             for tex in mat.textures.values():
                 self._texture(tex)
+        self._material_inputs = tuple(material_inputs(mat) for mat in scene.materials)  # per scene material index
         self._white = ctx.texture((1, 1), 4, np.ones(4, np.float32).tobytes(), dtype="f4")
         self._ambient_tables: dict = {}  # composite.ambient_table, per (Fresnel, roughness floor)
         self._empty_vaos: dict[int, object] = {}
@@ -381,7 +423,6 @@ class Renderer:
         self._noise_key = None
         self._noise_tex = None
         self._kernel_cache: dict = {}
-        self._addressing: dict = {}  # _material_addressing, per material
         for light in scene.emitters:
             if not isinstance(light, (SphereLight, DistantLight, DiskLight, RectLight)):
                 self.warnings.append(f"light {light.name}: unsupported type {type(light).__name__}, skipped")
@@ -489,10 +530,9 @@ class Renderer:
             group.vaos[id(prog)] = vao
         return vao
 
-    @staticmethod
-    def _tex_flags(mat: Material) -> int:
-        """Bit i set when material input SLOTS[i] is a texture (the TEX_FLAGS define)."""
-        return sum(1 << i for i, slot in enumerate(SLOTS) if isinstance(getattr(mat, SLOT_FIELDS[slot]), Texture))
+    def _tex_flags(self, material: int) -> int:
+        """The TEX_FLAGS define of scene material ``material`` (:attr:`MaterialInputs.flags`)."""
+        return self._material_inputs[material].flags
 
     def _cull(self, group: _Group, flipping_view: bool, eye_inside: bool) -> None:
         """Back-face culling for the next draw of ``group``.
@@ -560,33 +600,16 @@ class Renderer:
                 vao.render(moderngl.TRIANGLES, vertices=end - start, first=start)
                 start = None
 
-    def _material_addressing(self, mat: Material) -> tuple:
-        """(per-slot textures or None, wrap codes, st rows s and t, black-border mappings) of ``mat``, made once per material."""
-        key = id(mat)  # the scene keeps its materials for the Renderer's life
-        got = self._addressing.get(key)
-        if got is None:
-            wraps = np.zeros((len(SLOTS), 2), np.int32)
-            st_s = np.tile(np.array([1.0, 0.0, 0.0], np.float32), (len(SLOTS), 1))
-            st_t = np.tile(np.array([0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
-            border = np.tile(np.array([1.0, 0.0, 1.0, 0.0], np.float32), (len(SLOTS), 1))
-            textures = []
-            for i, slot in enumerate(SLOTS):
-                value = getattr(mat, SLOT_FIELDS[slot])
-                tex = value if isinstance(value, Texture) else None
-                if tex is not None:
-                    wraps[i], st_s[i], st_t[i], border[i] = texture_addressing(tex)
-                textures.append(tex)
-            got = self._addressing[key] = (tuple(textures), wraps, st_s, st_t, border)
-        return got
-
-    def _bind_material(self, prog, mat: Material, first_unit: int = 0) -> None:
-        textures, wraps, st_s, st_t, border = self._material_addressing(mat)
-        for i, (slot, tex) in enumerate(zip(SLOTS, textures)):
+    def _bind_material(self, prog, material: int, first_unit: int = 0) -> None:
+        """Bind scene material ``material``'s textures (from ``first_unit``) and set its uniforms on ``prog``."""
+        mat = self.scene.materials[material]
+        inputs = self._material_inputs[material]
+        for i, (slot, tex) in enumerate(zip(SLOTS, inputs.textures)):
             prog.bind_sampler(f"u_tex_{slot}", self._white if tex is None else self._texture(tex), first_unit + i)
-        prog.set("u_wrap", wraps)
-        prog.set("u_st_s", st_s)
-        prog.set("u_st_t", st_t)
-        prog.set("u_border", border)
+        prog.set("u_wrap", inputs.wrap)
+        prog.set("u_st_s", inputs.st_s)
+        prog.set("u_st_t", inputs.st_t)
+        prog.set("u_border", inputs.border)
         prog["u_diffuse"] = mat.diffuse_color if not isinstance(mat.diffuse_color, Texture) else (1.0, 1.0, 1.0)
         prog["u_metallic"] = mat.metallic if not isinstance(mat.metallic, Texture) else 0.0
         prog["u_dielectric_f0"] = maths.dielectric_f0(mat.ior)

@@ -75,10 +75,10 @@ def render(r, w: int, h: int, view: np.ndarray, view_proj: np.ndarray, eye: tupl
     ctx.enable(moderngl.DEPTH_TEST)
     for g in r._groups:
         mat = r.scene.materials[g.material]
-        prog = r.programs.get("gbuffer.glsl", TEX_FLAGS=r._tex_flags(mat), CUTOUT=int(mat.has_cutout), INSTANCED=int(g.inst is not None),
+        prog = r.programs.get("gbuffer.glsl", TEX_FLAGS=r._tex_flags(g.material), CUTOUT=int(mat.has_cutout), INSTANCED=int(g.inst is not None),
                               VERTEX_COLORS=int(g.colors is not None), PRINCIPLED_DIFFUSE=int(principled_diffuse), **locations)
         prog.set("u_view_proj", view_proj)
         prog.set("u_view", view)
         prog["u_eye"] = eye
-        r._bind_material(prog, mat)
+        r._bind_material(prog, g.material)
         r._draw(r._vao(g, prog), g, view_proj)

@@ -170,12 +170,12 @@ def _render_map(r, index: int, light, settings: RenderSettings) -> dict:
         inside = eye_inside(g, eye)
         defines = {"MAP_KIND": SHARED_CONSTANTS[f"MAP_{kind.upper()}"], "CUTOUT": int(cut), "INSTANCED": int(g.inst is not None)}
         if cut:
-            defines["TEX_FLAGS"] = r._tex_flags(mat)
+            defines["TEX_FLAGS"] = r._tex_flags(g.material)
         prog = r.programs.get("shadow_depth.glsl", **defines)
         prog.set("u_origin", np.asarray(origin, dtype=np.float64))
         prog.set("u_direction", np.asarray(depth_dir, dtype=np.float64))
         if cut:
-            r._bind_material(prog, mat)
+            r._bind_material(prog, g.material)
         vao = r._vao(g, prog)
         for (viewport, vp), flips in zip(passes, flipping):
             fbo.viewport = viewport
